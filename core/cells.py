@@ -1,0 +1,233 @@
+"""Kaleidoscopic cells as data: loaded from ``core/cells/<name>.json``, read-only.
+
+A cell is described in units of the cube edge ``a`` (``a = 1``); :func:`load_cell` scales nothing,
+callers multiply by their size.  Faces are convex polygons with outward normals (pointing away
+from the cell's interior); segments are straight cell edges or lines of the surface.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+CELL_DIR = Path(__file__).with_name("cells")
+
+# Particle kinds (the ``kind`` array of a state).
+FREE, FIXED, FACE, SEGMENT = 0, 1, 2, 3
+KIND_NAMES = {FREE: "free", FIXED: "fixed", FACE: "face", SEGMENT: "segment"}
+
+# A point lies on a plane or line of the cell when it is this close (units of a).
+ON_ELEMENT_TOLERANCE = 1e-9
+
+
+class CellError(ValueError):
+    """A cell name or cell file that cannot be used."""
+
+
+@dataclass(frozen=True)
+class SeedParticle:
+    name: str
+    position: np.ndarray
+    kind: int
+    constraint: int
+    on_feature_line: bool
+
+
+@dataclass(frozen=True)
+class Cell:
+    name: str
+    title: str
+    reference_area: float  # area per cubic cell of edge 1
+    copies_per_unit_cell: int
+    face_names: tuple[str, ...]
+    face_polygons: tuple[np.ndarray, ...]  # each (k, 3), counter-clockwise seen from outside
+    face_normals: np.ndarray  # (nf, 3) unit, outward
+    face_offsets: np.ndarray  # (nf,) with normal . x = offset on the face
+    face_is_mirror: np.ndarray  # (nf,) bool
+    segment_names: tuple[str, ...]
+    segment_ends: np.ndarray  # (ns, 2, 3)
+    segment_face_mask: np.ndarray  # (ns,) bit f set when the segment lies on face f
+    feature_line: int  # segment index, -1 when the cell has none
+    seed: tuple[SeedParticle, ...]
+    seed_triangles: np.ndarray  # (t, 3) indices into seed, counter-clockwise on the base plane
+    boundary_corners: tuple[int, ...]  # seed indices, in loop order
+    boundary_sides: tuple[int, ...]  # face index of the side that starts at each corner
+    base_normal: np.ndarray
+    base_u: np.ndarray
+    base_v: np.ndarray
+    generators: tuple[np.ndarray, ...]  # 4x4 affine maps
+    generator_fixed: tuple[tuple[str, int], ...]  # ("face", f) or ("segment", s) each generator fixes
+    group_order: int
+    module_box: np.ndarray  # (2, 3)
+    lattice_period: float
+    neck: dict | None
+    corner_check: dict | None
+
+    @property
+    def face_count(self) -> int:
+        return len(self.face_names)
+
+    def face_index(self, name: str) -> int:
+        return self.face_names.index(name)
+
+    def segment_index(self, name: str) -> int:
+        return self.segment_names.index(name)
+
+    def seed_index(self, name: str) -> int:
+        return [p.name for p in self.seed].index(name)
+
+    def faces_containing(self, point: np.ndarray, tol: float = ON_ELEMENT_TOLERANCE) -> int:
+        """Bit mask of the faces whose polygon contains ``point`` (units of a)."""
+        mask = 0
+        for f, polygon in enumerate(self.face_polygons):
+            if abs(self.face_normals[f] @ point - self.face_offsets[f]) <= tol and _in_polygon(
+                point, polygon, self.face_normals[f], tol
+            ):
+                mask |= 1 << f
+        return mask
+
+    def segments_containing(self, point: np.ndarray, tol: float = ON_ELEMENT_TOLERANCE) -> int:
+        """Bit mask of the segments that contain ``point`` (units of a)."""
+        mask = 0
+        for s, (p0, p1) in enumerate(self.segment_ends):
+            d = p1 - p0
+            t = np.clip((point - p0) @ d / (d @ d), 0.0, 1.0)
+            if np.linalg.norm(p0 + t * d - point) <= tol:
+                mask |= 1 << s
+        return mask
+
+
+def _in_polygon(point, polygon, normal, tol) -> bool:
+    for i in range(len(polygon)):
+        edge = polygon[(i + 1) % len(polygon)] - polygon[i]
+        if np.cross(edge, point - polygon[i]) @ normal < -tol:
+            return False
+    return True
+
+
+def reflection_matrix(normal: np.ndarray, offset: float) -> np.ndarray:
+    """4x4 reflection in the plane ``normal . x = offset`` (unit normal)."""
+    n = np.asarray(normal, float)
+    m = np.eye(4)
+    m[:3, :3] -= 2.0 * np.outer(n, n)
+    m[:3, 3] = 2.0 * offset * n
+    return m
+
+
+def half_turn_matrix(point: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """4x4 half-turn about the line through ``point`` with direction ``direction``."""
+    u = np.asarray(direction, float) / np.linalg.norm(direction)
+    r = 2.0 * np.outer(u, u) - np.eye(3)
+    m = np.eye(4)
+    m[:3, :3] = r
+    m[:3, 3] = np.asarray(point, float) - r @ point
+    return m
+
+
+def available_cells() -> list[str]:
+    return sorted(p.stem for p in CELL_DIR.glob("*.json"))
+
+
+@lru_cache(maxsize=None)
+def load_cell(name: str) -> Cell:
+    """The cell called ``name`` (case-insensitive), e.g. ``"P"``."""
+    by_lower = {n.lower(): n for n in available_cells()}
+    if not isinstance(name, str) or name.lower() not in by_lower:
+        raise CellError(f"unknown cell {name!r}; available: {', '.join(available_cells())}")
+    path = CELL_DIR / f"{by_lower[name.lower()]}.json"
+    try:
+        return _build_cell(json.loads(path.read_text()))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CellError(f"cell file {path.name} is malformed: {exc}") from exc
+
+
+def _build_cell(data: dict) -> Cell:
+    points = {k: np.asarray(v, float) for k, v in data["points"].items()}
+    face_names = tuple(data["faces"])
+    segment_names = tuple(data["segments"])
+    interior = np.mean([points[p] for f in data["faces"].values() for p in f["points"]], axis=0)
+
+    polygons, normals, offsets = [], [], []
+    for name in face_names:
+        poly = np.array([points[p] for p in data["faces"][name]["points"]])
+        normal = np.cross(poly[1] - poly[0], poly[2] - poly[0])
+        normal /= np.linalg.norm(normal)
+        if normal @ (interior - poly[0]) > 0:  # make it outward, polygon counter-clockwise
+            normal, poly = -normal, poly[::-1].copy()
+        polygons.append(poly)
+        normals.append(normal)
+        offsets.append(normal @ poly[0])
+    normals = np.array(normals)
+    offsets = np.array(offsets)
+
+    ends = np.array([[points[a], points[b]] for a, b in data["segments"].values()])
+    seg_face_mask = np.zeros(len(segment_names), np.int64)
+    for s, (p0, p1) in enumerate(ends):
+        for f in range(len(face_names)):
+            if all(abs(normals[f] @ p - offsets[f]) <= ON_ELEMENT_TOLERANCE for p in (p0, p1)):
+                seg_face_mask[s] |= 1 << f
+
+    seed = []
+    for entry in data["seed"]:
+        c = entry["constraint"]
+        if c == "free":
+            kind, cid = FREE, -1
+        elif c == "fixed":
+            kind, cid = FIXED, -1
+        elif "segment" in c:
+            kind, cid = SEGMENT, segment_names.index(c["segment"])
+        elif "face" in c:
+            kind, cid = FACE, face_names.index(c["face"])
+        else:
+            raise ValueError(f"seed constraint {c!r}")
+        seed.append(SeedParticle(entry["name"], np.asarray(entry["at"], float), kind, cid,
+                                 bool(entry.get("on_feature_line", False))))
+    seed_names = [p.name for p in seed]
+    seed_tris = np.array([[seed_names.index(n) for n in tri] for tri in data["seed_triangles"]], np.int32)
+
+    generators, fixed = [], []
+    for g in data["generators"]:
+        if "mirror" in g:
+            f = face_names.index(g["mirror"])
+            generators.append(reflection_matrix(normals[f], offsets[f]))
+            fixed.append(("face", f))
+        else:
+            s = segment_names.index(g["half_turn"])
+            generators.append(half_turn_matrix(ends[s, 0], ends[s, 1] - ends[s, 0]))
+            fixed.append(("segment", s))
+
+    base = data["base_plane"]
+    feature = data.get("feature_line")
+    return Cell(
+        name=data["name"],
+        title=data["title"],
+        reference_area=float(data["reference_area_per_unit_cell"]),
+        copies_per_unit_cell=int(data["copies_per_unit_cell"]),
+        face_names=face_names,
+        face_polygons=tuple(polygons),
+        face_normals=normals,
+        face_offsets=offsets,
+        face_is_mirror=np.array([bool(data["faces"][n]["mirror"]) for n in face_names]),
+        segment_names=segment_names,
+        segment_ends=ends,
+        segment_face_mask=seg_face_mask,
+        feature_line=segment_names.index(feature) if feature else -1,
+        seed=tuple(seed),
+        seed_triangles=seed_tris,
+        boundary_corners=tuple(seed_names.index(e["corner"]) for e in data["boundary_loop"]),
+        boundary_sides=tuple(face_names.index(e["side"]) for e in data["boundary_loop"]),
+        base_normal=np.asarray(base["normal"], float),
+        base_u=np.asarray(base["u"], float),
+        base_v=np.asarray(base["v"], float),
+        generators=tuple(generators),
+        generator_fixed=tuple(fixed),
+        group_order=int(data["group_order"]),
+        module_box=np.asarray(data["module_box"], float),
+        lattice_period=float(data["lattice_period"]),
+        neck=data.get("neck"),
+        corner_check=data.get("corner_check"),
+    )

@@ -1,0 +1,85 @@
+"""The growth: a schedule of falling ideal lengths, and the pass that adds and removes particles.
+
+Seed text sections 3.1, 3.6 and 4: a spring longer than ``split_threshold * L`` gets a new particle
+at its middle, with the constraint of the face or segment it lies on; a spring shorter than
+``collapse_threshold * L`` loses one of its particles (never a fixed one; a boundary one only when
+the boundary stays covered).  Then the projected Delaunay joins the particles again.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .cells import FREE, Cell
+from .constraints import CellConstraints
+from .state import NetState, element_masks
+from .topology import (
+    boundary_spring_mask,
+    check_disk,
+    delaunay_patch,
+    improve_thin_triangles,
+    keep_particles,
+    removable_end,
+    spring_lengths,
+    split_constraints,
+)
+
+# New free particles are offset from the spring's middle by this fraction of its length in the
+# base plane, so projected particles are never exactly cocircular (a Delaunay tie).
+SPLIT_JITTER = 0.01
+
+
+def retriangulate(cell: Cell, state: NetState, rest_length: float) -> NetState:
+    """The thesis's topology: projected Delaunay and the patch rules (topology.py), checked."""
+    tris, used = delaunay_patch(cell, state)
+    tris = improve_thin_triangles(cell, state.positions, tris)
+    new = keep_particles(state, used, tris)
+    new.rest_lengths[:] = rest_length
+    check_disk(cell, new)
+    return new
+
+
+def grow_pass(cell: Cell, constraints: CellConstraints, state: NetState, rest_length: float,
+              split_threshold: float, collapse_threshold: float, held_segments: int,
+              rng: np.random.Generator) -> tuple[NetState, int, int]:
+    """Split long springs, collapse short ones, re-triangulate: (new state, splits, collapses)."""
+    lengths = spring_lengths(state)
+    long_ = np.flatnonzero(lengths > split_threshold * rest_length)
+    short = np.flatnonzero(lengths < collapse_threshold * rest_length)
+
+    remove = np.zeros(state.particle_count, bool)
+    touched = np.zeros(state.particle_count, bool)
+    for e in short[np.argsort(lengths[short])]:
+        i, j = state.springs[e]
+        if touched[i] or touched[j]:
+            continue
+        r = removable_end(state, int(i), int(j))
+        if r >= 0:
+            remove[r] = True
+            touched[i] = touched[j] = True
+
+    if len(long_) == 0 and not remove.any():
+        return state, 0, 0
+
+    springs = state.springs[long_]
+    kind, cid = split_constraints(state, springs, boundary_spring_mask(state)[long_], held_segments)
+    mid = 0.5 * (state.positions[springs[:, 0]] + state.positions[springs[:, 1]])
+    free = kind == FREE
+    if free.any():
+        offset = rng.normal(size=(int(free.sum()), 2)) * (SPLIT_JITTER * lengths[long_][free])[:, None]
+        mid[free] += offset[:, :1] * cell.base_u + offset[:, 1:] * cell.base_v
+    faces_new, segs_new = element_masks(cell, kind, cid, mid / constraints.size)
+    new_state = NetState(
+        positions=np.concatenate([state.positions[~remove], mid]),
+        velocities=np.concatenate([state.velocities[~remove], np.zeros_like(mid)]),
+        kind=np.concatenate([state.kind[~remove], kind]),
+        constraint=np.concatenate([state.constraint[~remove], cid]),
+        on_faces=np.concatenate([state.on_faces[~remove], faces_new]),
+        on_segments=np.concatenate([state.on_segments[~remove], segs_new]),
+        triangles=np.empty((0, 3), np.int32),  # the Delaunay below joins the particles again
+        springs=np.empty((0, 2), np.int32),
+        rest_lengths=np.empty(0),
+    )
+    n_old = int((~remove).sum())
+    new_state.positions[n_old:] = constraints.project(new_state, new_state.positions)[n_old:]
+    return retriangulate(cell, new_state, rest_length), len(long_), int(remove.sum())

@@ -1,0 +1,104 @@
+"""The particle/spring net as plain arrays.
+
+Positions are in scene units (the cell scaled by its size ``a``).  ``on_faces`` and
+``on_segments`` are bit masks of the cell faces and segments a particle lies on (derived from its
+constraint; for fixed particles from where they are).  They drive the topology rules and the
+seam map of the reflection.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from .cells import FACE, FIXED, FREE, SEGMENT, Cell
+
+
+@dataclass
+class NetState:
+    positions: np.ndarray  # (n, 3) float64
+    velocities: np.ndarray  # (n, 3) float64, the last move
+    kind: np.ndarray  # (n,) int8: FREE, FIXED, FACE, SEGMENT
+    constraint: np.ndarray  # (n,) int32: face or segment index, -1 for free and fixed
+    on_faces: np.ndarray  # (n,) int64 bit mask
+    on_segments: np.ndarray  # (n,) int64 bit mask
+    triangles: np.ndarray  # (t, 3) int32, counter-clockwise on the base plane
+    springs: np.ndarray  # (e, 2) int32, i < j, sorted
+    rest_lengths: np.ndarray  # (e,) float64
+    _groups: dict = field(default=None, repr=False, compare=False)
+
+    @property
+    def particle_count(self) -> int:
+        return len(self.positions)
+
+    @property
+    def spring_count(self) -> int:
+        return len(self.springs)
+
+    def copy(self) -> "NetState":
+        return NetState(**{f.name: getattr(self, f.name).copy() for f in fields(self) if f.name != "_groups"})
+
+    def constraint_groups(self) -> dict:
+        """Particle indices per (kind, constraint), cached until the topology changes."""
+        if self._groups is None:
+            groups = {}
+            for kind in (FACE, SEGMENT):
+                sel = np.flatnonzero(self.kind == kind)
+                for cid in np.unique(self.constraint[sel]):
+                    groups[(kind, int(cid))] = sel[self.constraint[sel] == cid]
+            groups[(FREE, -1)] = np.flatnonzero(self.kind == FREE)
+            groups[(FIXED, -1)] = np.flatnonzero(self.kind == FIXED)
+            self._groups = groups
+        return self._groups
+
+    def topology_changed(self) -> None:
+        self._groups = None
+
+
+def element_masks(cell: Cell, kind: np.ndarray, constraint: np.ndarray, positions_in_a: np.ndarray):
+    """Face and segment bit masks for particles with these constraints (positions in units of a)."""
+    n = len(kind)
+    on_faces = np.zeros(n, np.int64)
+    on_segments = np.zeros(n, np.int64)
+    face = kind == FACE
+    on_faces[face] = np.left_shift(1, constraint[face].astype(np.int64))
+    seg = kind == SEGMENT
+    on_faces[seg] = cell.segment_face_mask[constraint[seg]]
+    on_segments[seg] = np.left_shift(1, constraint[seg].astype(np.int64))
+    for i in np.flatnonzero(kind == FIXED):
+        on_faces[i] = cell.faces_containing(positions_in_a[i])
+        on_segments[i] = cell.segments_containing(positions_in_a[i])
+    return on_faces, on_segments
+
+
+def edges_of(triangles: np.ndarray) -> np.ndarray:
+    """Unique undirected edges (i < j), sorted, of a triangle array."""
+    e = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
+    e.sort(axis=1)
+    return np.unique(e, axis=0).astype(np.int32)
+
+
+def seed_state(cell: Cell, size: float, hold_feature_line: bool, rest_length: float) -> NetState:
+    """The cell's seed net: its particles (scaled by ``size``) and seed triangles."""
+    pos = np.array([p.position for p in cell.seed]) * size
+    kind = np.array([p.kind for p in cell.seed], np.int8)
+    cid = np.array([p.constraint for p in cell.seed], np.int32)
+    if hold_feature_line:
+        on_line = np.array([p.on_feature_line for p in cell.seed])
+        kind[on_line] = SEGMENT
+        cid[on_line] = cell.feature_line
+    on_faces, on_segments = element_masks(cell, kind, cid, pos / size)
+    tris = cell.seed_triangles.copy()
+    springs = edges_of(tris)
+    return NetState(
+        positions=pos,
+        velocities=np.zeros_like(pos),
+        kind=kind,
+        constraint=cid,
+        on_faces=on_faces,
+        on_segments=on_segments,
+        triangles=tris,
+        springs=springs,
+        rest_lengths=np.full(len(springs), float(rest_length)),
+    )

@@ -1,0 +1,234 @@
+"""Which particles are joined: the thesis's projected Delaunay, made a valid patch, and growth edits.
+
+The thesis (section 3.5, appendix II) joins particles by a 2D Delaunay triangulation of their
+projection on the cell's base plane.  The projected patch is not convex (cells.md), so a plain
+Delaunay always adds triangles outside it; the rules that make it a patch:
+
+1. a triangle whose three particles lie on one mirror plane is removed (it lies flat in the
+   mirror, outside the patch);
+2. a particle left in no triangle has left the patch and is dropped (never a fixed one);
+3. a triangle with an angle under 15 degrees (in 3D) has its longest edge flipped when that
+   makes both new triangles better and keeps the projection valid, else it is kept -- never
+   removed, which would leave a hole;
+4. a fold (a triangle whose projected orientation is reversed) cannot survive a pass: the
+   Delaunay re-triangulates the projection, and the flips of rule 3 only act on convex
+   quadrilaterals.  :func:`check_disk` asserts it with the other disk invariants.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .cells import FACE, FIXED, FREE, SEGMENT, Cell
+from .state import NetState, edges_of
+
+MIN_ANGLE_DEG = 15.0
+
+
+class TopologyError(RuntimeError):
+    """The net is not a triangulated disk."""
+
+
+def base_plane_coordinates(cell: Cell, positions: np.ndarray) -> np.ndarray:
+    return np.stack([positions @ cell.base_u, positions @ cell.base_v], axis=1)
+
+
+def signed_areas_2d(p2: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    a, b, c = p2[triangles[:, 0]], p2[triangles[:, 1]], p2[triangles[:, 2]]
+    return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+
+
+def triangle_angles(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """(t, 3) interior angles in degrees, angle k at corner k."""
+    p = positions[triangles]
+    angles = np.empty(triangles.shape)
+    for k in range(3):
+        e1 = p[:, (k + 1) % 3] - p[:, k]
+        e2 = p[:, (k + 2) % 3] - p[:, k]
+        cos = np.einsum("ij,ij->i", e1, e2) / (np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1))
+        angles[:, k] = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    return angles
+
+
+def delaunay_patch(cell: Cell, state: NetState) -> tuple[np.ndarray, np.ndarray]:
+    """Triangles of the projected Delaunay with rule 1 applied, and the particles they use."""
+    from scipy.spatial import Delaunay  # imported here: costs 0.1-0.2 s, only the thesis mode needs it
+
+    p2 = base_plane_coordinates(cell, state.positions)
+    tris = Delaunay(p2).simplices.astype(np.int32)
+    reversed_ = signed_areas_2d(p2, tris) < 0
+    tris[reversed_] = tris[reversed_][:, [0, 2, 1]]
+    f = state.on_faces
+    on_one_mirror = (f[tris[:, 0]] & f[tris[:, 1]] & f[tris[:, 2]] & _mirror_mask(cell)) != 0
+    degenerate = np.abs(signed_areas_2d(p2, tris)) <= 1e-14 * cell_scale(p2) ** 2
+    tris = tris[~on_one_mirror & ~degenerate]
+    used = np.zeros(state.particle_count, bool)
+    used[tris.ravel()] = True
+    return tris, used
+
+
+def cell_scale(p2: np.ndarray) -> float:
+    return float(np.ptp(p2, axis=0).max())
+
+
+def _mirror_mask(cell: Cell) -> int:
+    return int(sum(1 << f for f in range(cell.face_count) if cell.face_is_mirror[f]))
+
+
+def improve_thin_triangles(cell: Cell, positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Rule 3: flip the longest edge of triangles with an angle under 15 degrees where it helps."""
+    angles = triangle_angles(positions, triangles)
+    thin = np.flatnonzero(angles.min(axis=1) < MIN_ANGLE_DEG)
+    if len(thin) == 0:
+        return triangles
+    tris = triangles.copy()
+    p2 = base_plane_coordinates(cell, positions)
+    owner = {}
+    for t, tri in enumerate(tris):
+        for k in range(3):
+            owner[(tri[k], tri[(k + 1) % 3])] = t
+    for t in thin:
+        tri = tris[t]
+        ang = triangle_angles(positions, tri[None])[0]
+        if ang.min() >= MIN_ANGLE_DEG:
+            continue  # an earlier flip already fixed it
+        k = int(np.argmax(ang))  # the longest edge is opposite the largest angle
+        a, b, c = tri[k], tri[(k + 1) % 3], tri[(k + 2) % 3]
+        other = owner.get((c, b))
+        if other is None:
+            continue  # boundary edge: keep the triangle
+        o = tris[other]
+        d = o[(list(o).index(c) + 2) % 3]
+        new = np.array([[a, b, d], [a, d, c]], np.int32)
+        if (signed_areas_2d(p2, new) <= 0).any():
+            continue  # the quadrilateral is not convex in projection
+        if triangle_angles(positions, new).min() <= min(ang.min(), triangle_angles(positions, o[None]).min()):
+            continue
+        for tri_old in (tris[t], tris[other]):
+            for m in range(3):
+                owner.pop((tri_old[m], tri_old[(m + 1) % 3]), None)
+        tris[t], tris[other] = new
+        for idx in (t, other):
+            for m in range(3):
+                owner[(tris[idx][m], tris[idx][(m + 1) % 3])] = idx
+    return tris
+
+
+def check_disk(cell: Cell, state: NetState) -> None:
+    """Raise :class:`TopologyError` unless the net is a triangulated disk with its boundary on the cell's faces."""
+    tris = state.triangles
+    n = state.particle_count
+    used = np.zeros(n, bool)
+    used[tris.ravel()] = True
+    if not used.all():
+        raise TopologyError(f"{int((~used).sum())} particles are in no triangle")
+    e = np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]])
+    directed = np.unique(e, axis=0)
+    if len(directed) != len(e):
+        raise TopologyError("a directed edge is used twice (non-manifold or inconsistent orientation)")
+    e.sort(axis=1)
+    edges, counts = np.unique(e, axis=0, return_counts=True)
+    if (counts > 2).any():
+        raise TopologyError("a spring is in more than two triangles")
+    if len(edges) != len(state.springs) or not np.array_equal(edges, state.springs):
+        raise TopologyError("the springs are not the edges of the triangles")
+    chi = n - len(edges) + len(tris)
+    if chi != 1:
+        raise TopologyError(f"V - E + F = {chi}, not 1")
+    boundary = edges[counts == 1]
+    common = state.on_faces[boundary[:, 0]] & state.on_faces[boundary[:, 1]]
+    if (common == 0).any():
+        raise TopologyError(f"{int((common == 0).sum())} boundary springs lie on no cell face")
+    degree = np.bincount(boundary.ravel(), minlength=n)
+    if ((degree != 0) & (degree != 2)).any():
+        raise TopologyError("the boundary is not a simple loop")
+    if boundary_loop_count(boundary, n) != 1:
+        raise TopologyError("the boundary is not one loop")
+    p2 = base_plane_coordinates(cell, state.positions)
+    if (signed_areas_2d(p2, tris) <= 0).any():
+        raise TopologyError("a triangle is folded in the base-plane projection")
+
+
+def boundary_loop_count(boundary_edges: np.ndarray, n: int) -> int:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    if len(boundary_edges) == 0:
+        return 0
+    g = coo_matrix((np.ones(len(boundary_edges)), (boundary_edges[:, 0], boundary_edges[:, 1])), shape=(n, n))
+    _, labels = connected_components(g, directed=False)
+    return len(np.unique(labels[np.unique(boundary_edges)]))
+
+
+def keep_particles(state: NetState, keep: np.ndarray, triangles: np.ndarray) -> NetState:
+    """The state restricted to particles ``keep`` (bool), with ``triangles`` given in old indices."""
+    if (state.kind[~keep] == FIXED).any():
+        raise TopologyError("a fixed particle fell out of the triangulation")
+    new_index = np.cumsum(keep) - 1
+    tris = new_index[triangles].astype(np.int32)
+    springs = edges_of(tris)
+    return NetState(
+        positions=state.positions[keep],
+        velocities=state.velocities[keep],
+        kind=state.kind[keep],
+        constraint=state.constraint[keep],
+        on_faces=state.on_faces[keep],
+        on_segments=state.on_segments[keep],
+        triangles=tris,
+        springs=springs,
+        rest_lengths=np.zeros(len(springs)),
+    )
+
+
+def spring_lengths(state: NetState) -> np.ndarray:
+    d = state.positions[state.springs[:, 1]] - state.positions[state.springs[:, 0]]
+    return np.sqrt(np.einsum("ij,ij->i", d, d))
+
+
+def boundary_spring_mask(state: NetState) -> np.ndarray:
+    e = np.concatenate([state.triangles[:, [0, 1]], state.triangles[:, [1, 2]], state.triangles[:, [2, 0]]])
+    e.sort(axis=1)
+    edges, counts = np.unique(e, axis=0, return_counts=True)
+    # state.springs are exactly these edges, in the same sorted order
+    return counts == 1
+
+
+def split_constraints(state: NetState, springs: np.ndarray, boundary: np.ndarray, held_segments: int):
+    """Kind and constraint of particles inserted at the middle of ``springs``.
+
+    On a held segment both ends share: that segment; a boundary spring: the face both ends lie on;
+    otherwise free.
+    """
+    i, j = springs[:, 0], springs[:, 1]
+    kind = np.full(len(springs), FREE, np.int8)
+    cid = np.full(len(springs), -1, np.int32)
+    common_face = state.on_faces[i] & state.on_faces[j]
+    on_face = boundary & (common_face != 0)
+    kind[on_face] = FACE
+    cid[on_face] = _lowest_bit(common_face[on_face])
+    common_seg = state.on_segments[i] & state.on_segments[j] & held_segments
+    on_seg = common_seg != 0
+    kind[on_seg] = SEGMENT
+    cid[on_seg] = _lowest_bit(common_seg[on_seg])
+    return kind, cid
+
+
+def _lowest_bit(mask: np.ndarray) -> np.ndarray:
+    return np.log2(mask & -mask).astype(np.int32)
+
+
+def removable_end(state: NetState, i: int, j: int) -> int:
+    """Which end of a too-short spring i-j may go (-1: neither).
+
+    Never a fixed particle; a face or segment particle only when the other end lies on the same
+    face or segment, so the boundary stays covered; a free end is preferred.
+    """
+    for a, b in ((i, j), (j, i)):
+        if state.kind[a] == FREE:
+            return a
+    for a, b in ((i, j), (j, i)):
+        if state.kind[a] == FACE and state.on_faces[b] & (1 << int(state.constraint[a])):
+            return a
+        if state.kind[a] == SEGMENT and state.on_segments[b] & (1 << int(state.constraint[a])):
+            return a
+    return -1
