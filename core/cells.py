@@ -190,14 +190,17 @@ def _build_cell(data: dict) -> Cell:
     seed_tris = np.array([[seed_names.index(n) for n in tri] for tri in data["seed_triangles"]], np.int32)
 
     generators, fixed = [], []
+    # The cells' operations are dyadic (entries 0, +-1, +-1/2, +-1/4 in units of a): snapping them to
+    # a 2^-20 grid makes every product in the group closure exact.
+    snap = lambda m: np.round(m * 2.0**20) / 2.0**20
     for g in data["generators"]:
         if "mirror" in g:
             f = face_names.index(g["mirror"])
-            generators.append(reflection_matrix(normals[f], offsets[f]))
+            generators.append(snap(reflection_matrix(normals[f], offsets[f])))
             fixed.append(("face", f))
         else:
             s = segment_names.index(g["half_turn"])
-            generators.append(half_turn_matrix(ends[s, 0], ends[s, 1] - ends[s, 0]))
+            generators.append(snap(half_turn_matrix(ends[s, 0], ends[s, 1] - ends[s, 0])))
             fixed.append(("segment", s))
 
     base = data["base_plane"]

@@ -79,8 +79,9 @@ class Simulation:
 
     def _iterate(self) -> None:
         state = self.state
-        force = sum(f(state) for f in self.forces)
-        moved = self.constraints.project(state, state.positions + force * self.settings.dt)
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # checked just below
+            force = sum(f(state) for f in self.forces)
+            moved = self.constraints.project(state, state.positions + force * self.settings.dt)
         if not np.isfinite(moved).all():
             raise SolverDiverged(f"the solver diverged at iteration {self.iteration}; the last good state is kept")
         state.velocities = moved - state.positions
