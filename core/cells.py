@@ -54,8 +54,7 @@ class Cell:
     feature_line: int  # segment index, -1 when the cell has none
     seed: tuple[SeedParticle, ...]
     seed_triangles: np.ndarray  # (t, 3) indices into seed, counter-clockwise on the base plane
-    boundary_corners: tuple[int, ...]  # seed indices, in loop order
-    boundary_sides: tuple[int, ...]  # face index of the side that starts at each corner
+    chart: tuple[tuple[int, int], ...]  # face pairs of the straightened chart; empty: the base plane
     base_normal: np.ndarray
     base_u: np.ndarray
     base_v: np.ndarray
@@ -221,8 +220,7 @@ def _build_cell(data: dict) -> Cell:
         feature_line=segment_names.index(feature) if feature else -1,
         seed=tuple(seed),
         seed_triangles=seed_tris,
-        boundary_corners=tuple(seed_names.index(e["corner"]) for e in data["boundary_loop"]),
-        boundary_sides=tuple(face_names.index(e["side"]) for e in data["boundary_loop"]),
+        chart=tuple((face_names.index(f0), face_names.index(f1)) for f0, f1 in data.get("chart", ())),
         base_normal=np.asarray(base["normal"], float),
         base_u=np.asarray(base["u"], float),
         base_v=np.asarray(base["v"], float),

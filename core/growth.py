@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .cells import FREE, Cell
+from .cells import FACE, FREE, Cell
 from .constraints import CellConstraints
 from .state import NetState, element_masks
 from .topology import (
@@ -29,20 +29,46 @@ from .topology import (
 SPLIT_JITTER = 0.01
 
 
-def retriangulate(cell: Cell, state: NetState, rest_length: float) -> NetState:
-    """The thesis's topology: projected Delaunay and the patch rules (topology.py), checked."""
-    tris, used = delaunay_patch(cell, state)
-    tris = improve_thin_triangles(cell, state.positions, tris)
+def retriangulate(cell: Cell, state: NetState, rest_length: float, size: float) -> NetState:
+    """The thesis's topology: Delaunay in the cell's chart and the patch rules (topology.py), checked."""
+    tris, used = delaunay_patch(cell, state, size)
+    tris = improve_thin_triangles(cell, state.positions, tris, size)
     new = keep_particles(state, used, tris)
     new.rest_lengths[:] = rest_length
-    check_disk(cell, new)
+    check_disk(cell, new, size)
     return new
+
+
+def attach_free_particles_to_faces(constraints: CellConstraints, state: NetState) -> int:
+    """Free particles the cell clamp put on a face become particles of that face; how many.
+
+    A free particle is clamped into the cell (constraints.py); once it reaches a mirror it stays
+    on it, sliding, as a boundary particle.
+    """
+    free = np.flatnonzero(state.kind == FREE)
+    distance = np.abs(state.positions[free] @ constraints.normals.T - constraints.offsets)
+    touching = distance <= 1e-12 * constraints.size
+    hit = touching.any(axis=1)
+    if not hit.any():
+        return 0
+    idx, face = free[hit], np.argmax(touching[hit], axis=1)
+    state.kind[idx] = FACE
+    state.constraint[idx] = face
+    state.on_faces[idx] = np.left_shift(1, face.astype(np.int64))
+    state.topology_changed()
+    return len(idx)
 
 
 def grow_pass(cell: Cell, constraints: CellConstraints, state: NetState, rest_length: float,
               split_threshold: float, collapse_threshold: float, held_segments: int,
               rng: np.random.Generator) -> tuple[NetState, int, int]:
-    """Split long springs, collapse short ones, re-triangulate: (new state, splits, collapses)."""
+    """Split long springs, collapse short ones, re-triangulate: (new state, insertions, removals).
+
+    Insertions count the new particles and the free particles that reached a face.
+
+    The projected Delaunay runs on every pass, so the springs follow the particles as they move.
+    """
+    attached = attach_free_particles_to_faces(constraints, state)
     lengths = spring_lengths(state)
     long_ = np.flatnonzero(lengths > split_threshold * rest_length)
     short = np.flatnonzero(lengths < collapse_threshold * rest_length)
@@ -57,9 +83,6 @@ def grow_pass(cell: Cell, constraints: CellConstraints, state: NetState, rest_le
         if r >= 0:
             remove[r] = True
             touched[i] = touched[j] = True
-
-    if len(long_) == 0 and not remove.any():
-        return state, 0, 0
 
     springs = state.springs[long_]
     kind, cid = split_constraints(state, springs, boundary_spring_mask(state)[long_], held_segments)
@@ -82,4 +105,4 @@ def grow_pass(cell: Cell, constraints: CellConstraints, state: NetState, rest_le
     )
     n_old = int((~remove).sum())
     new_state.positions[n_old:] = constraints.project(new_state, new_state.positions)[n_old:]
-    return retriangulate(cell, new_state, rest_length), len(long_), int(remove.sum())
+    return retriangulate(cell, new_state, rest_length, constraints.size), len(long_) + attached, int(remove.sum())

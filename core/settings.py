@@ -13,6 +13,7 @@ PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
 PRESET_SCHEMA_VERSION = 1
 MODES = ("thesis",)
 QUALITIES = ("draft", "default", "fine")
+MIN_LENGTH = 0.002  # L/a; about 15 000 particles in the P patch
 
 
 class SettingsError(ValueError):
@@ -78,8 +79,8 @@ class Settings:
             raise SettingsError(f"length_rate must be between 0 and 1, got {self.length_rate!r}")
         if self.length_target > self.length_start and not self.length_levels:
             raise SettingsError("length_target must not exceed length_start")
-        if min(self.levels()) < 0.003:
-            raise SettingsError(f"ideal length L/a = {min(self.levels()):g} is below the smallest supported 0.003")
+        if min(self.levels()) < MIN_LENGTH:
+            raise SettingsError(f"ideal length L/a = {min(self.levels()):g} is below the smallest supported {MIN_LENGTH:g}")
         if max(self.levels()) > 1:
             raise SettingsError(f"ideal length L/a = {max(self.levels()):g} is larger than the cell")
         if not 0 <= self.damping < 1:

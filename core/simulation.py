@@ -47,7 +47,7 @@ class Simulation:
         self.held_segments = all_segments & ~(1 << feature) if feature >= 0 else all_segments
         self.rng = np.random.default_rng(settings.seed)
         self.state = seed_state(self.cell, self.size, hold_feature_line=False, rest_length=self.lengths[0])
-        check_disk(self.cell, self.state)
+        check_disk(self.cell, self.state, self.size)
         self.iteration = 0
         self.level = 0
         self.level_iteration = 0
@@ -78,6 +78,16 @@ class Simulation:
                 progress(self)
 
     def _iterate(self) -> None:
+        self._move()
+        self.iteration += 1
+        self.level_iteration += 1
+        if self.level_iteration % self.settings.topology_every == 0:
+            self._topology_pass()
+        elif self.level_iteration % LOG_EVERY == 0:
+            self._log(level_end=False)
+
+    def _move(self) -> None:
+        """Sum the forces, move, project the constraints (the solver step, without topology)."""
         state = self.state
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # checked just below
             force = sum(f(state) for f in self.forces)
@@ -86,21 +96,17 @@ class Simulation:
             raise SolverDiverged(f"the solver diverged at iteration {self.iteration}; the last good state is kept")
         state.velocities = moved - state.positions
         state.positions = moved
-        self.iteration += 1
-        self.level_iteration += 1
-        if self.level_iteration % self.settings.topology_every == 0:
-            self._topology_pass()
-        elif self.level_iteration % LOG_EVERY == 0:
-            self._log(level_end=False)
 
     def _topology_pass(self) -> None:
         s = self.settings
         L = self.ideal_length
         max_move = float(np.sqrt(np.einsum("ij,ij->i", self.state.velocities, self.state.velocities)).max())
+        before = self.state.triangles
         self.state, splits, collapses = grow_pass(
             self.cell, self.constraints, self.state, L, s.split_threshold, s.collapse_threshold,
             self.held_segments, self.rng)
-        settled = splits == 0 and collapses == 0 and max_move <= s.settle_tolerance * L
+        same_net = splits == 0 and collapses == 0 and _same_triangles(before, self.state.triangles)
+        settled = same_net and max_move <= s.settle_tolerance * L
         if settled or self.level_iteration >= s.level_step_cap:
             self._log(level_end=True)
             self.level += 1
@@ -147,8 +153,15 @@ class Simulation:
         sim.rng = _rng_from_array(arrays["rng_state"])
         sim.history = [(int(r[0]), int(r[1]), float(r[2]), int(r[3]), int(r[4]), int(r[5]), float(r[6]),
                         float(r[7]), int(r[8])) for r in arrays["history"]]
-        check_disk(sim.cell, sim.state)
+        check_disk(sim.cell, sim.state, sim.size, chart=False)
         return sim
+
+
+def _same_triangles(a: np.ndarray, b: np.ndarray) -> bool:
+    if a.shape != b.shape:
+        return False
+    canon = lambda t: np.unique(np.sort(t, axis=1), axis=0)
+    return bool(np.array_equal(canon(a), canon(b)))
 
 
 def _rng_to_array(rng: np.random.Generator) -> np.ndarray:

@@ -1,18 +1,25 @@
 """Which particles are joined: the thesis's projected Delaunay, made a valid patch, and growth edits.
 
 The thesis (section 3.5, appendix II) joins particles by a 2D Delaunay triangulation of their
-projection on the cell's base plane.  The projected patch is not convex (cells.md), so a plain
-Delaunay always adds triangles outside it; the rules that make it a patch:
+projection on the cell's base plane.  P's projection along x is not convex (cells.md): its sides
+on the mirrors x = y and x = z are concave, and the particles sliding on those mirrors zigzag in
+it, so a plain Delaunay adds triangles outside the patch and pinches its boundary.  The product
+therefore triangulates in the cell's *chart*: the base plane straightened so that the mirrors the
+patch spans between become straight sides.  For a pair of opposite faces (f0, f1) with distances
+d0, d1 of a point from their planes, the chart coordinate is d0 / (d0 + d1): 0 on f0, 1 on f1.
+P's chart, from the pairs (y = 0, x = y) and (x = z, z = a/2), maps the patch onto the unit
+square with its four boundary sides on the square's sides; a cell whose base-plane projection is
+already convex (D) uses the base plane itself.  Then the rules that make it a patch:
 
 1. a triangle whose three particles lie on one mirror plane is removed (it lies flat in the
-   mirror, outside the patch);
+   mirror, outside the patch: in the chart, three particles on one side);
 2. a particle left in no triangle has left the patch and is dropped (never a fixed one);
 3. a triangle with an angle under 15 degrees (in 3D) has its longest edge flipped when that
-   makes both new triangles better and keeps the projection valid, else it is kept -- never
-   removed, which would leave a hole;
-4. a fold (a triangle whose projected orientation is reversed) cannot survive a pass: the
-   Delaunay re-triangulates the projection, and the flips of rule 3 only act on convex
-   quadrilaterals.  :func:`check_disk` asserts it with the other disk invariants.
+   makes both new triangles better and keeps the chart triangulation valid, else it is kept --
+   never removed, which would leave a hole;
+4. a fold (a triangle whose orientation in the chart is reversed) cannot survive a pass: the
+   Delaunay re-triangulates, and the flips of rule 3 only act on convex quadrilaterals.
+   :func:`check_disk` asserts it with the other disk invariants.
 """
 
 from __future__ import annotations
@@ -29,8 +36,12 @@ class TopologyError(RuntimeError):
     """The net is not a triangulated disk."""
 
 
-def base_plane_coordinates(cell: Cell, positions: np.ndarray) -> np.ndarray:
-    return np.stack([positions @ cell.base_u, positions @ cell.base_v], axis=1)
+def chart_coordinates(cell: Cell, positions: np.ndarray, size: float) -> np.ndarray:
+    """(n, 2) coordinates of particles in the cell's triangulation chart (see the module's notes)."""
+    if not cell.chart:
+        return np.stack([positions @ cell.base_u, positions @ cell.base_v], axis=1) / size
+    distance = cell.face_offsets - positions @ cell.face_normals.T / size  # >= 0 inside the cell
+    return np.stack([distance[:, f0] / (distance[:, f0] + distance[:, f1]) for f0, f1 in cell.chart], axis=1)
 
 
 def signed_areas_2d(p2: np.ndarray, triangles: np.ndarray) -> np.ndarray:
@@ -50,39 +61,35 @@ def triangle_angles(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     return angles
 
 
-def delaunay_patch(cell: Cell, state: NetState) -> tuple[np.ndarray, np.ndarray]:
-    """Triangles of the projected Delaunay with rule 1 applied, and the particles they use."""
+def delaunay_patch(cell: Cell, state: NetState, size: float) -> tuple[np.ndarray, np.ndarray]:
+    """Triangles of the chart's Delaunay with rule 1 applied, and the particles they use."""
     from scipy.spatial import Delaunay  # imported here: costs 0.1-0.2 s, only the thesis mode needs it
 
-    p2 = base_plane_coordinates(cell, state.positions)
+    p2 = chart_coordinates(cell, state.positions, size)
     tris = Delaunay(p2).simplices.astype(np.int32)
     reversed_ = signed_areas_2d(p2, tris) < 0
     tris[reversed_] = tris[reversed_][:, [0, 2, 1]]
     f = state.on_faces
     on_one_mirror = (f[tris[:, 0]] & f[tris[:, 1]] & f[tris[:, 2]] & _mirror_mask(cell)) != 0
-    degenerate = np.abs(signed_areas_2d(p2, tris)) <= 1e-14 * cell_scale(p2) ** 2
+    degenerate = np.abs(signed_areas_2d(p2, tris)) <= 1e-14
     tris = tris[~on_one_mirror & ~degenerate]
     used = np.zeros(state.particle_count, bool)
     used[tris.ravel()] = True
     return tris, used
 
 
-def cell_scale(p2: np.ndarray) -> float:
-    return float(np.ptp(p2, axis=0).max())
-
-
 def _mirror_mask(cell: Cell) -> int:
     return int(sum(1 << f for f in range(cell.face_count) if cell.face_is_mirror[f]))
 
 
-def improve_thin_triangles(cell: Cell, positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+def improve_thin_triangles(cell: Cell, positions: np.ndarray, triangles: np.ndarray, size: float) -> np.ndarray:
     """Rule 3: flip the longest edge of triangles with an angle under 15 degrees where it helps."""
     angles = triangle_angles(positions, triangles)
     thin = np.flatnonzero(angles.min(axis=1) < MIN_ANGLE_DEG)
     if len(thin) == 0:
         return triangles
     tris = triangles.copy()
-    p2 = base_plane_coordinates(cell, positions)
+    p2 = chart_coordinates(cell, positions, size)
     owner = {}
     for t, tri in enumerate(tris):
         for k in range(3):
@@ -101,7 +108,7 @@ def improve_thin_triangles(cell: Cell, positions: np.ndarray, triangles: np.ndar
         d = o[(list(o).index(c) + 2) % 3]
         new = np.array([[a, b, d], [a, d, c]], np.int32)
         if (signed_areas_2d(p2, new) <= 0).any():
-            continue  # the quadrilateral is not convex in projection
+            continue  # the quadrilateral is not convex in the chart
         if triangle_angles(positions, new).min() <= min(ang.min(), triangle_angles(positions, o[None]).min()):
             continue
         for tri_old in (tris[t], tris[other]):
@@ -114,8 +121,12 @@ def improve_thin_triangles(cell: Cell, positions: np.ndarray, triangles: np.ndar
     return tris
 
 
-def check_disk(cell: Cell, state: NetState) -> None:
-    """Raise :class:`TopologyError` unless the net is a triangulated disk with its boundary on the cell's faces."""
+def check_disk(cell: Cell, state: NetState, size: float, chart: bool = True) -> None:
+    """Raise :class:`TopologyError` unless the net is a triangulated disk with its boundary on the cell's faces.
+
+    With ``chart``, also no triangle may be folded in the chart (true right after a topology pass;
+    particles may fold triangles while they move between passes).
+    """
     tris = state.triangles
     n = state.particle_count
     used = np.zeros(n, bool)
@@ -144,9 +155,8 @@ def check_disk(cell: Cell, state: NetState) -> None:
         raise TopologyError("the boundary is not a simple loop")
     if boundary_loop_count(boundary, n) != 1:
         raise TopologyError("the boundary is not one loop")
-    p2 = base_plane_coordinates(cell, state.positions)
-    if (signed_areas_2d(p2, tris) <= 0).any():
-        raise TopologyError("a triangle is folded in the base-plane projection")
+    if chart and (signed_areas_2d(chart_coordinates(cell, state.positions, size), tris) <= 0).any():
+        raise TopologyError("a triangle is folded in the chart")
 
 
 def boundary_loop_count(boundary_edges: np.ndarray, n: int) -> int:

@@ -89,7 +89,7 @@ BAD = [
     (["--length", "0"], "--length must be a positive number, got 0.0"),
     (["--length", "nan"], "--length must be a positive number, got nan"),
     (["--length", "-0.1"], "--length must be a positive number, got -0.1"),
-    (["--length", "0.001"], "ideal length L/a = 0.001 is below the smallest supported 0.003"),
+    (["--length", "0.001"], "ideal length L/a = 0.001 is below the smallest supported 0.002"),
     (["--k", "0"], "k must be a positive finite number, got 0.0"),
     (["--k", "inf"], "k must be a positive finite number, got inf"),
     (["--cell", "Q"], "unknown cell 'q'; available: P"),
