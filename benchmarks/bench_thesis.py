@@ -45,7 +45,7 @@ def main():
           f"{sim.iteration} iterations\n")
     print("| particles | springs | ms per step | ms per topology pass | growth to it, s |")
     print("|---:|---:|---:|---:|---:|")
-    for target in (0.025, 0.0081, 0.00255):
+    for target in (0.025, 0.0069, 0.00215):
         t = time.perf_counter()
         sim = grown(thesis, target)
         growth_s = time.perf_counter() - t

@@ -6,7 +6,7 @@ import numpy as np
 
 from .cells import Cell
 from .constraints import CellConstraints
-from .state import NetState
+from .state import NetState, edge_counts, has_repeated_directed_edge
 from .topology import boundary_spring_mask, spring_lengths
 
 
@@ -67,21 +67,14 @@ def patch_metrics(cell: Cell, constraints: CellConstraints, state: NetState, ide
     }
 
 
-def mesh_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unique undirected edges of a triangle mesh and how many faces use each."""
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    e.sort(axis=1)
-    return np.unique(e, axis=0, return_counts=True)
-
-
 def euler_characteristic(vertex_count: int, faces: np.ndarray) -> int:
-    edges, _ = mesh_edges(faces)
+    edges, _ = edge_counts(faces)
     return int(vertex_count - len(edges) + len(faces))
 
 
 def boundary_loops(faces: np.ndarray) -> list[np.ndarray]:
     """The boundary of a manifold triangle mesh as loops of vertex indices."""
-    edges, counts = mesh_edges(faces)
+    edges, counts = edge_counts(faces)
     boundary = edges[counts == 1]
     nxt: dict[int, list[int]] = {}
     for a, b in boundary:
@@ -108,10 +101,9 @@ def boundary_loops(faces: np.ndarray) -> list[np.ndarray]:
 
 def is_manifold(vertex_count: int, faces: np.ndarray) -> bool:
     """Every edge in one or two faces, consistently oriented, every vertex a single fan."""
-    directed = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    if len(np.unique(directed, axis=0)) != len(directed):
+    if has_repeated_directed_edge(faces):
         return False
-    edges, counts = mesh_edges(faces)
+    edges, counts = edge_counts(faces)
     if (counts > 2).any():
         return False
     incident = np.bincount(faces.ravel(), minlength=vertex_count)

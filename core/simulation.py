@@ -101,11 +101,12 @@ class Simulation:
         s = self.settings
         L = self.ideal_length
         max_move = float(np.sqrt(np.einsum("ij,ij->i", self.state.velocities, self.state.velocities)).max())
-        before = self.state.triangles
+        springs_before = self.state.springs
         self.state, splits, collapses = grow_pass(
             self.cell, self.constraints, self.state, L, s.split_threshold, s.collapse_threshold,
             self.held_segments, self.rng)
-        same_net = splits == 0 and collapses == 0 and _same_triangles(before, self.state.triangles)
+        # with the same particles, the same springs mean the same triangulation
+        same_net = splits == 0 and collapses == 0 and np.array_equal(springs_before, self.state.springs)
         settled = same_net and max_move <= s.settle_tolerance * L
         if settled or self.level_iteration >= s.level_step_cap:
             self._log(level_end=True)
@@ -155,13 +156,6 @@ class Simulation:
                         float(r[7]), int(r[8])) for r in arrays["history"]]
         check_disk(sim.cell, sim.state, sim.size, chart=False)
         return sim
-
-
-def _same_triangles(a: np.ndarray, b: np.ndarray) -> bool:
-    if a.shape != b.shape:
-        return False
-    canon = lambda t: np.unique(np.sort(t, axis=1), axis=0)
-    return bool(np.array_equal(canon(a), canon(b)))
 
 
 def _rng_to_array(rng: np.random.Generator) -> np.ndarray:

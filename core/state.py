@@ -72,11 +72,25 @@ def element_masks(cell: Cell, kind: np.ndarray, constraint: np.ndarray, position
     return on_faces, on_segments
 
 
+def edge_counts(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unique undirected edges (i < j, sorted) of a triangle array and how many triangles use each."""
+    e = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]).astype(np.int64)
+    e.sort(axis=1)
+    n = int(e.max(initial=0)) + 1
+    keys, counts = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)  # 1D keys: much faster than axis=0
+    return np.stack([keys // n, keys % n], axis=1), counts
+
+
+def has_repeated_directed_edge(triangles: np.ndarray) -> bool:
+    """True when some directed edge is used twice (non-manifold, or orientations disagree)."""
+    e = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]).astype(np.int64)
+    n = int(e.max(initial=0)) + 1
+    return len(np.unique(e[:, 0] * n + e[:, 1])) != len(e)
+
+
 def edges_of(triangles: np.ndarray) -> np.ndarray:
     """Unique undirected edges (i < j), sorted, of a triangle array."""
-    e = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
-    e.sort(axis=1)
-    return np.unique(e, axis=0).astype(np.int32)
+    return edge_counts(triangles)[0].astype(np.int32)
 
 
 def seed_state(cell: Cell, size: float, hold_feature_line: bool, rest_length: float) -> NetState:

@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from .cells import FACE, FIXED, FREE, SEGMENT, Cell
-from .state import NetState, edges_of
+from .state import NetState, edge_counts, edges_of, has_repeated_directed_edge
 
 MIN_ANGLE_DEG = 15.0
 
@@ -133,12 +133,9 @@ def check_disk(cell: Cell, state: NetState, size: float, chart: bool = True) -> 
     used[tris.ravel()] = True
     if not used.all():
         raise TopologyError(f"{int((~used).sum())} particles are in no triangle")
-    e = np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]])
-    directed = np.unique(e, axis=0)
-    if len(directed) != len(e):
+    if has_repeated_directed_edge(tris):
         raise TopologyError("a directed edge is used twice (non-manifold or inconsistent orientation)")
-    e.sort(axis=1)
-    edges, counts = np.unique(e, axis=0, return_counts=True)
+    edges, counts = edge_counts(tris)
     if (counts > 2).any():
         raise TopologyError("a spring is in more than two triangles")
     if len(edges) != len(state.springs) or not np.array_equal(edges, state.springs):
@@ -196,11 +193,8 @@ def spring_lengths(state: NetState) -> np.ndarray:
 
 
 def boundary_spring_mask(state: NetState) -> np.ndarray:
-    e = np.concatenate([state.triangles[:, [0, 1]], state.triangles[:, [1, 2]], state.triangles[:, [2, 0]]])
-    e.sort(axis=1)
-    edges, counts = np.unique(e, axis=0, return_counts=True)
-    # state.springs are exactly these edges, in the same sorted order
-    return counts == 1
+    """Per spring, True when it is in one triangle (state.springs are the triangles' sorted edges)."""
+    return edge_counts(state.triangles)[1] == 1
 
 
 def split_constraints(state: NetState, springs: np.ndarray, boundary: np.ndarray, held_segments: int):
