@@ -136,37 +136,21 @@ def run_growth(preset_name: str, settings, folder: Path) -> dict:
     io.write_csv(folder / "growth.csv", HISTORY_COLUMNS, sim.history)
 
     m = sim.metrics()
-    report = {
-        "cell": sim.cell.name,
-        "mode": settings.mode,
-        "preset": preset_name,
-        "size": sim.size,
-        "particles": m["particles"],
-        "springs": m["springs"],
-        "triangles": m["triangles"],
-        "module_triangles": len(module.faces),
-        "iterations": m["iterations"],
-        "seconds": seconds,
-        "area_per_unit_cell": m["area_per_unit_cell"],
-        "area_error": m["area_error"],
-        "length_cv": m["length_cv"],
-        "valence_histogram": {str(k): v for k, v in m["valence_histogram"].items()},
-        "thesis_radius_deviation": m["thesis_radius_deviation"],
-        "thesis_radius_deviation_note": "max |r - R|/R of the boundary particles on the cube face, against a "
-                                        "circle of radius R = a/4, as the thesis measured; the exact surface "
-                                        "scores 0.954 % (its neck is not a circle)",
-        "mean_length_deviation": m["mean_length_deviation"],
-        "length_deviation_spread": m["length_deviation_spread"],
-        "patch_area": m["patch_area"],
-        "module_area": m["module_area"],
-        "reference_area_per_unit_cell": sim.cell.reference_area,
-        "constraint_residual_max_a": m["constraint_residual_max_a"],
-        "module_euler_characteristic": euler_characteristic(len(module.vertices), module.faces),
-        "module_boundary_loops": len(boundary_loops(module.faces)),
-        "module_manifold": is_manifold(len(module.vertices), module.faces),
-        "levels": sim.level_rows(),
-        "settings": settings.to_json_dict(),
-    }
+    report = {"cell": sim.cell.name, "mode": settings.mode, "preset": preset_name, "size": sim.size, **m}
+    report.update(
+        module_triangles=len(module.faces),
+        seconds=seconds,
+        valence_histogram={str(k): v for k, v in m["valence_histogram"].items()},
+        thesis_radius_deviation_note="max |r - R|/R of the boundary particles on the cube face, against a circle "
+                                     "of radius R = a/4, as the thesis measured; the exact surface scores 0.954 % "
+                                     "(its neck is not a circle)",
+        reference_area_per_unit_cell=sim.cell.reference_area,
+        module_euler_characteristic=euler_characteristic(len(module.vertices), module.faces),
+        module_boundary_loops=len(boundary_loops(module.faces)),
+        module_manifold=is_manifold(len(module.vertices), module.faces),
+        levels=sim.level_rows(),
+        settings=settings.to_json_dict(),
+    )
     io.write_json(folder / "report.json", report)
     return report
 

@@ -57,14 +57,14 @@ def main():
             s2 = Simulation.from_snapshot(sim.settings, saved)
             t0 = time.perf_counter()
             for _ in range(n_steps):
-                s2._move()
+                s2.engine.move(s2)
             return (time.perf_counter() - t0) / n_steps
 
         step_s = min(steps() for _ in range(3))
         rng = np.random.default_rng(0)
         s = sim.settings
         pass_s = best_of(lambda: grow_pass(sim.cell, sim.constraints, sim.state, sim.ideal_length * 0.999,
-                                           s.split_threshold, s.collapse_threshold, sim.held_segments, rng), 5)
+                                           s.split_threshold, s.collapse_threshold, sim.engine.held_segments, rng), 5)
         print(f"| {sim.state.particle_count} | {sim.state.spring_count} | {step_s * 1e3:.3f} | "
               f"{pass_s * 1e3:.2f} | {growth_s:.1f} |")
 

@@ -1,9 +1,15 @@
-"""The growth: a schedule of falling ideal lengths, and the pass that adds and removes particles.
+"""The thesis's growth: springs settle the net, a pass adds and removes particles, L falls.
 
 Seed text sections 3.1, 3.6 and 4: a spring longer than ``split_threshold * L`` gets a new particle
 at its middle, with the constraint of the face or segment it lies on; a spring shorter than
 ``collapse_threshold * L`` loses one of its particles (never a fixed one; a boundary one only when
 the boundary stays covered).  Then the projected Delaunay joins the particles again.
+
+One iteration: every force is summed, each particle moves by ``dt`` times its force (``v = F dt``,
+``x <- x + v``: no mass or acceleration), then every constraint is projected exactly.  Every
+``topology_every`` iterations the growth pass runs.  A level ends when a pass changes nothing and
+no particle moved more than ``settle_tolerance * L`` in the last iteration, or after
+``level_step_cap`` iterations; then the ideal length drops to the next level's.
 """
 
 from __future__ import annotations
@@ -12,7 +18,8 @@ import numpy as np
 
 from .cells import FACE, FREE, Cell
 from .constraints import CellConstraints
-from .state import NetState, element_masks
+from .forces import SpringForce
+from .state import NetState, element_masks, seed_state
 from .topology import (
     boundary_spring_mask,
     check_disk,
@@ -106,3 +113,66 @@ def grow_pass(cell: Cell, constraints: CellConstraints, state: NetState, rest_le
     n_old = int((~remove).sum())
     new_state.positions[n_old:] = constraints.project(new_state, new_state.positions)[n_old:]
     return retriangulate(cell, new_state, rest_length, constraints.size), len(long_) + attached, int(remove.sum())
+
+
+LOG_EVERY = 100  # iterations between history rows inside a level
+
+
+class ThesisEngine:
+    """The thesis's model (section 3.2): springs only, the feature line b-c not held."""
+
+    def __init__(self, sim):
+        s = sim.settings
+        self.forces = [SpringForce(s.stiffness, s.k, s.damping)]
+        feature = sim.cell.feature_line
+        all_segments = (1 << len(sim.cell.segment_names)) - 1
+        self.held_segments = all_segments & ~(1 << feature) if feature >= 0 else all_segments
+
+    def seed_state(self, sim) -> NetState:
+        return seed_state(sim.cell, sim.size, hold_feature_line=False, rest_length=sim.lengths[0])
+
+    def iterate(self, sim) -> None:
+        self.move(sim)
+        sim.iteration += 1
+        sim.level_iteration += 1
+        if sim.level_iteration % sim.settings.topology_every == 0:
+            self.topology_pass(sim)
+        elif sim.level_iteration % LOG_EVERY == 0:
+            sim.log(level_end=False)
+
+    def move(self, sim) -> None:
+        """Sum the forces, move, project the constraints (the solver step, without topology)."""
+        from .simulation import SolverDiverged
+
+        state = sim.state
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # checked just below
+            force = sum(f(state) for f in self.forces)
+            moved = sim.constraints.project(state, state.positions + force * sim.settings.dt)
+        if not np.isfinite(moved).all():
+            raise SolverDiverged(f"the solver diverged at iteration {sim.iteration}; the last good state is kept")
+        state.velocities = moved - state.positions
+        state.positions = moved
+
+    def topology_pass(self, sim) -> None:
+        s = sim.settings
+        L = sim.ideal_length
+        max_move = float(np.sqrt(np.einsum("ij,ij->i", sim.state.velocities, sim.state.velocities)).max())
+        springs_before = sim.state.springs
+        sim.state, splits, collapses = grow_pass(
+            sim.cell, sim.constraints, sim.state, L, s.split_threshold, s.collapse_threshold,
+            self.held_segments, sim.rng)
+        # with the same particles, the same springs mean the same triangulation
+        same_net = splits == 0 and collapses == 0 and np.array_equal(springs_before, sim.state.springs)
+        if (same_net and max_move <= s.settle_tolerance * L) or sim.level_iteration >= s.level_step_cap:
+            sim.next_level()
+        elif sim.level_iteration % LOG_EVERY == 0:
+            sim.log(level_end=False)
+
+    def scalars(self) -> np.ndarray:
+        return np.empty(0)
+
+    def restore(self, values: np.ndarray) -> None:
+        pass
+
+    def metrics(self, sim) -> dict:
+        return {}

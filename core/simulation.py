@@ -1,11 +1,14 @@
 """The growth as an object: built from settings, advanced by ``step(n)``, saved as plain arrays.
 
-One iteration (thesis mode): every force is summed, each particle moves by ``dt`` times its force
-(``v = F dt``, ``x <- x + v``: no mass or acceleration), then every constraint is projected
-exactly.  Every ``topology_every`` iterations the growth pass splits and collapses springs and
-re-triangulates.  A level ends when a pass changes nothing and no particle moved more than
-``settle_tolerance * L`` in the last iteration, or after ``level_step_cap`` iterations; then the
-ideal length drops to the next level's.
+The Simulation owns what every mode shares -- the cell, the state, the schedule of ideal lengths,
+the counters, the random numbers and the history -- and delegates one iteration to its mode's
+engine (``ThesisEngine`` in growth.py).  An engine has:
+
+- ``seed_state(sim)``: the net to start from;
+- ``iterate(sim)``: one iteration; it may replace ``sim.state``, call ``sim.log(level_end)`` and
+  ``sim.next_level()`` (which sets ``sim.finished`` after the last level);
+- ``scalars()`` / ``restore(values)``: its own float64 run state, for snapshots;
+- ``metrics(sim)``: the figures of its mode, added to ``Simulation.metrics()``.
 """
 
 from __future__ import annotations
@@ -14,16 +17,13 @@ import numpy as np
 
 from .cells import load_cell
 from .constraints import CellConstraints
-from .forces import SpringForce
-from .growth import grow_pass
 from .metrics import patch_metrics, triangle_areas
 from .settings import Settings
-from .state import NetState, seed_state
+from .state import NetState
 from .topology import check_disk, spring_lengths
 
 HISTORY_COLUMNS = ("iteration", "level", "ideal_length", "particles", "springs", "triangles",
                    "mean_length_deviation", "patch_area", "level_end")
-LOG_EVERY = 100  # iterations between history rows inside a level
 
 _STATE_ARRAYS = ("positions", "velocities", "kind", "constraint", "on_faces", "on_segments",
                  "triangles", "springs", "rest_lengths")
@@ -33,6 +33,14 @@ class SolverDiverged(RuntimeError):
     """The state became non-finite; the last good state is kept."""
 
 
+def make_engine(sim: "Simulation"):
+    if sim.settings.mode == "thesis":
+        from .growth import ThesisEngine
+
+        return ThesisEngine(sim)
+    raise ValueError(f"no engine for mode {sim.settings.mode!r}")
+
+
 class Simulation:
     def __init__(self, settings: Settings):
         self.settings = settings.validated()
@@ -40,20 +48,16 @@ class Simulation:
         self.size = float(settings.size)
         self.constraints = CellConstraints(self.cell, self.size)
         self.lengths = np.array(settings.levels()) * self.size
-        self.forces = [SpringForce(settings.stiffness, settings.k, settings.damping)]
-        feature = self.cell.feature_line
-        all_segments = (1 << len(self.cell.segment_names)) - 1
-        # The thesis's model does not hold the feature line b-c.
-        self.held_segments = all_segments & ~(1 << feature) if feature >= 0 else all_segments
         self.rng = np.random.default_rng(settings.seed)
-        self.state = seed_state(self.cell, self.size, hold_feature_line=False, rest_length=self.lengths[0])
+        self.engine = make_engine(self)
+        self.state = self.engine.seed_state(self)
         check_disk(self.cell, self.state, self.size)
         self.iteration = 0
         self.level = 0
         self.level_iteration = 0
         self.finished = False
         self.history: list[tuple] = []
-        self._log(level_end=False)
+        self.log(level_end=False)
 
     # --- the run ---------------------------------------------------------------------------
     @property
@@ -64,62 +68,30 @@ class Simulation:
         """Run up to ``n`` iterations (fewer when the growth finishes); return how many ran."""
         done = 0
         while done < n and not self.finished:
-            self._iterate()
+            self.engine.iterate(self)
             done += 1
         return done
 
     def run(self, progress=None) -> None:
-        """Run until the schedule's last level has settled; ``progress(sim)`` after each level."""
+        """Run until the growth finishes; ``progress(sim)`` after each level."""
         level = self.level
         while not self.finished:
-            self._iterate()
+            self.engine.iterate(self)
             if progress and self.level != level:
                 level = self.level
                 progress(self)
 
-    def _iterate(self) -> None:
-        self._move()
-        self.iteration += 1
-        self.level_iteration += 1
-        if self.level_iteration % self.settings.topology_every == 0:
-            self._topology_pass()
-        elif self.level_iteration % LOG_EVERY == 0:
-            self._log(level_end=False)
+    def next_level(self) -> None:
+        """Log the level's end and move to the next ideal length (or finish after the last)."""
+        self.log(level_end=True)
+        self.level += 1
+        self.level_iteration = 0
+        if self.level >= len(self.lengths):
+            self.finished = True
+        else:
+            self.state.rest_lengths[:] = self.ideal_length
 
-    def _move(self) -> None:
-        """Sum the forces, move, project the constraints (the solver step, without topology)."""
-        state = self.state
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # checked just below
-            force = sum(f(state) for f in self.forces)
-            moved = self.constraints.project(state, state.positions + force * self.settings.dt)
-        if not np.isfinite(moved).all():
-            raise SolverDiverged(f"the solver diverged at iteration {self.iteration}; the last good state is kept")
-        state.velocities = moved - state.positions
-        state.positions = moved
-
-    def _topology_pass(self) -> None:
-        s = self.settings
-        L = self.ideal_length
-        max_move = float(np.sqrt(np.einsum("ij,ij->i", self.state.velocities, self.state.velocities)).max())
-        springs_before = self.state.springs
-        self.state, splits, collapses = grow_pass(
-            self.cell, self.constraints, self.state, L, s.split_threshold, s.collapse_threshold,
-            self.held_segments, self.rng)
-        # with the same particles, the same springs mean the same triangulation
-        same_net = splits == 0 and collapses == 0 and np.array_equal(springs_before, self.state.springs)
-        settled = same_net and max_move <= s.settle_tolerance * L
-        if settled or self.level_iteration >= s.level_step_cap:
-            self._log(level_end=True)
-            self.level += 1
-            self.level_iteration = 0
-            if self.level >= len(self.lengths):
-                self.finished = True
-            else:
-                self.state.rest_lengths[:] = self.ideal_length
-        elif self.level_iteration % LOG_EVERY == 0:
-            self._log(level_end=False)
-
-    def _log(self, level_end: bool) -> None:
+    def log(self, level_end: bool) -> None:
         st = self.state
         dev = float(np.mean(np.abs(spring_lengths(st) - st.rest_lengths) / st.rest_lengths))
         self.history.append((self.iteration, self.level, self.ideal_length, st.particle_count, st.spring_count,
@@ -130,6 +102,7 @@ class Simulation:
     def metrics(self) -> dict:
         m = patch_metrics(self.cell, self.constraints, self.state, self.ideal_length)
         m.update(iterations=self.iteration, level=self.level, levels=len(self.lengths), finished=self.finished)
+        m.update(self.engine.metrics(self))
         return m
 
     def level_rows(self) -> list[dict]:
@@ -142,6 +115,7 @@ class Simulation:
         out = {name: getattr(self.state, name).copy() for name in _STATE_ARRAYS}
         out["counters"] = np.array([self.iteration, self.level, self.level_iteration, int(self.finished)], np.int64)
         out["rng_state"] = _rng_to_array(self.rng)
+        out["engine"] = np.asarray(self.engine.scalars(), np.float64)
         out["history"] = np.array(self.history, np.float64).reshape(-1, len(HISTORY_COLUMNS))
         return out
 
@@ -152,6 +126,7 @@ class Simulation:
         sim.iteration, sim.level, sim.level_iteration, finished = (int(v) for v in arrays["counters"])
         sim.finished = bool(finished)
         sim.rng = _rng_from_array(arrays["rng_state"])
+        sim.engine.restore(np.asarray(arrays["engine"], np.float64))
         sim.history = [(int(r[0]), int(r[1]), float(r[2]), int(r[3]), int(r[4]), int(r[5]), float(r[6]),
                         float(r[7]), int(r[8])) for r in arrays["history"]]
         check_disk(sim.cell, sim.state, sim.size, chart=False)
