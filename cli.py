@@ -37,8 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
     grow = sub.add_parser("grow", help="grow a fundamental patch and write patch.obj, module.obj, "
                                        "growth.csv and report.json")
     grow.add_argument("--preset", help="built-in preset name or path to a preset .json file")
-    grow.add_argument("--cell", type=_lower, help="cell: p")
-    grow.add_argument("--mode", type=_lower, help="model: thesis")
+    grow.add_argument("--cell", type=_lower, help="cell, e.g. p")
+    grow.add_argument("--mode", type=_lower, help="model, e.g. thesis")
     grow.add_argument("--quality", type=_lower, help="draft, default or fine")
     grow.add_argument("--size", type=float, help="cube edge a, in scene units")
     grow.add_argument("--length", type=float, help="target ideal spring length, as a fraction of a")

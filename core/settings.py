@@ -175,7 +175,8 @@ def preset_for(cell: str, mode: str, quality: str) -> str:
         raise SettingsError(f"unknown mode {mode!r}; available: {', '.join(MODES)}")
     if quality not in QUALITIES:
         raise SettingsError(f"unknown quality {quality!r}; available: {', '.join(QUALITIES)}")
-    name = f"{cell.upper()}-{mode}" + ("" if quality == "default" else f"-{quality}")
+    # soap presets are named after the cell ("P", "P-fine"), the thesis's after cell and mode ("P-thesis")
+    name = cell.upper() + ("" if mode == "soap" else f"-{mode}") + ("" if quality == "default" else f"-{quality}")
     if name.lower() not in {p.lower() for p in builtin_presets()}:
         raise SettingsError(f"no built-in preset for cell {cell}, mode {mode}, quality {quality}")
     return name
