@@ -49,14 +49,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def resolve_settings(args):
-    from .core.settings import DEFAULT_PRESET, load_preset, preset_for
+    from .core.settings import DEFAULT_MODE, DEFAULT_PRESET, load_preset, preset_for
 
     if args.preset and (args.cell or args.mode or args.quality):
         raise InputError("--preset cannot be combined with --cell, --mode or --quality")
     if args.preset:
         name, settings = load_preset(args.preset)
     elif args.cell or args.mode or args.quality:
-        name, settings = load_preset(preset_for(args.cell or "p", args.mode or "thesis", args.quality or "default"))
+        name, settings = load_preset(preset_for(args.cell or "p", args.mode or DEFAULT_MODE, args.quality or "default"))
     else:
         name, settings = load_preset(DEFAULT_PRESET)
     overrides = {k: v for k, v in (("size", args.size), ("k", args.k), ("seed", args.seed)) if v is not None}

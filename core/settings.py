@@ -183,4 +183,6 @@ def preset_for(cell: str, mode: str, quality: str) -> str:
 
 
 DEFAULT_PRESET = "P-thesis"
-__all__ = ["Settings", "SettingsError", "load_preset", "preset_for", "builtin_presets", "DEFAULT_PRESET", "CellError"]
+DEFAULT_MODE = "thesis"
+__all__ = ["Settings", "SettingsError", "load_preset", "preset_for", "builtin_presets", "DEFAULT_PRESET",
+           "DEFAULT_MODE", "CellError"]
