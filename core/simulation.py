@@ -17,13 +17,15 @@ import numpy as np
 
 from .cells import load_cell
 from .constraints import CellConstraints
-from .metrics import patch_metrics, triangle_areas
+from .metrics import patch_metrics
 from .settings import Settings
 from .state import NetState
-from .topology import check_disk, spring_lengths
+from .topology import check_disk
 
 HISTORY_COLUMNS = ("iteration", "level", "ideal_length", "particles", "springs", "triangles",
-                   "mean_length_deviation", "patch_area", "level_end")
+                   "mean_length_deviation", "length_deviation_spread", "length_cv", "patch_area", "area_error",
+                   "thesis_radius_deviation", "level_end")
+_INTEGER_COLUMNS = {"iteration", "level", "particles", "springs", "triangles", "level_end"}
 
 _STATE_ARRAYS = ("positions", "velocities", "kind", "constraint", "on_faces", "on_segments",
                  "triangles", "springs", "rest_lengths")
@@ -92,11 +94,10 @@ class Simulation:
             self.state.rest_lengths[:] = self.ideal_length
 
     def log(self, level_end: bool) -> None:
-        st = self.state
-        dev = float(np.mean(np.abs(spring_lengths(st) - st.rest_lengths) / st.rest_lengths))
-        self.history.append((self.iteration, self.level, self.ideal_length, st.particle_count, st.spring_count,
-                             len(st.triangles), dev, float(triangle_areas(st.positions, st.triangles).sum()),
-                             int(level_end)))
+        """Append a history row (HISTORY_COLUMNS) for the current state."""
+        m = patch_metrics(self.cell, self.constraints, self.state, self.ideal_length)
+        m.update(iteration=self.iteration, level=self.level, level_end=int(level_end))
+        self.history.append(tuple(_history_value(c, m[c]) for c in HISTORY_COLUMNS))
 
     # --- figures ---------------------------------------------------------------------------
     def metrics(self) -> dict:
@@ -127,10 +128,15 @@ class Simulation:
         sim.finished = bool(finished)
         sim.rng = _rng_from_array(arrays["rng_state"])
         sim.engine.restore(np.asarray(arrays["engine"], np.float64))
-        sim.history = [(int(r[0]), int(r[1]), float(r[2]), int(r[3]), int(r[4]), int(r[5]), float(r[6]),
-                        float(r[7]), int(r[8])) for r in arrays["history"]]
+        sim.history = [tuple(_history_value(c, v) for c, v in zip(HISTORY_COLUMNS, row)) for row in arrays["history"]]
         check_disk(sim.cell, sim.state, sim.size, chart=False)
         return sim
+
+
+def _history_value(column: str, value):
+    if column in _INTEGER_COLUMNS:
+        return int(value)
+    return float("nan") if value is None else float(value)
 
 
 def _rng_to_array(rng: np.random.Generator) -> np.ndarray:

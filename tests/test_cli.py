@@ -48,8 +48,8 @@ def test_default_run_writes_every_output(default_run):
 def test_growth_csv_starts_with_the_seed_and_logs_every_level(default_run):
     out, _ = default_run
     rows = list(csv.DictReader((out / "growth.csv").open()))
-    assert list(rows[0].keys()) == ["iteration", "level", "ideal_length", "particles", "springs", "triangles",
-                                   "mean_length_deviation", "patch_area", "level_end"]
+    assert list(rows[0].keys())[:6] == ["iteration", "level", "ideal_length", "particles", "springs", "triangles"]
+    assert {"mean_length_deviation", "patch_area", "length_cv", "area_error", "thesis_radius_deviation"} <= rows[0].keys()
     assert (rows[0]["iteration"], rows[0]["particles"], rows[0]["springs"]) == ("0", "5", "8")
     ends = [r for r in rows if r["level_end"] == "1"]
     assert [float(r["ideal_length"]) for r in ends] == [150, 90, 60, 40, 25, 20]
