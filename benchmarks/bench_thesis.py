@@ -63,7 +63,7 @@ def main():
         step_s = min(steps() for _ in range(3))
         rng = np.random.default_rng(0)
         s = sim.settings
-        pass_s = best_of(lambda: grow_pass(sim.cell, sim.constraints, sim.state, sim.ideal_length * 0.999,
+        pass_s = best_of(lambda: grow_pass(sim.cell, sim.constraints, sim.state, sim.ideal_length, s.ring_radii,
                                            s.split_threshold, s.collapse_threshold, sim.engine.held_segments, rng), 5)
         print(f"| {sim.state.particle_count} | {sim.state.spring_count} | {step_s * 1e3:.3f} | "
               f"{pass_s * 1e3:.2f} | {growth_s:.1f} |")

@@ -36,14 +36,28 @@ from .topology import (
 SPLIT_JITTER = 0.01
 
 
-def retriangulate(cell: Cell, state: NetState, rest_length: float, size: float) -> NetState:
+def retriangulate(cell: Cell, state: NetState, ideal_length: float, ring_radii: tuple, size: float) -> NetState:
     """The thesis's topology: Delaunay in the cell's chart and the patch rules (topology.py), checked."""
     tris, used = delaunay_patch(cell, state, size)
     tris = improve_thin_triangles(cell, state.positions, tris, size)
     new = keep_particles(state, used, tris)
-    new.rest_lengths[:] = rest_length
+    new.rest_lengths = spring_rest_lengths(new, ideal_length, ring_radii)
     check_disk(cell, new, size)
     return new
+
+
+def spring_rest_lengths(state: NetState, ideal_length: float, ring_radii: tuple) -> np.ndarray:
+    """Each spring's ideal length: ``L``, or with ring radii (seed text 4.3) the sum of its ends' radii.
+
+    With radii R_a >= R_b >= R_c (fractions of L; the thesis: 0.5, 0.3, 0.2) a particle of valence 6
+    or more carries R_a, valence 5 R_b, 4 or less R_c, so the net can be built of rings of three
+    sizes and springs of their six sums (1.0, 0.8, 0.7, 0.6, 0.5, 0.4 L).
+    """
+    if not ring_radii:
+        return np.full(state.spring_count, float(ideal_length))
+    valence = np.bincount(state.springs.ravel(), minlength=state.particle_count)
+    radius = np.asarray(ring_radii)[np.clip(6 - valence, 0, len(ring_radii) - 1)] * ideal_length
+    return radius[state.springs[:, 0]] + radius[state.springs[:, 1]]
 
 
 def attach_free_particles_to_faces(constraints: CellConstraints, state: NetState) -> int:
@@ -66,19 +80,20 @@ def attach_free_particles_to_faces(constraints: CellConstraints, state: NetState
     return len(idx)
 
 
-def grow_pass(cell: Cell, constraints: CellConstraints, state: NetState, rest_length: float,
+def grow_pass(cell: Cell, constraints: CellConstraints, state: NetState, ideal_length: float, ring_radii: tuple,
               split_threshold: float, collapse_threshold: float, held_segments: int,
               rng: np.random.Generator) -> tuple[NetState, int, int]:
     """Split long springs, collapse short ones, re-triangulate: (new state, insertions, removals).
 
-    Insertions count the new particles and the free particles that reached a face.
+    Insertions count the new particles and the free particles that reached a face.  The thresholds
+    are fractions of each spring's own ideal length.
 
     The projected Delaunay runs on every pass, so the springs follow the particles as they move.
     """
     attached = attach_free_particles_to_faces(constraints, state)
     lengths = spring_lengths(state)
-    long_ = np.flatnonzero(lengths > split_threshold * rest_length)
-    short = np.flatnonzero(lengths < collapse_threshold * rest_length)
+    long_ = np.flatnonzero(lengths > split_threshold * state.rest_lengths)
+    short = np.flatnonzero(lengths < collapse_threshold * state.rest_lengths)
 
     remove = np.zeros(state.particle_count, bool)
     touched = np.zeros(state.particle_count, bool)
@@ -112,7 +127,8 @@ def grow_pass(cell: Cell, constraints: CellConstraints, state: NetState, rest_le
     )
     n_old = int((~remove).sum())
     new_state.positions[n_old:] = constraints.project(new_state, new_state.positions)[n_old:]
-    return retriangulate(cell, new_state, rest_length, constraints.size), len(long_) + attached, int(remove.sum())
+    new_state = retriangulate(cell, new_state, ideal_length, ring_radii, constraints.size)
+    return new_state, len(long_) + attached, int(remove.sum())
 
 
 LOG_EVERY = 100  # iterations between history rows inside a level
@@ -129,7 +145,9 @@ class ThesisEngine:
         self.held_segments = all_segments & ~(1 << feature) if feature >= 0 else all_segments
 
     def seed_state(self, sim) -> NetState:
-        return seed_state(sim.cell, sim.size, hold_feature_line=False, rest_length=sim.lengths[0])
+        state = seed_state(sim.cell, sim.size, hold_feature_line=False, rest_length=sim.lengths[0])
+        state.rest_lengths = spring_rest_lengths(state, sim.lengths[0], sim.settings.ring_radii)
+        return state
 
     def iterate(self, sim) -> None:
         self.move(sim)
@@ -159,7 +177,7 @@ class ThesisEngine:
         max_move = float(np.sqrt(np.einsum("ij,ij->i", sim.state.velocities, sim.state.velocities)).max())
         springs_before = sim.state.springs
         sim.state, splits, collapses = grow_pass(
-            sim.cell, sim.constraints, sim.state, L, s.split_threshold, s.collapse_threshold,
+            sim.cell, sim.constraints, sim.state, L, s.ring_radii, s.split_threshold, s.collapse_threshold,
             self.held_segments, sim.rng)
         # with the same particles, the same springs mean the same triangulation
         same_net = splits == 0 and collapses == 0 and np.array_equal(springs_before, sim.state.springs)

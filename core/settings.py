@@ -38,6 +38,7 @@ class Settings:
     topology_every: int = 10  # iterations between topology passes
     settle_tolerance: float = 1e-4  # a level has settled when no particle moves more than this times L
     level_step_cap: int = 3000  # iterations per level at most
+    ring_radii: tuple[float, ...] = ()  # thesis 4.3: ring radii / L by valence class; empty: one length
     seed: int = 0
     description: str = ""
 
@@ -97,11 +98,17 @@ class Settings:
                 raise SettingsError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
         if not isinstance(self.seed, int) or self.seed < 0:
             raise SettingsError(f"seed must be a non-negative integer, got {self.seed!r}")
+        for value in self.ring_radii:
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or not 0 < value <= 1:
+                raise SettingsError(f"ring_radii must be fractions of L in (0, 1], got {value!r}")
+        if any(b > a for a, b in zip(self.ring_radii, self.ring_radii[1:])):
+            raise SettingsError("ring_radii must not increase (largest ring first)")
         return self
 
     def to_json_dict(self) -> dict:
         d = asdict(self)
         d["length_levels"] = list(self.length_levels)
+        d["ring_radii"] = list(self.ring_radii)
         return d
 
 

@@ -90,8 +90,8 @@ class Simulation:
         self.level_iteration = 0
         if self.level >= len(self.lengths):
             self.finished = True
-        else:
-            self.state.rest_lengths[:] = self.ideal_length
+        else:  # every spring keeps its share of L (one length, or the ring sums of multiple lengths)
+            self.state.rest_lengths *= self.lengths[self.level] / self.lengths[self.level - 1]
 
     def log(self, level_end: bool) -> None:
         """Append a history row (HISTORY_COLUMNS) for the current state."""

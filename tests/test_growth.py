@@ -84,3 +84,21 @@ def test_ideal_length_falls_level_by_level_to_the_target(grown_thesis):
     assert lengths == [150, 90, 60, 40, 25, 20]
     assert grown_thesis.finished
     assert grown_thesis.metrics()["constraint_residual_max_a"] <= 1e-12
+
+
+THESIS_MULTI_TABLE = {100: (17, 38), 30: (67, 173), 25: (81, 211)}
+
+
+def test_multiple_lengths_follow_the_thesis_within_30_percent():
+    from tpms_grower.core.settings import load_preset
+
+    sim = Simulation(load_preset("P-thesis-multi")[1])
+    sim.run()
+    rows = {round(r["ideal_length"]): r for r in sim.level_rows()}
+    for length, (particles, springs) in THESIS_MULTI_TABLE.items():
+        assert abs(rows[length]["particles"] / particles - 1) <= 0.30, (length, rows[length]["particles"])
+        assert abs(rows[length]["springs"] / springs - 1) <= 0.30, (length, rows[length]["springs"])
+    # every spring's ideal length is one of the six ring sums
+    sums = {round(x + y, 9) for x in (0.5, 0.3, 0.2) for y in (0.5, 0.3, 0.2)}
+    assert {round(r, 9) for r in sim.state.rest_lengths / sim.ideal_length} <= sums
+    assert len(set(np.round(sim.state.rest_lengths / sim.ideal_length, 9))) >= 4
