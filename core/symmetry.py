@@ -118,15 +118,10 @@ def reflect(cell: Cell, group: SymmetryGroup, positions: np.ndarray, triangles: 
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    nx, ny, nz = counts
     V, G = len(positions), group.order
-    modules = np.array([(i, j, k) for i in range(nx) for j in range(ny) for k in range(nz)], np.int64)
+    shape = np.array(counts, np.int64)
+    modules = np.stack(np.unravel_index(np.arange(int(shape.prod())), counts), axis=1).astype(np.int64)
     M = len(modules)
-    module_index = {tuple(m): i for i, m in enumerate(modules)}
-
-    def node(m, g, v):
-        return (m * G + g) * V + v
-
     flip = module_flips(cell, group, on_faces, on_segments, modules)
 
     rows, cols = [], []
@@ -134,18 +129,15 @@ def reflect(cell: Cell, group: SymmetryGroup, positions: np.ndarray, triangles: 
         verts = np.flatnonzero(fixed_vertex_mask(cell, on_faces, on_segments, s))
         if len(verts) == 0:
             continue
-        shift = group.translations[t]
-        for m, mvec in enumerate(modules):
-            target = module_index.get(tuple(mvec + shift))
-            if target is None:
-                continue
-            rows.append(node(m, g, verts))
-            cols.append(node(target, h, verts))
+        target = modules + group.translations[t]
+        inside = ((target >= 0) & (target < shape)).all(axis=1)
+        m_from = np.flatnonzero(inside)
+        m_to = np.ravel_multi_index(target[inside].T, counts)
+        rows.append((((m_from[:, None] * G + g) * V) + verts).ravel())
+        cols.append((((m_to[:, None] * G + h) * V) + verts).ravel())
     n_nodes = M * G * V
-    if rows:
-        rows, cols = np.concatenate(rows), np.concatenate(cols)
-    else:
-        rows = cols = np.empty(0, np.int64)
+    rows = np.concatenate(rows) if rows else np.empty(0, np.int64)
+    cols = np.concatenate(cols) if cols else np.empty(0, np.int64)
     graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_nodes, n_nodes))
     _, labels = connected_components(graph, directed=False)
     _, first, compact = np.unique(labels, return_index=True, return_inverse=True)
@@ -155,13 +147,12 @@ def reflect(cell: Cell, group: SymmetryGroup, positions: np.ndarray, triangles: 
     all_points = (copies[None] + modules[:, None, None, :] * period).reshape(-1, 3)
     vertices = all_points[first]
 
-    faces = []
-    for m in range(M):
-        for g in range(G):
-            tri = compact[node(m, g, triangles)]
-            faces.append(tri[:, ::-1] if group.parity[g] ^ flip[m] else tri)
+    copy = np.arange(M * G)  # copy index m * G + g
+    reverse = (group.parity[copy % G] ^ flip[copy // G]).astype(bool)
+    tris = np.where(reverse[:, None, None], triangles[None, :, ::-1], triangles[None])  # (M*G, t, 3)
+    faces = compact[copy[:, None, None] * V + tris].reshape(-1, 3)
     source = np.stack(np.unravel_index(first, (M, G, V)), axis=1)
-    return WeldedMesh(vertices, np.concatenate(faces).astype(np.int64), source)
+    return WeldedMesh(vertices, faces.astype(np.int64), source)
 
 
 def module_flips(cell: Cell, group: SymmetryGroup, on_faces, on_segments, modules: np.ndarray) -> np.ndarray:
