@@ -5,16 +5,73 @@ modules are imported only inside :func:`register` and the Blender-side packages,
 (``core``) and the command line (``python -m tpms_grower``) run without Blender.
 """
 
+_handlers: list = []
+
+
+def _make_handlers():
+    import bpy
+
+    from .operators import glue, grow
+
+    @bpy.app.handlers.persistent
+    def tpms_load_pre(*_args):
+        """A file is about to load: stop every running growth, forget the cached simulations."""
+        grow.stop_all("a file was loaded: growth stopped")
+        glue.clear_cache()
+
+    @bpy.app.handlers.persistent
+    def tpms_save_pre(*_args):
+        """Before saving: every running growth's exact state goes into its object."""
+        for session in list(grow.RUNNING):
+            try:
+                session.keep()
+            except ReferenceError:
+                pass
+
+    return [(bpy.app.handlers.load_pre, tpms_load_pre), (bpy.app.handlers.save_pre, tpms_save_pre)]
+
+
+def _menu(self, context):
+    from .operators.add_surface import menu_func
+
+    menu_func(self, context)
+
 
 def register():
-    from . import operators, panels
+    import bpy
 
+    from . import operators, panels, properties
+
+    for cls in properties.classes:
+        bpy.utils.register_class(cls)
+    bpy.types.Object.tpms = bpy.props.PointerProperty(type=properties.TPMS_ObjectSettings,
+                                                      name="TPMS", description="TPMS Grower settings")
     operators.register()
     panels.register()
+    bpy.types.VIEW3D_MT_mesh_add.append(_menu)
+    _handlers[:] = _make_handlers()
+    for handlers, fn in _handlers:
+        handlers.append(fn)
 
 
 def unregister():
-    from . import operators, panels
+    import bpy
 
+    from . import operators, panels, properties
+    from .operators import glue, grow
+
+    grow.stop_all("TPMS Grower was disabled: growth stopped")
+    for session in list(grow.RUNNING):
+        session.remove_timer()
+    grow.RUNNING.clear()
+    glue.clear_cache()
+    for handlers, fn in _handlers:
+        if fn in handlers:
+            handlers.remove(fn)
+    _handlers.clear()
+    bpy.types.VIEW3D_MT_mesh_add.remove(_menu)
     panels.unregister()
     operators.unregister()
+    del bpy.types.Object.tpms
+    for cls in reversed(properties.classes):
+        bpy.utils.unregister_class(cls)

@@ -65,6 +65,10 @@ class Cell:
     lattice_period: float
     neck: dict | None
     corner_check: dict | None
+    surface_lines: int = 0  # bit s set when segment s is a straight line of the surface
+    half_turn_line: int = -1  # segment about which the half-turn maps the patch onto itself, -1: none
+    half_seed_triangles: np.ndarray | None = None  # seed triangles of one half (indices into seed)
+    placement_point: np.ndarray | None = None  # a point of the patch that places each copy in the module box
 
     @property
     def face_count(self) -> int:
@@ -204,6 +208,8 @@ def _build_cell(data: dict) -> Cell:
 
     base = data["base_plane"]
     feature = data.get("feature_line")
+    lines = data.get("surface_lines", [feature] if feature else [])
+    half = data.get("half_patch")
     return Cell(
         name=data["name"],
         title=data["title"],
@@ -231,4 +237,9 @@ def _build_cell(data: dict) -> Cell:
         lattice_period=float(data["lattice_period"]),
         neck=data.get("neck"),
         corner_check=data.get("corner_check"),
+        surface_lines=int(sum(1 << segment_names.index(name) for name in lines)),
+        half_turn_line=segment_names.index(half["line"]) if half else -1,
+        half_seed_triangles=(np.array([[seed_names.index(n) for n in tri] for tri in half["seed_triangles"]], np.int32)
+                             if half else None),
+        placement_point=np.asarray(data["placement_point"], float) if "placement_point" in data else None,
     )

@@ -143,6 +143,7 @@ class ThesisEngine:
         feature = sim.cell.feature_line
         all_segments = (1 << len(sim.cell.segment_names)) - 1
         self.held_segments = all_segments & ~(1 << feature) if feature >= 0 else all_segments
+        self.settled = False  # the last finished level ended by the settle rule, not the step cap
 
     def seed_state(self, sim) -> NetState:
         state = seed_state(sim.cell, sim.size, hold_feature_line=False, rest_length=sim.lengths[0])
@@ -181,16 +182,23 @@ class ThesisEngine:
             self.held_segments, sim.rng)
         # with the same particles, the same springs mean the same triangulation
         same_net = splits == 0 and collapses == 0 and np.array_equal(springs_before, sim.state.springs)
-        if (same_net and max_move <= s.settle_tolerance * L) or sim.level_iteration >= s.level_step_cap:
+        settled = same_net and max_move <= s.settle_tolerance * L
+        if settled or sim.level_iteration >= s.level_step_cap:
+            self.settled = bool(settled)
             sim.next_level()
         elif sim.level_iteration % LOG_EVERY == 0:
             sim.log(level_end=False)
 
     def scalars(self) -> np.ndarray:
-        return np.empty(0)
+        return np.array([float(self.settled)])
 
     def restore(self, values: np.ndarray) -> None:
-        pass
+        self.settled = bool(values[0]) if len(values) else False
 
     def metrics(self, sim) -> dict:
-        return {}
+        return {
+            "converged": bool(sim.finished and self.settled),
+            "convergence_criterion": "the thesis's settle rule on its springs (not on the area): a topology pass "
+                                     "changes nothing and no particle moved more than settle_tolerance*L; "
+                                     "else level_step_cap",
+        }

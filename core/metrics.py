@@ -39,6 +39,78 @@ def thesis_radius_deviation(cell: Cell, state: NetState, size: float) -> float |
     return float(np.max(np.abs(r - radius)) / radius)
 
 
+def boundary_edge_triangles(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The boundary edges (i < j) of a triangle mesh and the triangle each belongs to."""
+    t = len(triangles)
+    e = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]).astype(np.int64)
+    owner = np.tile(np.arange(t), 3)
+    e.sort(axis=1)
+    n = int(e.max(initial=0)) + 1
+    keys = e[:, 0] * n + e[:, 1]
+    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    once = counts[inverse] == 1
+    return e[once], owner[once]
+
+
+def shape_metrics(cell: Cell, constraints: CellConstraints, state: NetState) -> dict:
+    """How minimal the patch is and how it meets its boundary, in units of the cube edge a.
+
+    - ``mean_curvature_rms_a`` / ``_max_a``: |H| a over the particles with a shape direction, with
+      H = (area gradient along the direction) / (2 * barycentric area * (vertex normal . direction)),
+      the discrete mean curvature (Pinkall-Polthier); 0 on the exact discrete minimal surface.
+    - ``boundary_distance_max_a``: the largest distance of a face particle from its plane or a
+      segment particle from its line.
+    - ``mirror_angle_max_deg``: the largest deviation from 90 deg of the angle between a boundary
+      triangle's normal and its mirror's normal.
+    - ``d_t`` (with ``d_t_error``) and ``half_turn_residual`` from the cell's ``corner_check``.
+    """
+    from .cells import FACE, SEGMENT
+    from .shape import ElementGeometry, mirror_angles_deg, shape_gradient
+
+    size = constraints.size
+    geo = ElementGeometry(cell, constraints)
+    X, T = state.positions, state.triangles
+    _, g, d, normals, bary, has = shape_gradient(geo, X, T, state.kind, state.constraint)
+    cos = np.abs(np.einsum("ij,ij->i", normals, d))
+    h = np.abs(g[has]) / (2.0 * bary[has] * np.maximum(cos[has], 1e-12)) * size
+    distance = np.zeros(state.particle_count)
+    face = state.kind == FACE
+    if face.any():
+        c = state.constraint[face]
+        distance[face] = np.abs(np.einsum("ij,ij->i", X[face], cell.face_normals[c]) - constraints.offsets[c])
+    seg = state.kind == SEGMENT
+    if seg.any():
+        ends = constraints.segments[state.constraint[seg]]
+        u = ends[:, 1] - ends[:, 0]
+        u /= np.linalg.norm(u, axis=1)[:, None]
+        v = X[seg] - ends[:, 0]
+        distance[seg] = np.linalg.norm(v - np.einsum("ij,ij->i", v, u)[:, None] * u, axis=1)
+    edges, owner = boundary_edge_triangles(T)
+    mask = geo.combined_mask(state.on_faces, state.on_segments)
+    angles = mirror_angles_deg(geo, X, T, edges, owner, mask)
+    out = {
+        "mean_curvature_rms_a": float(np.sqrt(np.mean(h**2))) if len(h) else 0.0,
+        "mean_curvature_max_a": float(h.max()) if len(h) else 0.0,
+        "boundary_distance_max_a": float(distance.max() / size),
+        "mirror_angle_max_deg": float(angles.max()) if len(angles) else 0.0,
+    }
+    check = cell.corner_check
+    if check:
+        on = np.flatnonzero(seg & (state.constraint == cell.segment_index(check["segment"])))
+        if len(on) == 1:
+            p0, p1 = constraints.segments[cell.segment_index(check["segment"])]
+            t = float((X[on[0]] - p0) @ (p1 - p0) / ((p1 - p0) @ (p1 - p0)))
+            out.update(d_t=t, d_t_error=t - check["exact_t"])
+        pair = check.get("half_turn_pair")
+        if pair:
+            ends = [np.flatnonzero(seg & (state.constraint == cell.segment_index(name))) for name in pair["segments"]]
+            if all(len(e) == 1 for e in ends):
+                axis = pair["axis"]
+                total = X[ends[0][0], axis] + X[ends[1][0], axis]
+                out["half_turn_residual"] = float(abs(total - pair["sum"] * size) / size)
+    return out
+
+
 def patch_metrics(cell: Cell, constraints: CellConstraints, state: NetState, ideal_length: float) -> dict:
     size = constraints.size
     lengths = spring_lengths(state)

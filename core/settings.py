@@ -11,9 +11,10 @@ from .cells import CellError, available_cells
 
 PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
 PRESET_SCHEMA_VERSION = 1
-MODES = ("thesis",)
+MODES = ("thesis", "soap")
 QUALITIES = ("draft", "default", "fine")
-MIN_LENGTH = 0.002  # L/a; about 15 000 particles in the P patch
+MIN_LENGTH = 0.002  # L/a; about 15 000 particles in the thesis's P patch
+MIN_LENGTH_BY_MODE = {"thesis": MIN_LENGTH, "soap": 0.0008}  # soap: about 120 000 particles in the P patch
 
 
 class SettingsError(ValueError):
@@ -40,6 +41,15 @@ class Settings:
     level_step_cap: int = 3000  # iterations per level at most
     ring_radii: tuple[float, ...] = ()  # thesis 4.3: ring radii / L by valence class; empty: one length
     seed: int = 0
+    # soap mode (core/soap.py); the thesis mode ignores these
+    newton_per_level: int = 1  # Newton iterations on each level before the last
+    refactor_every: int = 2  # Newton iterations per factorization of the area Hessian
+    remesh_passes: int = 1  # remeshing passes at the start of each level
+    relax_iterations: int = 8  # tangential spring relaxations in each remeshing pass
+    final_relax_iterations: int = 20  # extra relaxations before the last level's Newton iterations
+    area_window: int = 2  # iterations over which the relative area change must be <= 1e-10
+    spacing_rounds: int = 0  # rounds per remeshing pass that split/collapse the edge-length outliers
+    spacing_band: float = 1.25  # ... longer than this times the mean edge, or shorter than 2 minus it
     description: str = ""
 
     def levels(self) -> tuple[float, ...]:
@@ -80,8 +90,9 @@ class Settings:
             raise SettingsError(f"length_rate must be between 0 and 1, got {self.length_rate!r}")
         if self.length_target > self.length_start and not self.length_levels:
             raise SettingsError("length_target must not exceed length_start")
-        if min(self.levels()) < MIN_LENGTH:
-            raise SettingsError(f"ideal length L/a = {min(self.levels()):g} is below the smallest supported {MIN_LENGTH:g}")
+        smallest = MIN_LENGTH_BY_MODE[self.mode]
+        if min(self.levels()) < smallest:
+            raise SettingsError(f"ideal length L/a = {min(self.levels()):g} is below the smallest supported {smallest:g}")
         if max(self.levels()) > 1:
             raise SettingsError(f"ideal length L/a = {max(self.levels()):g} is larger than the cell")
         if not 0 <= self.damping < 1:
@@ -93,9 +104,15 @@ class Settings:
             raise SettingsError(
                 f"collapse_threshold {self.collapse_threshold:g} must be below half the split_threshold "
                 f"{self.split_threshold:g}, or the halves of a split spring would be collapsed again")
-        for name in ("topology_every", "level_step_cap"):
+        for name in ("topology_every", "level_step_cap", "newton_per_level", "refactor_every", "remesh_passes",
+                     "area_window"):
             if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
                 raise SettingsError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
+        if not 1 < self.spacing_band < 2:
+            raise SettingsError(f"spacing_band must be between 1 and 2, got {self.spacing_band!r}")
+        for name in ("relax_iterations", "final_relax_iterations", "spacing_rounds"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 0:
+                raise SettingsError(f"{name} must be a non-negative integer, got {getattr(self, name)!r}")
         if not isinstance(self.seed, int) or self.seed < 0:
             raise SettingsError(f"seed must be a non-negative integer, got {self.seed!r}")
         for value in self.ring_radii:
@@ -189,7 +206,7 @@ def preset_for(cell: str, mode: str, quality: str) -> str:
     return name
 
 
-DEFAULT_PRESET = "P-thesis"
-DEFAULT_MODE = "thesis"
+DEFAULT_PRESET = "P"
+DEFAULT_MODE = "soap"
 __all__ = ["Settings", "SettingsError", "load_preset", "preset_for", "builtin_presets", "DEFAULT_PRESET",
            "DEFAULT_MODE", "CellError"]

@@ -2,7 +2,7 @@
 
 The Simulation owns what every mode shares -- the cell, the state, the schedule of ideal lengths,
 the counters, the random numbers and the history -- and delegates one iteration to its mode's
-engine (``ThesisEngine`` in growth.py).  An engine has:
+engine (``ThesisEngine`` in growth.py, ``SoapEngine`` in soap.py).  An engine has:
 
 - ``seed_state(sim)``: the net to start from;
 - ``iterate(sim)``: one iteration; it may replace ``sim.state``, call ``sim.log(level_end)`` and
@@ -17,7 +17,7 @@ import numpy as np
 
 from .cells import load_cell
 from .constraints import CellConstraints
-from .metrics import patch_metrics
+from .metrics import patch_metrics, shape_metrics
 from .settings import Settings
 from .state import NetState
 from .topology import check_disk
@@ -40,6 +40,10 @@ def make_engine(sim: "Simulation"):
         from .growth import ThesisEngine
 
         return ThesisEngine(sim)
+    if sim.settings.mode == "soap":
+        from .soap import SoapEngine
+
+        return SoapEngine(sim)
     raise ValueError(f"no engine for mode {sim.settings.mode!r}")
 
 
@@ -102,6 +106,7 @@ class Simulation:
     # --- figures ---------------------------------------------------------------------------
     def metrics(self) -> dict:
         m = patch_metrics(self.cell, self.constraints, self.state, self.ideal_length)
+        m.update(shape_metrics(self.cell, self.constraints, self.state))  # both modes: their error is visible
         m.update(iterations=self.iteration, level=self.level, levels=len(self.lengths), finished=self.finished)
         m.update(self.engine.metrics(self))
         return m

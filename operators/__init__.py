@@ -1,8 +1,10 @@
-"""Blender-side classes of this package (filled by the Blender extension issue)."""
+"""Blender-side operators: add a surface, grow it (modal), reset, bake, presets."""
 
 import bpy
 
-classes: tuple = ()
+from . import add_surface, bake, grow, presets, reset
+
+classes: tuple = (*add_surface.classes, *grow.classes, *reset.classes, *bake.classes, *presets.classes)
 
 
 def register():

@@ -1,8 +1,10 @@
-"""Blender-side classes of this package (filled by the Blender extension issue)."""
+"""Blender-side panels: the sidebar tab "TPMS" and its plots."""
 
 import bpy
 
-classes: tuple = ()
+from . import sidebar
+
+classes: tuple = sidebar.classes
 
 
 def register():

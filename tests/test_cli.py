@@ -22,7 +22,7 @@ def run_cli(*args, cwd=None):
 @pytest.fixture(scope="module")
 def default_run(tmp_path_factory):
     cwd = tmp_path_factory.mktemp("cli")
-    result = run_cli("grow", cwd=cwd)
+    result = run_cli("grow", "--preset", "P-thesis", cwd=cwd)
     assert result.returncode == 0, result.stderr
     return cwd / "tpms_out" / "P-thesis", result
 
@@ -70,7 +70,7 @@ def test_options_override_the_preset_and_enums_ignore_case(tmp_path):
     report = json.loads((tmp_path / "o" / "report.json").read_text())
     assert report["preset"] == "P-thesis-draft" and report["size"] == 2.0
     assert report["settings"]["seed"] == 3 and report["settings"]["k"] == 50.0
-    result = run_cli("grow", "--quality", "draft", "--length", "0.1", "--out", str(tmp_path / "l"))
+    result = run_cli("grow", "--mode", "thesis", "--quality", "draft", "--length", "0.1", "--out", str(tmp_path / "l"))
     report = json.loads((tmp_path / "l" / "report.json").read_text())
     assert [r["ideal_length"] for r in report["levels"]] == pytest.approx([150, 90, 65])
 
@@ -89,11 +89,12 @@ BAD = [
     (["--length", "0"], "--length must be a positive number, got 0.0"),
     (["--length", "nan"], "--length must be a positive number, got nan"),
     (["--length", "-0.1"], "--length must be a positive number, got -0.1"),
-    (["--length", "0.001"], "ideal length L/a = 0.001 is below the smallest supported 0.002"),
+    (["--length", "0.0005"], "ideal length L/a = 0.0005 is below the smallest supported 0.0008"),
+    (["--mode", "thesis", "--length", "0.001"], "ideal length L/a = 0.001 is below the smallest supported 0.002"),
     (["--k", "0"], "k must be a positive finite number, got 0.0"),
     (["--k", "inf"], "k must be a positive finite number, got inf"),
-    (["--cell", "Q"], "unknown cell 'q'; available: P"),
-    (["--mode", "magic"], "unknown mode 'magic'; available: thesis"),
+    (["--cell", "Q"], "unknown cell 'q'; available: D, P"),
+    (["--mode", "magic"], "unknown mode 'magic'; available: thesis, soap"),
     (["--quality", "ultra"], "unknown quality 'ultra'; available: draft, default, fine"),
     (["--preset", "nope"], "unknown preset 'nope'"),
     (["--size", "abc"], "argument --size: invalid float value: 'abc'"),
@@ -152,6 +153,6 @@ def test_unwritable_output_folder_is_rejected(tmp_path):
 def test_a_rerun_replaces_the_previous_output(tmp_path):
     out = tmp_path / "o"
     for seed in ("1", "2"):
-        assert run_cli("grow", "--quality", "draft", "--seed", seed, "--out", str(out)).returncode == 0
+        assert run_cli("grow", "--mode", "thesis", "--quality", "draft", "--seed", seed, "--out", str(out)).returncode == 0
     assert json.loads((out / "report.json").read_text())["settings"]["seed"] == 2
     assert [p.name for p in tmp_path.iterdir()] == ["o"]

@@ -1,0 +1,234 @@
+"""Soap-mode speed against Surface Evolver, in one run.  Prints Markdown tables.
+
+    .venv/bin/python benchmarks/bench_soap.py [--quick]
+
+1. Surface Evolver's P run to level 5 (``evolver-nox-d -i -x -frun_p96_l5.cmd p96.fe`` in a copy of
+   ``/work/shared/docs/evolver``; skipped with a note when it is not installed): its area errors and
+   its own clock (process CPU seconds) at levels 4 and 5.
+2. Our growth from the 5-particle seed to the same errors: the largest target L/a of a few whose
+   converged area error is at most Evolver's, our ``seconds`` (Simulation.run, best of 3, the CLI's
+   figure) against Evolver's clock, and whole-process wall times (a fresh interpreter growing the
+   patch only, and the full CLI writing patch.obj, module.obj, growth.csv and report.json) beside
+   Evolver's whole process.
+3. ms per Newton iteration (with and without refactoring) and per remeshing pass at about 1k, 10k
+   and 100k particles.
+4. The 100k-particle patch: convergence time and peak RSS (a fresh process).
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import re
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+EVOLVER_DOCS = Path("/work/shared/docs/evolver")
+P_EXACT = 2.345102884
+QUICK = "--quick" in sys.argv
+
+
+def evolver_run():
+    exe = shutil.which("evolver-nox-d")
+    if exe is None or not (EVOLVER_DOCS / "p96.fe").is_file():
+        return None
+    work = Path(tempfile.mkdtemp(prefix="tpms-evolver-"))
+    for f in EVOLVER_DOCS.iterdir():
+        shutil.copy(f, work)
+    started = time.perf_counter()
+    out = subprocess.run([exe, "-i", "-x", "-frun_p96_l5.cmd", "p96.fe"], cwd=work, capture_output=True,
+                         text=True, timeout=600).stdout
+    wall = time.perf_counter() - started
+    levels = {}
+    for m in re.finditer(r"LEVEL (\d+) facets (\d+) .*?cellA\(a=1\)\s+([-\d.eE+]+) clock\s+([\d.]+)", out):
+        levels[int(m.group(1))] = dict(facets=int(m.group(2)), error=float(m.group(3)) / P_EXACT - 1,
+                                       clock=float(m.group(4)))
+    shutil.rmtree(work, ignore_errors=True)
+    return dict(levels=levels, wall=wall)
+
+
+CONFIGS = {
+    # the P preset as shipped: spacing evened out (CV <= 0.08)
+    "P preset": {},
+    # the same growth without the spacing rounds and with fewer relaxations: the shape alone, fastest
+    "P, speed settings": dict(spacing_rounds=0, relax_iterations=4, final_relax_iterations=10),
+}
+
+
+def settings_for(preset: str, target: float | None = None, changes: dict | None = None):
+    from dataclasses import replace
+
+    from tpms_grower.core.settings import load_preset
+
+    settings = load_preset(preset)[1]
+    if target is not None:
+        settings = settings.with_target(target)
+    return replace(settings, **(changes or {}))
+
+
+def grow(preset: str, target: float | None = None, repeats: int = 3, changes: dict | None = None):
+    from tpms_grower.core.simulation import Simulation
+
+    settings = settings_for(preset, target, changes)
+    best, sim = np.inf, None
+    for _ in range(repeats):
+        sim = Simulation(settings)
+        started = time.perf_counter()
+        sim.run()
+        best = min(best, time.perf_counter() - started)
+    return sim, best
+
+
+GROW_ONLY = ("import json, sys; from dataclasses import replace; from tpms_grower.core.settings import load_preset; "
+             "from tpms_grower.core.simulation import Simulation; "
+             "s = Simulation(replace(load_preset('P')[1].with_target(float(sys.argv[1])), **json.loads(sys.argv[2]))); "
+             "s.run(); assert s.engine.converged")
+
+
+def process_wall(args: list[str], repeats: int = 3) -> float:
+    best = np.inf
+    for _ in range(repeats):
+        started = time.perf_counter()
+        subprocess.run(args, check=True, capture_output=True, cwd=ROOT.parent)
+        best = min(best, time.perf_counter() - started)
+    return best
+
+
+def reach_table(evolver):
+    import json
+
+    rows = []
+    goals = [(4, 2.85e-5, (0.0072, 0.0068, 0.0064, 0.0062, 0.006, 0.0058)),
+             (5, 7.11e-6, (0.0036, 0.0034, 0.0032, 0.0031, 0.003, 0.0029))]
+    for config, changes in CONFIGS.items():
+        for level, fallback, candidates in goals:
+            ev = evolver["levels"].get(level) if evolver else None
+            goal = ev["error"] if ev else fallback
+            chosen = None
+            for target in candidates:  # largest L first: the fewest particles that reach the goal
+                sim, seconds = grow("P", target, repeats=1, changes=changes)
+                m = sim.metrics()
+                if m["converged"] and 0 < m["area_error"] <= goal:
+                    sim, seconds = grow("P", target, changes=changes)
+                    chosen = (target, sim, seconds, sim.metrics())
+                    break
+            if chosen is None:
+                rows.append(f"| {config} | {level} | {goal:.3e} | not reached by L/a in {candidates} |||||||||")
+                continue
+            target, sim, seconds, m = chosen
+            grow_only = process_wall([sys.executable, "-c", GROW_ONLY, str(target), json.dumps(changes)])
+            if changes:
+                cli = "-"
+            else:
+                out = Path(tempfile.mkdtemp(prefix="tpms-bench-cli-"))
+                cli = f"{process_wall([sys.executable, '-m', 'tpms_grower', 'grow', '--preset', 'P', '--length', str(target), '--out', str(out / 'o')]):.3f}"
+                shutil.rmtree(out, ignore_errors=True)
+            ev_clock = f"{ev['clock']:.3f}" if ev else "n/a"
+            ratio = f"{seconds / ev['clock']:.2f}" if ev else "n/a"
+            rows.append(f"| {config} | {level} | {goal:.3e} | {target:g} | {m['particles']} | {m['area_error']:.3e} | "
+                        f"{m['length_cv']:.3f} | {seconds:.3f} | {ev_clock} | {ratio} | {grow_only:.3f} | {cli} |")
+    print("### Time to Surface Evolver's errors (Schwarz P)\n")
+    if evolver:
+        print(f"Evolver whole process (wall, to level 5): {evolver['wall']:.3f} s; its clock is process CPU.\n")
+    else:
+        print("Surface Evolver (evolver-nox-d) is not installed: the comparison is skipped, goals from "
+              "references.md.\n")
+    print("| settings | Evolver level | its error | our L/a | particles | our error | spacing CV | our seconds | "
+          "Evolver clock s | ratio | our process, grow only s | our CLI process s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(r)
+    print()
+
+
+def presets_table():
+    print("### Presets\n")
+    print("| preset | particles | area error | d_t error | mirror angle max deg | spacing CV | seconds | converged |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name in ("P", "P-fine", "D", "D-fine"):
+        sim, seconds = grow(name)
+        m = sim.metrics()
+        dt = f"{m['d_t_error']:+.2e}" if "d_t_error" in m else "-"
+        print(f"| {name} | {m['particles']} | {m['area_error']:+.3e} | {dt} | {m['mirror_angle_max_deg']:.3f} | "
+              f"{m['length_cv']:.3f} | {seconds:.3f} | {m['converged']} |")
+    print()
+
+
+def per_iteration_table():
+    from tpms_grower.core.remesh import remesh_pass
+    from tpms_grower.core.shape import AreaNewton, newton_step
+
+    print("### Cost per iteration (Schwarz P, the solved half of the patch)\n")
+    print("| particles (patch) | Newton iteration, refactor ms | Newton iteration, reused factor ms | "
+          "remeshing pass ms |")
+    print("|---|---|---|---|")
+    targets = (0.0088, 0.0028) if QUICK else (0.0088, 0.0028, 0.00088)
+    for target in targets:
+        sim, _ = grow("P", target, repeats=1)
+        eng, s = sim.engine, sim.settings
+        X, T, kind, cid, mask = eng.mesh
+        newton = AreaNewton(eng.geometry, T, kind, cid, eng.mean_edge)
+        reps = 3 if len(X) > 20000 else 10
+        t_ref = t_re = 0.0
+        for _ in range(reps):
+            started = time.perf_counter()
+            area, g, d, values = newton.evaluate(X, hessian=True)
+            newton_step(newton, X, area, g, d, values)
+            t_ref += time.perf_counter() - started
+            started = time.perf_counter()
+            area, g, d, _ = newton.evaluate(X, hessian=False)
+            newton_step(newton, X, area, g, d, None)
+            t_re += time.perf_counter() - started
+        started = time.perf_counter()
+        for _ in range(reps):
+            remesh_pass(X, T, kind, cid, eng.geometry, sim.ideal_length, s.split_threshold, s.collapse_threshold,
+                        s.relax_iterations)
+        t_mesh = time.perf_counter() - started
+        print(f"| {sim.state.particle_count} | {1e3 * t_ref / reps:.1f} | {1e3 * t_re / reps:.1f} | "
+              f"{1e3 * t_mesh / reps:.1f} |")
+    print()
+
+
+BIG = ("import resource, sys, time; from tpms_grower.core.settings import load_preset; "
+       "from tpms_grower.core.simulation import Simulation; t = time.perf_counter(); "
+       "s = Simulation(load_preset('P')[1].with_target(float(sys.argv[1]))); s.run(); t = time.perf_counter() - t; "
+       "m = s.metrics(); print(m['particles'], t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "
+       "m['converged'], m['area_error'], m['iterations'], m['length_cv'], m['half_turn_residual'])")
+
+
+def big_table():
+    print("### 100k particles (Schwarz P, fresh process)\n")
+    print("| L/a | particles | converged | seconds | peak RSS MB | area error | iterations | spacing CV | half-turn residual |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    out = subprocess.run([sys.executable, "-c", BIG, "0.00088"], capture_output=True, text=True, cwd=ROOT.parent,
+                         timeout=900)
+    if out.returncode:
+        print(f"| 0.00088 | failed: {out.stderr.strip().splitlines()[-1]} |")
+    else:
+        n, t, rss, conv, err, it, cv, ht = out.stdout.split()
+        print(f"| 0.00088 | {n} | {conv} | {float(t):.2f} | {float(rss):.0f} | {float(err):+.3e} | {it} | "
+              f"{float(cv):.3f} | {float(ht):.1e} |")
+    print()
+
+
+def main():
+    print(f"## Soap-mode benchmark ({platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"Python {platform.python_version()})\n")
+    evolver = evolver_run()
+    reach_table(evolver)
+    presets_table()
+    per_iteration_table()
+    if not QUICK:
+        big_table()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,38 @@
+"""Estimates before a growth: how many particles the settings give and how long a strut is.
+
+A net of near-equilateral triangles with edge L covers about (sqrt(3)/2) L^2 of surface per
+particle, so the patch of a cell with area A per unit cell (edge 1) and C copies per unit cell holds
+about A / C / (sqrt(3)/2 (L/a)^2) particles.  The P-thesis run (L/a = 0.031) estimates 59 against
+64 grown.  Used by the Blender panel and the preset checks; no Blender module here.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .cells import load_cell
+from .settings import Settings
+
+PARTICLE_AREA = math.sqrt(3.0) / 2.0
+
+
+def patch_particles(settings: Settings) -> int:
+    """Estimated particles of the grown patch (the solver's state) at the schedule's last length."""
+    cell = load_cell(settings.cell)
+    target = min(settings.levels())
+    patch_area = cell.reference_area / cell.copies_per_unit_cell
+    return max(len(cell.seed), int(round(patch_area / (PARTICLE_AREA * target * target))))
+
+
+def module_copies(settings: Settings) -> int:
+    return load_cell(settings.cell).group_order
+
+
+def strut_length(settings: Settings) -> float:
+    """The final ideal length L in scene units (the strut length of the grown net)."""
+    return float(min(settings.levels()) * settings.size)
+
+
+def lattice_particles(settings: Settings, counts: tuple[int, int, int]) -> int:
+    """Estimated vertices of the lattice of ``counts`` modules (before welding, an upper bound)."""
+    return patch_particles(settings) * module_copies(settings) * counts[0] * counts[1] * counts[2]

@@ -1,0 +1,574 @@
+"""Adaptive remeshing of a patch (Botsch & Kobbelt 2004), batched: every step acts on an independent set.
+
+A pass at target edge length ``L``: split every edge longer than 4/3 L (red/green refinement, all at
+once), collapse edges shorter than ``collapse_factor * L`` as an independent set, give every
+boundary side and line the edge count ``round(length / mean interior edge)``, flip interior edges
+towards the valence their angle sum asks for (6 inside a flat star), and relax the particles
+tangentially; then, where asked, rounds of :func:`even_out_spacing` cut the tails of the
+edge-length distribution (the spacing goal: CV <= 0.08).  Edges on a boundary element or a line of the surface are never flipped, and only
+collapsed along that element, so the boundary stays covered and the feature line stays a line of
+springs.  After every pass the net is a valid triangulated disk (the engine checks it).
+
+The arrays: ``X`` (n, 3) positions, ``T`` (t, 3) triangles, ``kind``/``cidx`` the particles'
+constraints (cells.py), ``mask`` the combined element bit mask of shape.ElementGeometry.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .cells import FIXED, FREE
+from .shape import cross3, triangle_cross, vertex_normals
+
+
+def _directions(X, T, kind, cidx, geo):
+    N = vertex_normals(X, T)
+    d, t = geo.directions(N, kind, cidx)
+    return d, t, N
+
+
+class EdgeTopology:
+    """Edges and incidences of a triangle mesh (rebuilt after each topology edit)."""
+
+    def __init__(self, T, n):
+        self.n, self.T = n, T
+        F = len(T)
+        he = np.empty((F, 3, 2), np.int64)
+        he[:, :, 0] = T
+        he[:, :, 1] = T[:, [1, 2, 0]]
+        he = he.reshape(-1, 2)
+        key = he.min(1) * n + he.max(1)
+        # one stable sort gives the unique edges, each half-edge's edge and the edges' half-edges
+        order = np.argsort(key, kind="stable")
+        sk = key[order]
+        first = np.empty(len(sk), bool)
+        first[:1] = True
+        np.not_equal(sk[1:], sk[:-1], out=first[1:])
+        start = np.flatnonzero(first)
+        uk = sk[start]
+        inv = np.empty(len(key), np.int64)
+        inv[order] = np.cumsum(first) - 1
+        cnt = np.diff(np.append(start, len(sk)))
+        self.key = uk
+        self.E = np.stack([uk // n, uk % n], 1)
+        self.te = inv.reshape(F, 3)                  # edge of half-edge (v_i, v_i+1)
+        self.cnt = cnt
+        self.eh0 = order[start]                       # first half-edge of each edge
+        h1 = np.full(len(uk), -1, np.int64)
+        two = cnt >= 2
+        h1[two] = order[start[two] + 1]
+        self.eh1 = h1
+        self.bnd = cnt == 1
+        # vertex -> neighbours CSR
+        Eall = np.concatenate([self.E, self.E[:, ::-1]])
+        o = np.argsort(Eall[:, 0], kind="stable")
+        self.nb = Eall[o, 1]
+        self.nb_ptr = np.concatenate([[0], np.cumsum(np.bincount(Eall[:, 0], minlength=n))])
+        self.val = np.diff(self.nb_ptr)
+
+    def has_edge(self, a, b):
+        k = np.minimum(a, b) * self.n + np.maximum(a, b)
+        i = np.searchsorted(self.key, k)
+        i = np.minimum(i, len(self.key) - 1)
+        return self.key[i] == k
+
+    def vertex_tris(self):
+        F = len(self.T)
+        v = self.T.ravel()
+        o = np.argsort(v, kind="stable")
+        ptr = np.concatenate([[0], np.cumsum(np.bincount(v, minlength=self.n))])
+        return o // 3, ptr
+
+
+
+def relax_tangential(X, T, kind, cidx, geo, iters=10, lam=0.4, topo=None, renormal=5, bnd_mode="curve",
+                     max_frac=0.2, check_every=4, mask=None):
+    """Tangential springs (rest length = current mean edge length).  Free particles move
+    in their tangent plane, mirror particles along the boundary curve, particles on a line
+    of the surface along the line; nothing else moves.  The shape changes only to second
+    order (re-solve the shape afterwards)."""
+    if iters <= 0:
+        return X
+    tp = topo or EdgeTopology(T, len(X))
+    E = tp.E
+    n = len(X)
+    deg = np.maximum(tp.val, 1).astype(float)
+    free = kind == FREE
+    one = ~free
+    mk = geo.masks_of(kind, cidx, X) if mask is None else mask
+    cm = mk[E[:, 0]] & mk[E[:, 1]]
+    cons = tp.bnd | ((cm & geo.segment_bits) != 0)
+    # signed incidence (force on E0 = +f, on E1 = -f), rows scaled: 1/deg for free
+    # particles, 1/2 and curve edges only for 1-D particles (bnd_mode == "curve")
+    ne = len(E)
+    rows = np.concatenate([E[:, 0], E[:, 1]])
+    cols = np.concatenate([np.arange(ne), np.arange(ne)])
+    vals = np.concatenate([np.ones(ne), -np.ones(ne)])
+    w = 1.0 / deg[rows]
+    if bnd_mode == "curve":
+        onerow = one[rows]
+        w = np.where(onerow, np.where(np.concatenate([cons, cons]), 0.5, 0.0), w)
+    import scipy.sparse as sp
+
+    B = sp.csr_matrix((vals * w, (rows, cols)), shape=(n, ne))
+    X = X.copy()
+    Tf = T
+    e0, e1 = np.ascontiguousarray(E[:, 0]), np.ascontiguousarray(E[:, 1])
+    free_col = free[:, None]
+    rowdot = lambda a, b: np.einsum("ij,ij->i", a, b)
+    for it in range(iters):
+        if it % renormal == 0:
+            d, t, N = _directions(X, T, kind, cidx, geo)
+        e = X[e1] - X[e0]
+        l = np.sqrt(rowdot(e, e))
+        L0 = l.mean()
+        f = ((l - L0) / l)[:, None] * e
+        Fv = B @ f
+        # free particles move in their tangent plane, the others along their curve or line (t = 0: not at all)
+        Fv = np.where(free_col, Fv - rowdot(Fv, N)[:, None] * N, rowdot(Fv, t)[:, None] * t)
+        # safeguards: move at most max_frac of the shortest incident edge, and undo the
+        # moves of the particles of any triangle that would turn by more than 60 deg
+        if it == 0:
+            lmin = np.full(n, np.inf)
+            np.minimum.at(lmin, e0, l)
+            np.minimum.at(lmin, e1, l)
+            Xc, u0 = X.copy(), triangle_cross(X, Tf)
+        mv = lam * Fv
+        mn = np.sqrt(rowdot(mv, mv))
+        sc = np.minimum(1.0, max_frac * lmin / np.maximum(mn, 1e-300))
+        X = geo.project(X + mv * sc[:, None], kind, cidx)
+        if it % check_every == check_every - 1 or it == iters - 1:
+            for _ in range(5):
+                u1 = triangle_cross(X, Tf)
+                bad = rowdot(u0, u1) < 0.5 * np.sqrt(rowdot(u0, u0) * rowdot(u1, u1))
+                if not bad.any():
+                    break
+                bv = np.unique(Tf[bad].ravel())
+                X[bv] = Xc[bv]
+            Xc, u0 = X.copy(), u1
+    return X
+
+
+def _edge_normals(X, T, kind, cidx, geo, E, common):
+    """Unit normals at both edge ends, projected into the common plane of boundary edges."""
+    N = vertex_normals(X, T)
+    n0, n1 = N[E[:, 0]].copy(), N[E[:, 1]].copy()
+    pm = common & ((1 << geo.face_count) - 1)
+    for p in range(geo.face_count):
+        sel = (pm >> p) & 1 == 1
+        if sel.any():
+            pn = geo.face_normals[p]
+            n0[sel] -= (n0[sel] @ pn)[:, None] * pn
+            n1[sel] -= (n1[sel] @ pn)[:, None] * pn
+    n0 /= np.linalg.norm(n0, axis=1)[:, None]
+    n1 /= np.linalg.norm(n1, axis=1)[:, None]
+    return n0, n1
+
+
+def _edge_groups(tp, mask, geo):
+    """Element id (bit index) of each constrained edge (boundary or line edge), -1 else."""
+    E = tp.E
+    cm = mask[E[:, 0]] & mask[E[:, 1]]
+    cons = tp.bnd | ((cm & geo.segment_bits) != 0)
+    g = np.full(len(E), -1, np.int64)
+    for bit in range(geo.face_count + geo.segment_count):      # segment bits win (processed last)
+        sel = cons & ((cm >> bit) & 1 == 1)
+        g[sel] = bit
+    return g
+
+
+def boundary_counts(X, tp, mask, geo, L):
+    """Per constrained curve (boundary side / line): choose the edge count k* =
+    round(length / L); return edge flags to split (longest first) and to collapse
+    (shortest first) so that the count moves to k*."""
+    E = tp.E
+    l = np.linalg.norm(X[E[:, 1]] - X[E[:, 0]], axis=1)
+    g = _edge_groups(tp, mask, geo)
+    spl = np.zeros(len(E), bool)
+    col = np.zeros(len(E), bool)
+    for bit in np.unique(g[g >= 0]):
+        idx = np.nonzero(g == bit)[0]
+        k = len(idx)
+        kstar = max(1, int(np.rint(l[idx].sum() / L)))
+        o = idx[np.argsort(l[idx])]
+        if kstar > k:
+            spl[o[::-1][:min(kstar - k, k)]] = True
+        elif kstar < k:
+            col[o[:k - kstar]] = True
+    return spl, col
+
+
+def split_long(X, T, kind, cidx, mask, geo, Lmax, curved=True, select=None):
+    """Split every edge longer than Lmax (or the flagged edges) in one batch (red/green
+    patterns).  Midpoints get the common constraint of a constrained edge."""
+    n = len(X)
+    tp = EdgeTopology(T, n)
+    E = tp.E
+    e = X[E[:, 1]] - X[E[:, 0]]
+    l = np.sqrt((e * e).sum(1))
+    s = (l > Lmax) if select is None else select(X, tp)
+    ns = int(s.sum())
+    if ns == 0:
+        return X, T, kind, cidx, mask, 0
+    Es = E[s]
+    common = mask[Es[:, 0]] & mask[Es[:, 1]]
+    constrained = tp.bnd[s] | ((common & geo.segment_bits) != 0)
+    common = np.where(constrained, common, 0)
+    mid = 0.5 * (X[Es[:, 0]] + X[Es[:, 1]])
+    if curved:
+        n0, n1 = _edge_normals(X, T, kind, cidx, geo, Es, common)
+        nm = n0 + n1
+        nm /= np.linalg.norm(nm, axis=1)[:, None]
+        h = ((n1 - n0) * e[s]).sum(1) / 8.0
+        h[(common & geo.segment_bits) != 0] = 0.0          # straight lines stay straight
+        mid += h[:, None] * nm
+    nk, nc = geo.constraint_of_mask(common)
+    newid = np.full(len(E), -1, np.int64)
+    newid[s] = n + np.arange(ns)
+    X2 = np.vstack([X, mid])
+    kind2 = np.concatenate([kind, nk]); cidx2 = np.concatenate([cidx, nc])
+    mask2 = np.concatenate([mask, common])
+    X2 = geo.project(X2, kind2, cidx2)
+    # triangles
+    S = s[tp.te]
+    code = S[:, 0] * 1 + S[:, 1] * 2 + S[:, 2] * 4
+    nsp = S.sum(1)
+    out = [T[nsp == 0]]
+    rot_one = np.array([0, 0, 1, 0, 2, 0, 0, 0])
+    rot_two = np.array([0, 0, 0, 0, 0, 2, 1, 0])      # code3 (unsplit 2)->0, 5->2, 6->1
+    for k, rot in ((1, rot_one), (2, rot_two)):
+        f = np.nonzero(nsp == k)[0]
+        if len(f) == 0:
+            continue
+        r = rot[code[f]]
+        idx = (np.arange(3)[None, :] + r[:, None]) % 3
+        v = T[f][np.arange(len(f))[:, None], idx]
+        me = newid[tp.te[f][np.arange(len(f))[:, None], idx]]
+        if k == 1:
+            m0 = me[:, 0]
+            out.append(np.stack([v[:, 0], m0, v[:, 2]], 1))
+            out.append(np.stack([m0, v[:, 1], v[:, 2]], 1))
+        else:
+            m0, m1 = me[:, 0], me[:, 1]
+            out.append(np.stack([m0, v[:, 1], m1], 1))
+            dA = np.linalg.norm(X2[v[:, 0]] - X2[m1], axis=1)
+            dB = np.linalg.norm(X2[m0] - X2[v[:, 2]], axis=1)
+            useA = dA <= dB
+            out.append(np.where(useA[:, None], np.stack([v[:, 0], m0, m1], 1),
+                                np.stack([v[:, 0], m0, v[:, 2]], 1)))
+            out.append(np.where(useA[:, None], np.stack([v[:, 0], m1, v[:, 2]], 1),
+                                np.stack([m0, m1, v[:, 2]], 1)))
+    f = np.nonzero(nsp == 3)[0]
+    if len(f):
+        v = T[f]
+        me = newid[tp.te[f]]
+        out += [np.stack([v[:, 0], me[:, 0], me[:, 2]], 1), np.stack([me[:, 0], v[:, 1], me[:, 1]], 1),
+                np.stack([me[:, 2], me[:, 1], v[:, 2]], 1), me[:, [0, 1, 2]]]
+    T2 = np.vstack(out).astype(np.int32)
+    return X2, T2, kind2, cidx2, mask2, ns
+
+
+def _winners(items, prio, n):
+    """Independent set: candidate i (row of items, vertex ids, -1 = unused) wins if it has
+    the best (lowest) priority rank at every vertex it claims."""
+    k = len(prio)
+    rank = np.empty(k, np.int64)
+    rank[np.argsort(prio, kind="stable")] = np.arange(k)
+    best = np.full(n, k, np.int64)
+    flat = items.ravel()
+    rr = np.repeat(rank, items.shape[1])
+    ok = flat >= 0
+    np.minimum.at(best, flat[ok], rr[ok])
+    bi = np.where(items >= 0, best[np.maximum(items, 0)], rank[:, None])
+    return (bi == rank[:, None]).all(1)
+
+
+def _compact(X, T, kind, cidx, mask, keep):
+    newidx = np.cumsum(keep) - 1
+    return (X[keep], newidx[T].astype(np.int32), kind[keep], cidx[keep], mask[keep])
+
+
+def collapse_short(X, T, kind, cidx, mask, geo, Lmin, Lmax, rounds=3, select=None):
+    """Independent-set collapses of edges shorter than Lmin.  a -> b allowed when a is not
+    fixed, mask(a) is a subset of mask(b), a constrained a only along its constrained edge,
+    link condition, no new edge sharing a cell element it should not, no fold, no edge
+    longer than Lmax.  Equal masks collapse to the midpoint."""
+    total = 0
+    for _ in range(rounds):
+        n = len(X)
+        tp = EdgeTopology(T, n)
+        E = tp.E
+        l = np.linalg.norm(X[E[:, 1]] - X[E[:, 0]], axis=1)
+        cand = np.nonzero((l < Lmin) if select is None else select(X, tp))[0]
+        if len(cand) == 0:
+            break
+        # both directions
+        a = np.concatenate([E[cand, 0], E[cand, 1]])
+        b = np.concatenate([E[cand, 1], E[cand, 0]])
+        ce = np.concatenate([cand, cand])
+        ma, mb = mask[a], mask[b]
+        common = ma & mb
+        constrained = tp.bnd[ce] | ((common & geo.segment_bits) != 0)
+        ok = (kind[a] != FIXED) & ((ma & ~mb) == 0) & ((ma == 0) | (constrained & (common == ma)))
+        # interior edge joining two boundary particles is never collapsed
+        ok &= ~((~tp.bnd[ce]) & (ma != 0) & (mb != 0) & ((common & geo.segment_bits) == 0))
+        a, b, ce = a[ok], b[ok], ce[ok]
+        if len(a) == 0:
+            break
+        # ring of a
+        cnt = tp.val[a]
+        rep = np.repeat(np.arange(len(a)), cnt)
+        off = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        w = tp.nb[tp.nb_ptr[a][rep] + off]
+        bb = b[rep]
+        isb = w == bb
+        shared = tp.has_edge(w, bb) & ~isb
+        nshared = np.bincount(rep, shared, minlength=len(a))
+        link_ok = nshared == np.where(tp.bnd[ce], 1, 2)
+        # new edges b-w (w in ring(a), not b, not already neighbour of b)
+        newe = ~isb & ~shared
+        bad_bits = ((mask[bb] & mask[w]) & ~(mask[a[rep]] & mask[w])) != 0
+        # target position: the midpoint when both ends may go there, else b
+        mid = (mask[a] == mask[b])
+        pos = np.where(mid[:, None], 0.5 * (X[a] + X[b]), X[b])
+        # edges from the merged particle (at pos, not at b) to a's ring must not become too long
+        long_ = np.linalg.norm(X[w] - pos[rep], axis=1) > Lmax
+        bad = np.bincount(rep, newe & (bad_bits | long_), minlength=len(a)) > 0
+        # fold test on star(a) triangles not containing b
+        vt, vptr = tp.vertex_tris()
+        tc = vptr[a + 1] - vptr[a]
+        rep2 = np.repeat(np.arange(len(a)), tc)
+        off2 = np.arange(tc.sum()) - np.repeat(np.cumsum(tc) - tc, tc)
+        f = vt[vptr[a][rep2] + off2]
+        Tf = T[f]
+        keepf = ~(Tf == b[rep2][:, None]).any(1)
+        P = X[Tf]
+        u_old = cross3(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
+        Pn = P.copy()
+        isa = Tf == a[rep2][:, None]
+        Pn[isa] = pos[rep2][np.nonzero(isa)[0]]
+        isbm = (Tf == b[rep2][:, None]) & mid[rep2][:, None]
+        Pn[isbm] = pos[rep2][np.nonzero(isbm)[0]]
+        u_new = cross3(Pn[:, 1] - Pn[:, 0], Pn[:, 2] - Pn[:, 0])
+        cosang = (u_old * u_new).sum(1) / (np.linalg.norm(u_old, axis=1) * np.linalg.norm(u_new, axis=1) + 1e-300)
+        # a triangle whose three particles share an element would lie in a mirror
+        tri_bits = mask[Tf[:, 0]] & mask[Tf[:, 1]] & mask[Tf[:, 2]]
+        tri_bits_new = np.where(isa, mask[b[rep2]][:, None], mask[Tf]).T
+        tb = tri_bits_new[0] & tri_bits_new[1] & tri_bits_new[2]
+        badf = keepf & ((cosang < 0.5) | (tb != 0))
+        fold = np.bincount(rep2, badf, minlength=len(a)) > 0
+        good = link_ok & ~bad & ~fold
+        a, b, ce, pos, mid = a[good], b[good], ce[good], pos[good], mid[good]
+        if len(a) == 0:
+            break
+        # dedupe edge (both directions may be good): keep the first
+        _, first = np.unique(ce, return_index=True)
+        a, b, pos, mid, ce = a[first], b[first], pos[first], mid[first], ce[first]
+        # independent set on ring(a) U ring(b)
+        ra, rb = tp.val[a], tp.val[b]
+        W = int(max(ra.max(), rb.max()))
+        items = np.full((len(a), 2 * W + 2), -1, np.int64)
+        items[:, 0], items[:, 1] = a, b
+        for arr, col0, cnts in ((a, 2, ra), (b, 2 + W, rb)):
+            j = np.arange(W)[None, :]
+            valid = j < cnts[:, None]
+            idx = np.minimum(tp.nb_ptr[arr][:, None] + j, len(tp.nb) - 1)
+            items[:, col0:col0 + W] = np.where(valid, tp.nb[idx], -1)
+        win = _winners(items, l[ce], n)
+        a, b, pos = a[win], b[win], pos[win]
+        X = X.copy()
+        X[b] = pos
+        remap = np.arange(n)
+        remap[a] = b
+        T = remap[T]
+        degen = (T[:, 0] == T[:, 1]) | (T[:, 1] == T[:, 2]) | (T[:, 2] == T[:, 0])
+        T = T[~degen]
+        keep = np.ones(n, bool)
+        keep[a] = False
+        X, T, kind, cidx, mask = _compact(X, T, kind, cidx, mask, keep)
+        X = geo.project(X, kind, cidx)
+        total += len(a)
+    return X, T, kind, cidx, mask, total
+
+
+def _angle_sums(X, T, n):
+    P = X[T]
+    ang = np.empty((len(T), 3))
+    for i in range(3):
+        u = P[:, (i + 1) % 3] - P[:, i]
+        v = P[:, (i + 2) % 3] - P[:, i]
+        ang[:, i] = np.arctan2(np.linalg.norm(cross3(u, v), axis=1), (u * v).sum(1))
+    return np.bincount(T.ravel(), ang.ravel(), minlength=n)
+
+
+def flip_valence(X, T, mask, geo, rounds=6, cos_min=0.3):
+    """Independent-set edge flips that reduce sum (valence - target)^2; target from the
+    angle sum (round(sum/60deg) (+1 on the boundary)).  Never flips boundary or line
+    edges, never creates an edge whose particles share a cell element."""
+    n = len(X)
+    total = 0
+    tp = EdgeTopology(T, n)
+    bvert = np.zeros(n, bool)
+    bvert[tp.E[tp.bnd].ravel()] = True
+    tgt = np.rint(_angle_sums(X, T, n) / (np.pi / 3)) + bvert
+    tgt = np.maximum(tgt, 2 + 0 * tgt)
+    for _ in range(rounds):
+        if _ > 0:
+            tp = EdgeTopology(T, n)
+        E = tp.E
+        inner = np.nonzero(~tp.bnd)[0]
+        common = mask[E[inner, 0]] & mask[E[inner, 1]]
+        inner = inner[common == 0]
+        h0, h1 = tp.eh0[inner], tp.eh1[inner]
+        f1, i1 = h0 // 3, h0 % 3
+        f2, i2 = h1 // 3, h1 % 3
+        a = T[f1, i1]; b = T[f1, (i1 + 1) % 3]; c = T[f1, (i1 + 2) % 3]
+        d = T[f2, (i2 + 2) % 3]
+        val = tp.val.astype(float)
+        dev = lambda v, t: (v - t) ** 2
+        before = dev(val[a], tgt[a]) + dev(val[b], tgt[b]) + dev(val[c], tgt[c]) + dev(val[d], tgt[d])
+        after = (dev(val[a] - 1, tgt[a]) + dev(val[b] - 1, tgt[b]) +
+                 dev(val[c] + 1, tgt[c]) + dev(val[d] + 1, tgt[d]))
+        gain = before - after
+        ok = (gain > 0) & ((mask[c] & mask[d]) == 0) & ~tp.has_edge(c, d) & (val[a] > 3) & (val[b] > 3)
+        if not ok.any():
+            break
+        sel = np.nonzero(ok)[0]
+        a, b, c, d, f1, f2, gain = a[sel], b[sel], c[sel], d[sel], f1[sel], f2[sel], gain[sel]
+        # geometry: the new triangles (a,d,c), (d,b,c) must not fold
+        Xa, Xb, Xc, Xd = X[a], X[b], X[c], X[d]
+        n1 = cross3(Xd - Xa, Xc - Xa)
+        n2 = cross3(Xb - Xd, Xc - Xd)
+        no = cross3(Xb - Xa, Xc - Xa) + cross3(Xa - Xb, Xd - Xb)
+        nrm = lambda v: v / (np.linalg.norm(v, axis=1)[:, None] + 1e-300)
+        n1, n2, no = nrm(n1), nrm(n2), nrm(no)
+        geo = ((n1 * n2).sum(1) > cos_min) & ((n1 * no).sum(1) > cos_min) & ((n2 * no).sum(1) > cos_min)
+        sel = np.nonzero(geo)[0]
+        if len(sel) == 0:
+            break
+        a, b, c, d, f1, f2, gain = a[sel], b[sel], c[sel], d[sel], f1[sel], f2[sel], gain[sel]
+        win = _winners(np.stack([a, b, c, d], 1), -gain + 1e-9 * np.arange(len(a)), n)
+        a, b, c, d, f1, f2 = a[win], b[win], c[win], d[win], f1[win], f2[win]
+        T = T.copy()
+        T[f1] = np.stack([a, d, c], 1)
+        T[f2] = np.stack([d, b, c], 1)
+        total += len(a)
+    return T, total
+
+
+def flip_length(X, T, mask, geo, rounds=6, margin=0.05, cos_min=0.5):
+    """Flip unconstrained edges whose flipped diagonal is closer to the mean edge length
+    (relative improvement > margin); the new triangles must not fold."""
+    n = len(X)
+    total = 0
+    for _ in range(rounds):
+        tp = EdgeTopology(T, n)
+        E = tp.E
+        lall = np.linalg.norm(X[E[:, 1]] - X[E[:, 0]], axis=1)
+        Lm = lall.mean()
+        inner = np.nonzero(~tp.bnd)[0]
+        common = mask[E[inner, 0]] & mask[E[inner, 1]]
+        inner = inner[common == 0]
+        h0, h1 = tp.eh0[inner], tp.eh1[inner]
+        f1, i1 = h0 // 3, h0 % 3
+        f2, i2 = h1 // 3, h1 % 3
+        a = T[f1, i1]; b = T[f1, (i1 + 1) % 3]; c = T[f1, (i1 + 2) % 3]
+        d = T[f2, (i2 + 2) % 3]
+        Xa, Xb, Xc, Xd = X[a], X[b], X[c], X[d]
+        lab = lall[inner]
+        lcd = np.linalg.norm(Xd - Xc, axis=1)
+        gain = np.abs(lab / Lm - 1) - np.abs(lcd / Lm - 1)
+        nrm = lambda v: v / (np.linalg.norm(v, axis=1)[:, None] + 1e-300)
+        n1 = nrm(cross3(Xd - Xa, Xc - Xa))
+        n2 = nrm(cross3(Xb - Xd, Xc - Xd))
+        no = nrm(cross3(Xb - Xa, Xc - Xa) + cross3(Xa - Xb, Xd - Xb))
+        geo = ((n1 * n2).sum(1) > cos_min) & ((n1 * no).sum(1) > cos_min) & ((n2 * no).sum(1) > cos_min)
+        ok = (gain > margin) & geo & ((mask[c] & mask[d]) == 0) & ~tp.has_edge(c, d)
+        sel = np.nonzero(ok)[0]
+        if len(sel) == 0:
+            break
+        a, b, c, d, f1, f2, gain = a[sel], b[sel], c[sel], d[sel], f1[sel], f2[sel], gain[sel]
+        win = _winners(np.stack([a, b, c, d], 1), -gain, n)
+        a, b, c, d, f1, f2 = a[win], b[win], c[win], d[win], f1[win], f2[win]
+        T = T.copy()
+        T[f1] = np.stack([a, d, c], 1)
+        T[f2] = np.stack([d, b, c], 1)
+        total += len(a)
+    return T, total
+
+
+def _max_edge(X, T):
+    P = X[T]
+    return np.sqrt(max(((P[:, 1] - P[:, 0]) ** 2).sum(1).max(), ((P[:, 2] - P[:, 1]) ** 2).sum(1).max(),
+                       ((P[:, 0] - P[:, 2]) ** 2).sum(1).max()))
+
+
+def mean_edge_length(X, T) -> float:
+    tp = EdgeTopology(T, len(X))
+    return float(np.linalg.norm(X[tp.E[:, 1]] - X[tp.E[:, 0]], axis=1).mean())
+
+
+def even_out_spacing(X, T, kind, cidx, mask, geo, rounds, band=1.25, relax_iterations=3):
+    """Rounds that cut the tails of the edge-length distribution: split edges longer than ``band``
+    times the mean, collapse those shorter than ``2 - band`` times it, each followed by tangential
+    relaxation and length flips.
+
+    A pass at a halved L splits every edge, so the refined net keeps the shapes of the coarse
+    triangles (the seed's right triangles, sheared), which relaxation and valence flips cannot
+    undo: every interior particle already has valence 6.  Splitting and collapsing the outliers
+    creates the 5/7 valence defects that let the lattice fit the patch's corners and sides.
+    Returns the arrays and the number of edits.
+    """
+    edits = 0
+    for _ in range(rounds):
+        mean = mean_edge_length(X, T)
+        X, T, kind, cidx, mask, splits = split_long(X, T, kind, cidx, mask, geo, band * mean)
+        X = relax_tangential(X, T, kind, cidx, geo, iters=relax_iterations, mask=mask)
+        T, flips = flip_length(X, T, mask, geo, rounds=3, margin=0.02, cos_min=0.3)
+        mean = mean_edge_length(X, T)
+        X, T, kind, cidx, mask, collapses = collapse_short(X, T, kind, cidx, mask, geo, (2 - band) * mean,
+                                                           band * mean, rounds=2)
+        X = relax_tangential(X, T, kind, cidx, geo, iters=relax_iterations, mask=mask)
+        T, more = flip_length(X, T, mask, geo, rounds=3, margin=0.02, cos_min=0.3)
+        edits += splits + collapses + flips + more
+    return X, T, kind, cidx, mask, edits
+
+
+def remesh_pass(X, T, kind, cidx, geo, L, split_factor=4.0 / 3.0, collapse_factor=0.65, relax_iterations=8,
+                counts=None, spacing_rounds=0, spacing_band=1.25, mask=None):
+    """One Botsch-Kobbelt pass at target edge length ``L``, then ``spacing_rounds`` rounds of
+    :func:`even_out_spacing`; ``counts`` (a dict) gets the edit counts."""
+    if mask is None:
+        mask = geo.masks_of(kind, cidx, X)
+    splits = 0
+    while True:
+        X, T, kind, cidx, mask, k = split_long(X, T, kind, cidx, mask, geo, split_factor * L)
+        splits += k
+        if k == 0 or _max_edge(X, T) <= split_factor * L:
+            break
+    X, T, kind, cidx, mask, collapses = collapse_short(X, T, kind, cidx, mask, geo, collapse_factor * L,
+                                                       split_factor * L, rounds=1)
+
+    def interior_mean(X, tp):
+        l = np.linalg.norm(X[tp.E[:, 1]] - X[tp.E[:, 0]], axis=1)
+        inner = l[_edge_groups(tp, mask, geo) < 0]
+        return inner.mean() if len(inner) >= 10 else L
+
+    # boundary sides and lines: as many edges as the interior spacing asks for
+    X, T, kind, cidx, mask, k = split_long(
+        X, T, kind, cidx, mask, geo, 0,
+        select=lambda X, tp: boundary_counts(X, tp, mask, geo, interior_mean(X, tp))[0])
+    splits += k
+    X, T, kind, cidx, mask, k = collapse_short(
+        X, T, kind, cidx, mask, geo, 0, split_factor * L, rounds=4,  # an independent set per round
+        select=lambda X, tp: boundary_counts(X, tp, mask, geo, interior_mean(X, tp))[1])
+    collapses += k
+    T, flips = flip_valence(X, T, mask, geo)
+    X = relax_tangential(X, T, kind, cidx, geo, iters=relax_iterations, mask=mask)
+    spacing_edits = 0
+    if spacing_rounds and len(X) > 30:  # below that, the net is the seed's few triangles: nothing to even out
+        X, T, kind, cidx, mask, spacing_edits = even_out_spacing(X, T, kind, cidx, mask, geo, spacing_rounds,
+                                                                 spacing_band)
+    if counts is not None:
+        counts.update(splits=splits, collapses=collapses, flips=flips, spacing_edits=spacing_edits)
+    return X, T, kind, cidx, mask

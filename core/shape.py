@@ -1,0 +1,284 @@
+"""The shape of a soap film: the area, its constrained gradient and Newton steps on it.
+
+Each particle has at most one *shape* degree of freedom, the direction in which its constraint lets
+it change the surface (the other directions only slide it along the surface, which the spacing
+takes care of):
+
+- free: along its vertex normal;
+- on a mirror (a face): the vertex normal projected into the mirror, so it stays on the mirror;
+- on a segment the surface crosses (P's OE and FV): along the segment;
+- on a straight line of the surface (P's b-c, D's A-B and B-C) and fixed: none.
+
+With one scalar per particle the area Hessian is a sparse SPD matrix of the size of the particle
+count (not three times it), assembled exactly from per-triangle 3x3 blocks.  Its structure is built
+once per topology and refilled with ``bincount``; SuperLU factors it in its symmetric mode
+(``MMD_AT_PLUS_A``, ``diag_pivot_thresh=0``: with partial pivoting it is about 160x slower).
+The normal directions change with the shape, so the Newton step is in a moving frame; it still
+converges quadratically in practice because the tangential part of the gradient is second order.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .cells import FACE, FIXED, FREE, SEGMENT, Cell
+
+
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (..., 3) arrays (np.cross's axis handling costs more than the product)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def triangle_cross(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """(t, 3) cross products of the triangles' edges: twice the area times the unit normal."""
+    p0 = positions[triangles[:, 0]]
+    return cross3(positions[triangles[:, 1]] - p0, positions[triangles[:, 2]] - p0)
+
+
+def total_area(positions: np.ndarray, triangles: np.ndarray) -> float:
+    c = triangle_cross(positions, triangles)
+    return 0.5 * float(np.sqrt(np.einsum("ij,ij->i", c, c)).sum())
+
+
+def scatter3(index: np.ndarray, vectors: np.ndarray, n: int) -> np.ndarray:
+    out = np.empty((n, 3))
+    for k in range(3):
+        out[:, k] = np.bincount(index, vectors[:, k], minlength=n)
+    return out
+
+
+def vertex_normals(positions: np.ndarray, triangles: np.ndarray, cross: np.ndarray | None = None) -> np.ndarray:
+    """Area-weighted unit vertex normals (the direction of the area gradient of a flat star)."""
+    if cross is None:
+        cross = triangle_cross(positions, triangles)
+    summed = scatter3(triangles.ravel(), np.repeat(cross, 3, axis=0), len(positions))
+    return summed / np.linalg.norm(summed, axis=1)[:, None]
+
+
+class ElementGeometry:
+    """What the shape and remeshing code needs of a cell, scaled to a cube edge ``size``.
+
+    Particles carry one combined bit mask of the elements they lie on: bit ``f`` for face ``f``,
+    bit ``face_count + s`` for segment ``s`` (``on_faces | on_segments << face_count``).
+    """
+
+    def __init__(self, cell: Cell, constraints):
+        self.cell = cell
+        self.constraints = constraints
+        self.size = constraints.size
+        self.face_count = cell.face_count
+        self.segment_count = len(cell.segment_names)
+        self.face_normals = cell.face_normals
+        ends = cell.segment_ends
+        d = ends[:, 1] - ends[:, 0]
+        self.segment_dirs = d / np.linalg.norm(d, axis=1)[:, None]
+        self.surface_line = np.array([(cell.surface_lines >> s) & 1 == 1 for s in range(self.segment_count)], bool)
+        self.segment_bits = ((1 << self.segment_count) - 1) << self.face_count
+        self.face_bits = (1 << self.face_count) - 1
+        self.mirror_bits = int(sum(1 << f for f in range(self.face_count) if cell.face_is_mirror[f]))
+        self._groups_of = None
+
+    def combined_mask(self, on_faces: np.ndarray, on_segments: np.ndarray) -> np.ndarray:
+        return on_faces | (on_segments << self.face_count)
+
+    def split_mask(self, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return mask & self.face_bits, mask >> self.face_count
+
+    def constraint_of_mask(self, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Kind and constraint of new particles lying on the elements of ``mask`` (a segment wins)."""
+        kind = np.full(len(mask), FREE, np.int8)
+        cid = np.full(len(mask), -1, np.int32)
+        for f in range(self.face_count):
+            sel = (mask >> f) & 1 == 1
+            kind[sel], cid[sel] = FACE, f
+        for s in range(self.segment_count):
+            sel = (mask >> (self.face_count + s)) & 1 == 1
+            kind[sel], cid[sel] = SEGMENT, s
+        return kind, cid
+
+    def masks_of(self, kind: np.ndarray, cid: np.ndarray, positions: np.ndarray) -> np.ndarray:
+        from .state import element_masks
+
+        on_faces, on_segments = element_masks(self.cell, kind, cid, positions / self.size)
+        return self.combined_mask(on_faces, on_segments)
+
+    def project(self, positions: np.ndarray, kind: np.ndarray, cid: np.ndarray) -> np.ndarray:
+        """Every particle exactly on its constraint (fixed ones stay where they are)."""
+        from .state import constraint_groups
+
+        # the same constraint arrays come back many times between topology edits (which replace them)
+        if self._groups_of is None or self._groups_of[0] is not kind or self._groups_of[1] is not cid:
+            self._groups_of = (kind, cid, constraint_groups(kind, cid))
+        return self.constraints._project_groups(self._groups_of[2], positions, positions)
+
+    def directions(self, normals: np.ndarray, kind: np.ndarray, cid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per particle the unit shape direction ``d`` (0 where none) and, for particles that move in
+        one dimension, the unit sliding direction ``t`` (0 for free and fixed particles)."""
+        d = normals.copy()
+        t = np.zeros_like(normals)
+        face = kind == FACE
+        if face.any():
+            fn = self.face_normals[cid[face]]
+            q = normals[face] - np.einsum("ij,ij->i", normals[face], fn)[:, None] * fn
+            q /= np.linalg.norm(q, axis=1)[:, None]
+            d[face] = q
+            t[face] = cross3(fn, q)  # along the boundary curve in the mirror
+        seg = kind == SEGMENT
+        if seg.any():
+            u = self.segment_dirs[cid[seg]]
+            inside = self.surface_line[cid[seg]][:, None]
+            d[seg] = np.where(inside, 0.0, u)
+            t[seg] = np.where(inside, u, 0.0)
+        d[kind == FIXED] = 0.0
+        return d, t
+
+    def has_shape_dof(self, kind: np.ndarray, cid: np.ndarray) -> np.ndarray:
+        has = (kind == FREE) | (kind == FACE)
+        seg = kind == SEGMENT
+        has[seg] = ~self.surface_line[cid[seg]]
+        return has
+
+
+def _triangle_terms(positions, triangles, d):
+    """Per triangle: unit normal, twice the area, and w_k = d_k x (p_{k+1} - p_{k+2})."""
+    p = positions[triangles]
+    dd = d[triangles]
+    u = cross3(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    twice = np.linalg.norm(u, axis=1)
+    n = u / twice[:, None]
+    w = cross3(dd, p[:, [1, 2, 0]] - p[:, [2, 0, 1]])
+    nw = np.einsum("fkj,fj->fk", w, n)  # twice the area's derivative along d_k
+    return n, twice, w, nw, dd
+
+
+def shape_gradient(geometry: ElementGeometry, positions, triangles, kind, cid):
+    """Area, the area's derivative along each particle's shape direction (0 where none), the
+    directions, and the per-particle barycentric area."""
+    normals = vertex_normals(positions, triangles)
+    d, _ = geometry.directions(normals, kind, cid)
+    has = geometry.has_shape_dof(kind, cid)
+    d[~has] = 0.0
+    n, twice, w, nw, _ = _triangle_terms(positions, triangles, d)
+    g = np.bincount(triangles.ravel(), 0.5 * nw.ravel(), minlength=len(positions))
+    bary = np.bincount(triangles.ravel(), np.repeat(twice / 6.0, 3), minlength=len(positions))
+    return 0.5 * float(twice.sum()), g, d, normals, bary, has
+
+
+class AreaNewton:
+    """Newton on the area in the particles' shape directions, for one topology."""
+
+    def __init__(self, geometry: ElementGeometry, triangles: np.ndarray, kind: np.ndarray, cid: np.ndarray,
+                 mean_edge: float):
+        self.geometry, self.triangles, self.kind, self.cid = geometry, triangles, kind, cid
+        n = len(kind)
+        has = geometry.has_shape_dof(kind, cid)
+        self.dof = np.full(n, -1, np.int64)
+        self.dof[has] = np.arange(int(has.sum()))
+        self.m = int(has.sum())
+        self.moving = np.flatnonzero(has)
+        D = self.dof[triangles]
+        rows = np.repeat(D, 3, axis=1).ravel()
+        cols = np.tile(D, (1, 3)).ravel()
+        self.valid = (rows >= 0) & (cols >= 0)
+        keys, self.inverse = np.unique(rows[self.valid] * max(self.m, 1) + cols[self.valid], return_inverse=True)
+        r, c = keys // max(self.m, 1), keys % max(self.m, 1)
+        # sorted by (row, col): as CSR of a symmetric matrix it is also its CSC
+        self.indices = c.astype(np.int32)
+        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(r, minlength=self.m))]).astype(np.int32)
+        self.nnz = len(keys)
+        self.gidx = D.ravel()
+        self.gvalid = self.gidx >= 0
+        self.mean_edge = float(mean_edge)
+        self.lu = None
+
+    def evaluate(self, positions: np.ndarray, hessian: bool):
+        """(area, gradient per dof, directions, Hessian values or None)."""
+        normals = vertex_normals(positions, self.triangles)
+        d, _ = self.geometry.directions(normals, self.kind, self.cid)
+        d[self.dof < 0] = 0.0
+        n, twice, w, nw, dd = _triangle_terms(positions, self.triangles, d)
+        g = np.bincount(self.gidx[self.gvalid], 0.5 * nw.ravel()[self.gvalid], minlength=self.m)
+        area = 0.5 * float(twice.sum())
+        if not hessian:
+            return area, g, d, None
+        # second derivative of |u|/2 with u linear in each displacement: (W W^T - (nW)(nW)^T)/(2|u|)
+        # plus the bilinear term of u in two displacements (d_k x d_{k+1} . n / 2)
+        h = np.matmul(w, w.transpose(0, 2, 1)) - nw[:, :, None] * nw[:, None, :]
+        h *= (0.5 / twice)[:, None, None]
+        q = 0.5 * np.einsum("fkj,fj->fk", cross3(dd, dd[:, [1, 2, 0]]), n)
+        for k in range(3):
+            a, b = k, (k + 1) % 3
+            h[:, a, b] += q[:, k]
+            h[:, b, a] += q[:, k]
+        values = np.bincount(self.inverse, h.ravel()[self.valid], minlength=self.nnz)
+        return area, g, d, values
+
+    def factor(self, values: np.ndarray, shift: float = 0.0) -> None:
+        import scipy.sparse as sp
+        from scipy.sparse.linalg import splu
+
+        matrix = sp.csc_matrix((values, self.indices, self.indptr), shape=(self.m, self.m))
+        if shift:
+            matrix = matrix + shift * sp.identity(self.m, format="csc")
+        self.lu = splu(matrix, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                       options=dict(SymmetricMode=True))
+
+    def solve(self, g: np.ndarray) -> np.ndarray:
+        return self.lu.solve(-g)
+
+    def moved(self, positions: np.ndarray, d: np.ndarray, delta: np.ndarray) -> np.ndarray:
+        out = positions.copy()
+        out[self.moving] += delta[self.dof[self.moving]][:, None] * d[self.moving]
+        return self.geometry.project(out, self.kind, self.cid)
+
+
+def newton_step(newton: AreaNewton, positions: np.ndarray, area: float, g: np.ndarray, d: np.ndarray,
+                values: np.ndarray | None, max_step: float = 1.0 / 3.0):
+    """One Newton step from ``newton.evaluate`` at ``positions``; returns (new positions, largest move, area).
+
+    ``values`` (the Hessian) refactors; None reuses the last factorization.  The step is capped at
+    ``max_step`` times the mean edge (a trust region) and halved while it raises the area.  A step
+    that is not a descent direction (an indefinite Hessian far from the solution) is retried with a
+    diagonal shift.
+    """
+    if newton.m == 0:
+        return positions, 0.0, area
+    if values is not None:
+        newton.factor(values)
+    delta = newton.solve(g)
+    if g @ delta >= 0 and values is not None:
+        scale = float(np.abs(values).max())
+        shift = 1e-3 * scale
+        while g @ delta >= 0 and shift < 1e3 * scale:
+            newton.factor(values, shift)
+            delta = newton.solve(g)
+            shift *= 10
+    cap = max_step * newton.mean_edge
+    biggest = float(np.abs(delta).max())
+    if biggest > cap:
+        delta *= cap / biggest
+    step = 1.0
+    new = newton.moved(positions, d, delta)
+    new_area = total_area(new, newton.triangles)
+    while new_area > area * (1 + 1e-13) and step > 1e-3:
+        step *= 0.5
+        new = newton.moved(positions, d, step * delta)
+        new_area = total_area(new, newton.triangles)
+    return new, step * float(np.abs(delta).max()), new_area
+
+
+def mirror_angles_deg(geometry: ElementGeometry, positions, triangles, boundary_edges, boundary_triangle,
+                      mask) -> np.ndarray:
+    """Per boundary edge on a mirror, the deviation from 90 deg of the angle between its triangle's
+    normal and the mirror's normal (empty when there is none)."""
+    common = mask[boundary_edges[:, 0]] & mask[boundary_edges[:, 1]] & geometry.mirror_bits
+    sel = np.flatnonzero(common)
+    if len(sel) == 0:
+        return np.empty(0)
+    u = triangle_cross(positions, triangles[boundary_triangle[sel]])
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    face = np.log2(common[sel] & -common[sel]).astype(np.int64)
+    cos = np.abs(np.einsum("ij,ij->i", u, geometry.face_normals[face]))
+    return np.degrees(np.arcsin(np.minimum(1.0, cos)))

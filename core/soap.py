@@ -1,0 +1,301 @@
+"""The soap mode: the true minimal surface, grown from the seed with a falling edge length.
+
+Each level starts with an adaptive remeshing pass at its target length L (remesh.py: split, collapse,
+flip, tangential relaxation: the springs' job, evening out the spacing without changing the shape),
+then Newton steps on the area (shape.py) move the particles along their shape directions only.
+Coarse levels take ``newton_per_level`` steps; the last level first relaxes the spacing for
+``final_relax_iterations`` and then iterates until the run's own criterion holds:
+
+- the relative change of the patch area over the last ``area_window`` iterations <= 1e-10,
+- the area's derivative along every particle's shape direction <= 1e-8 A/a (A the patch area),
+- the largest particle move of the last iteration <= 1e-9 a,
+
+or until ``level_step_cap`` iterations, after which ``converged`` is false.  The reference area is
+never looked at.  One iteration is one Newton step (the first of a level also remeshes).
+
+Where the cell says the patch is made of two halves exchanged by the half-turn about a line of the
+surface (P: b-c), only one half is solved, with that line as a boundary of sliding particles, and
+the state is the unfolded whole patch: the half-turn symmetry is then exact, and the whole patch's
+b-c is an interior feature line whose springs stay on it.  The line holds the patch away from the
+unstable "swelling" mode of an all-mirror patch (cells.md, "Stability").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .cells import FACE, SEGMENT, half_turn_matrix
+from .shape import AreaNewton, ElementGeometry, newton_step
+from .state import NetState, edges_of, seed_state
+from .topology import check_disk
+
+AREA_TOLERANCE = 1e-10
+GRADIENT_TOLERANCE = 1e-8  # times A/a
+MOVE_TOLERANCE = 1e-9  # times a
+
+
+def element_permutations(cell, matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where an affine map of the cell onto itself sends each face and segment (index arrays)."""
+    rot, shift = matrix[:3, :3], matrix[:3, 3]
+    faces = np.empty(cell.face_count, np.int64)
+    for f, poly in enumerate(cell.face_polygons):
+        image = poly @ rot.T + shift
+        match = [g for g in range(cell.face_count)
+                 if np.allclose(image @ cell.face_normals[g], cell.face_offsets[g], atol=1e-9)]
+        if len(match) != 1:
+            raise ValueError(f"cell {cell.name}: the half-turn does not map face {cell.face_names[f]} onto a face")
+        faces[f] = match[0]
+    segments = np.empty(len(cell.segment_names), np.int64)
+    for s, ends in enumerate(cell.segment_ends):
+        image = ends @ rot.T + shift
+        match = [t for t, other in enumerate(cell.segment_ends)
+                 if np.allclose(image, other, atol=1e-9) or np.allclose(image, other[::-1], atol=1e-9)]
+        if len(match) != 1:
+            raise ValueError(f"cell {cell.name}: the half-turn does not map segment {cell.segment_names[s]} onto a segment")
+        segments[s] = match[0]
+    return faces, segments
+
+
+def permute_bits(mask: np.ndarray, permutation: np.ndarray) -> np.ndarray:
+    out = np.zeros_like(mask)
+    for src, dst in enumerate(permutation):
+        out |= ((mask >> src) & 1) << int(dst)
+    return out
+
+
+class HalfTurnUnfold:
+    """The whole patch from one half: its particles, then the images of those off the line."""
+
+    def __init__(self, cell, geometry: ElementGeometry, size: float):
+        line = cell.half_turn_line
+        p0, p1 = cell.segment_ends[line]
+        self.matrix = half_turn_matrix(p0, p1 - p0)
+        self.rotation = self.matrix[:3, :3]
+        self.shift = self.matrix[:3, 3] * size
+        self.faces, self.segments = element_permutations(cell, self.matrix)
+        self.line_bit = 1 << (geometry.face_count + line)
+        self.geometry = geometry
+        self.topology = None
+
+    def build(self, T, kind, cid, mask):
+        """The unfolded topology and constraints (once per topology of the half)."""
+        n = len(kind)
+        image = np.flatnonzero((mask & self.line_bit) == 0)
+        remap = np.arange(n)
+        remap[image] = n + np.arange(len(image))
+        k, c = kind[image].copy(), cid[image].copy()
+        c[k == FACE] = self.faces[c[k == FACE]]
+        c[k == SEGMENT] = self.segments[c[k == SEGMENT]]
+        geo = self.geometry
+        on_faces, on_segments = geo.split_mask(mask[image])
+        image_mask = geo.combined_mask(permute_bits(on_faces, self.faces), permute_bits(on_segments, self.segments))
+        # the image of a counter-clockwise triangle is clockwise: reversed
+        triangles = np.concatenate([T, remap[T][:, ::-1]]).astype(np.int32)
+        self.topology = dict(image=image, kind=np.concatenate([kind, k]), cid=np.concatenate([cid, c]),
+                             mask=np.concatenate([mask, image_mask]), triangles=triangles,
+                             springs=edges_of(triangles))
+        return self.topology
+
+    def positions(self, X: np.ndarray) -> np.ndarray:
+        top = self.topology
+        images = X[top["image"]] @ self.rotation.T + self.shift
+        whole = np.concatenate([X, images])
+        return self.geometry.project(whole, top["kind"], top["cid"])
+
+
+class SoapEngine:
+    def __init__(self, sim):
+        self.sim = sim
+        self.geometry = ElementGeometry(sim.cell, sim.constraints)
+        self.unfold = HalfTurnUnfold(sim.cell, self.geometry, sim.size) if sim.cell.half_turn_line >= 0 else None
+        self.mesh = None  # (X, T, kind, cid, mask) of the part that is solved
+        self.published = None
+        self.newton = None
+        self._reset_solver()
+        self.converged = False
+        self.last_counts = {}
+
+    def _reset_solver(self):
+        self.newton = None
+        self.mean_edge = 0.0
+        self.since_factor = 0
+        self.factor_positions = None
+        self.last_move = np.inf
+        self.areas = []
+
+    # --- the net ---------------------------------------------------------------------------
+    def seed_state(self, sim) -> NetState:
+        cell = sim.cell
+        seed = seed_state(cell, sim.size, hold_feature_line=True, rest_length=sim.lengths[0])
+        T = seed.triangles
+        if self.unfold is not None:
+            T = cell.half_seed_triangles
+        keep = np.zeros(seed.particle_count, bool)
+        keep[T.ravel()] = True
+        new_index = np.cumsum(keep) - 1
+        mask = self.geometry.combined_mask(seed.on_faces, seed.on_segments)
+        self.mesh = (seed.positions[keep], new_index[T].astype(np.int32), seed.kind[keep], seed.constraint[keep],
+                     mask[keep])
+        self._topology_changed()
+        return self.publish(sim, rest_length=sim.lengths[0])
+
+    def _topology_changed(self):
+        X, T, kind, cid, mask = self.mesh
+        if self.unfold is not None:
+            self.whole = self.unfold.build(T, kind, cid, mask)
+        else:
+            self.whole = dict(kind=kind, cid=cid, mask=mask, triangles=T, springs=edges_of(T))
+        self._reset_solver()
+        self.published = None
+
+    def publish(self, sim, rest_length: float | None = None) -> NetState:
+        """The whole patch as the simulation's state."""
+        X = self.mesh[0]
+        positions = self.unfold.positions(X) if self.unfold is not None else X.copy()
+        w = self.whole
+        old = self.published
+        same = old is not None and len(old.positions) == len(positions)
+        on_faces, on_segments = self.geometry.split_mask(w["mask"])
+        state = NetState(
+            positions=positions,
+            velocities=positions - old.positions if same else np.zeros_like(positions),
+            kind=w["kind"].copy(), constraint=w["cid"].copy(), on_faces=on_faces, on_segments=on_segments,
+            triangles=w["triangles"].copy(), springs=w["springs"].copy(),
+            rest_lengths=np.full(len(w["springs"]), sim.ideal_length if rest_length is None else rest_length))
+        self.published = state
+        sim.state = state
+        return state
+
+    def adopt(self, state: NetState) -> None:
+        """Take the solved part back from a state set from outside (a resumed snapshot)."""
+        mask = self.geometry.combined_mask(state.on_faces, state.on_segments)
+        T = state.triangles
+        if self.unfold is not None:
+            T = T[: len(T) // 2]
+        n = int(T.max()) + 1
+        self.mesh = (state.positions[:n].copy(), T.copy(), state.kind[:n].copy(), state.constraint[:n].copy(),
+                     mask[:n].copy())
+        saved = (self.mean_edge, self.since_factor, self.factor_positions, self.last_move, list(self.areas))
+        self._topology_changed()
+        self.mean_edge, self.since_factor, self.factor_positions, self.last_move, self.areas = saved
+        self.published = state
+
+    def check(self) -> None:
+        """The whole patch is a valid disk with its boundary on the cell's faces."""
+        # the whole patch is checked: a fault in the solved half shows in it (its image doubles it)
+        check_disk(self.sim.cell, self.sim.state, self.sim.size, chart=False)
+
+    # --- one iteration ---------------------------------------------------------------------
+    def iterate(self, sim) -> None:
+        from .remesh import relax_tangential, remesh_pass
+        from .simulation import SolverDiverged
+
+        if sim.state is not self.published:
+            self.adopt(sim.state)
+        s = sim.settings
+        last = len(sim.lengths) - 1
+        final = sim.level >= last
+        if sim.level_iteration == 0 and sim.level <= last:
+            X, T, kind, cid, mask = self.mesh
+            counts = {}
+            for _ in range(s.remesh_passes):
+                X, T, kind, cid, mask = remesh_pass(X, T, kind, cid, self.geometry, sim.ideal_length,
+                                                    s.split_threshold, s.collapse_threshold, s.relax_iterations,
+                                                    counts, s.spacing_rounds, s.spacing_band, mask)
+            if final and s.final_relax_iterations:
+                X = relax_tangential(X, T, kind, cid, self.geometry, iters=s.final_relax_iterations, mask=mask)
+            self.mesh = (X, T, kind, cid, mask)
+            self.last_counts = counts
+            self._topology_changed()
+            self.publish(sim)
+            self.check()
+        X, T, kind, cid, mask = self.mesh
+        if self.newton is None:
+            e = X[T[:, [1, 2, 0]]] - X[T]
+            if not self.mean_edge:
+                self.mean_edge = float(np.sqrt(np.einsum("fkj,fkj->fk", e, e)).mean())
+            self.newton = AreaNewton(self.geometry, T, kind, cid, self.mean_edge)
+        refactor = self.since_factor % s.refactor_every == 0
+        if not refactor and self.newton.lu is None:
+            # resumed between refactorizations: rebuild the factorization the straight run reuses
+            _, _, _, values = self.newton.evaluate(self.factor_positions, hessian=True)
+            self.newton.factor(values)
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # checked below
+            area, g, d, values = self.newton.evaluate(X, hessian=refactor)
+            gmax = float(np.abs(g).max()) if self.newton.m else 0.0
+            whole_area = 2 * area if self.unfold is not None else area
+            areas = self.areas
+            if final:
+                areas = (self.areas + [area])[-(s.area_window + 1):]
+                if self._criterion_met(areas, whole_area, gmax, sim.size, s.area_window):
+                    self.areas = areas
+                    self.converged = True
+                    sim.iteration += 1
+                    sim.level_iteration += 1
+                    if sim.level <= last:
+                        sim.next_level()
+                    return
+            new, move, _ = newton_step(self.newton, X, area, g, d, values)
+        if not (np.isfinite(new).all() and np.isfinite(move)) or move > sim.size:
+            self.newton.lu = None
+            raise SolverDiverged(f"the solver diverged at iteration {sim.iteration}; the last good state is kept")
+        if refactor:
+            self.factor_positions = X
+        self.areas = areas
+        self.since_factor += 1
+        self.last_move = move
+        self.mesh = (new, T, kind, cid, mask)
+        self.publish(sim)
+        sim.iteration += 1
+        sim.level_iteration += 1
+        if sim.level < last and sim.level_iteration >= s.newton_per_level:
+            sim.next_level()
+        elif sim.level == last:
+            self.converged = False
+            if sim.level_iteration >= s.level_step_cap:
+                sim.next_level()
+
+    def _criterion_met(self, areas, whole_area, gmax, size, window) -> bool:
+        if len(areas) <= window:
+            return False
+        change = abs(areas[-1] - areas[-1 - window]) / abs(areas[-1])
+        return (change <= AREA_TOLERANCE and gmax <= GRADIENT_TOLERANCE * whole_area / size
+                and self.last_move <= MOVE_TOLERANCE * size)
+
+    def polish(self, sim, iterations: int) -> None:
+        """More Newton iterations on the final net after the growth finished (converged stays honest)."""
+        for _ in range(iterations):
+            self.iterate(sim)
+
+    # --- snapshots and figures -------------------------------------------------------------
+    def scalars(self) -> np.ndarray:
+        fp = self.factor_positions
+        head = [float(self.converged), float(self.since_factor), self.last_move, self.mean_edge, float(len(self.areas))]
+        tail = [] if fp is None else list(fp.ravel())
+        return np.array(head + list(self.areas) + [float(fp is not None)] + tail, np.float64)
+
+    def restore(self, values: np.ndarray) -> None:
+        v = np.asarray(values, np.float64)
+        self.converged = bool(v[0])
+        self.since_factor = int(v[1])
+        self.last_move = float(v[2])
+        self.mean_edge = float(v[3])
+        k = int(v[4])
+        self.areas = [float(a) for a in v[5:5 + k]]
+        has_factor = bool(v[5 + k])
+        self.factor_positions = v[6 + k:].reshape(-1, 3).copy() if has_factor else None
+        self.newton = None
+        self.published = None  # the next iteration adopts the resumed state
+
+    def metrics(self, sim) -> dict:
+        s = sim.settings
+        return {
+            "converged": bool(self.converged),
+            "convergence_criterion": (
+                f"relative patch-area change over the last {s.area_window} Newton iterations <= {AREA_TOLERANCE:g}, "
+                f"max |area gradient along the shape directions| <= {GRADIENT_TOLERANCE:g}*A/a, "
+                f"max particle move <= {MOVE_TOLERANCE:g}*a; else stopped by level_step_cap = {s.level_step_cap}"),
+            "solved_part": "half patch, unfolded by the half-turn about the feature line" if self.unfold is not None
+            else "whole patch",
+            "last_remesh_counts": dict(self.last_counts),
+        }

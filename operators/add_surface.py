@@ -1,0 +1,83 @@
+"""``tpms.add_surface``: a new surface at the 3D cursor, seeded with its cell's particles, with its stack."""
+
+from __future__ import annotations
+
+import bpy
+from bpy.props import EnumProperty, FloatProperty
+
+from ..core.cells import available_cells
+from ..core.settings import DEFAULT_MODE, MODES, Settings, SettingsError, load_preset, preset_for
+from ..properties import CELL_ITEMS, DISPLAY_ITEMS, MODE_ITEMS
+from . import glue, stack
+
+
+def default_settings(cell: str, mode: str) -> Settings:
+    """The cell's default built-in preset for the mode, or the engine's defaults."""
+    try:
+        return load_preset(preset_for(cell, mode, "default"))[1]
+    except SettingsError:
+        return Settings(cell=cell, mode=mode)
+
+
+def new_surface(context, cell: str, size: float, mode: str | None = None, display: str = "MODULE"):
+    """A surface object (linked to the active collection, made active), seeded; raises SettingsError."""
+    if cell.lower() not in {c.lower() for c in available_cells()}:
+        raise SettingsError(f"cell {cell} is not available in this version of the engine "
+                            f"(available: {', '.join(available_cells())})")
+    mode = (mode or DEFAULT_MODE.upper()).lower()
+    if mode not in MODES:
+        raise SettingsError(f"mode {mode.upper()} is not available in this version of the engine "
+                            f"(available: {', '.join(m.upper() for m in MODES)})")
+    mesh = bpy.data.meshes.new(f"TPMS {cell}")
+    obj = bpy.data.objects.new(f"TPMS {cell}", mesh)
+    context.collection.objects.link(obj)
+    scene = context.scene
+    obj.location = scene.cursor.location
+    props = obj.tpms
+    props.is_surface = True
+    glue.apply_settings(props, default_settings(cell, mode))
+    props.cell, props.mode, props.size, props.display = cell, mode.upper(), size, display
+    glue.remember_exact(props, {"size": size})
+    glue.ensure_uid(obj)
+    glue.reset_simulation(obj, glue.settings_from_props(props))
+    stack.ensure_stack(obj)
+    stack.update_stack(obj)
+    for other in context.view_layer.objects:
+        other.select_set(False)
+    obj.select_set(True)
+    context.view_layer.objects.active = obj
+    return obj
+
+
+class TPMS_OT_add_surface(bpy.types.Operator):
+    """Add a triply periodic minimal surface at the 3D cursor, seeded with its cell's particles"""
+
+    bl_idname = "tpms.add_surface"
+    bl_label = "TPMS Surface"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    cell: EnumProperty(name="Cell", items=CELL_ITEMS, default="P", description="Which surface to grow")
+    size: FloatProperty(name="Cell Size", default=2.0, min=1e-4, soft_max=100.0, subtype='DISTANCE', unit='LENGTH',
+                        description="Edge a of the cubic cell, in scene length units")
+    mode: EnumProperty(name="Mode", items=MODE_ITEMS, default=DEFAULT_MODE.upper(),
+                       description="Which model moves the particles")
+    display: EnumProperty(name="Display", items=DISPLAY_ITEMS, default="MODULE",
+                          description="What the viewport shows: the patch, the module or the lattice")
+
+    def execute(self, context):
+        if context.mode != 'OBJECT' and bpy.ops.object.mode_set.poll():
+            bpy.ops.object.mode_set(mode='OBJECT')
+        try:
+            obj = new_surface(context, self.cell, self.size, self.mode, self.display)
+        except SettingsError as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"added {obj.name}: {len(obj.data.vertices)} particles; press Grow")
+        return {'FINISHED'}
+
+
+def menu_func(self, context):
+    self.layout.operator(TPMS_OT_add_surface.bl_idname, text="TPMS Surface", icon='MESH_ICOSPHERE')
+
+
+classes = (TPMS_OT_add_surface,)

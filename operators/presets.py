@@ -1,0 +1,250 @@
+"""Presets as JSON data, never Python: the shipped ones in ``presets/``, the user's own under
+``bpy.utils.extension_path_user(<package>, path="presets")``.
+
+A preset is the core's settings (``core.settings.settings_from_dict`` checks keys, types and bounds)
+plus an optional ``"blender"`` object with the display: ``display``, ``lattice`` ([x, y, z]),
+``weld``, ``substeps``, ``time_budget``.  On top of the core's checks, the extension refuses
+ideal lengths below ``MIN_LENGTH`` (L/a), more than ``MAX_LATTICE`` cells per axis and more than
+``MAX_PARTICLES`` estimated particles in the lattice.  A rejected preset changes nothing.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import bpy
+from bpy.props import StringProperty
+
+from ..core import estimate
+from ..core.settings import MIN_LENGTH as CORE_MIN_LENGTH
+from ..core.settings import PRESET_DIR, PRESET_SCHEMA_VERSION, SettingsError, settings_from_dict
+from . import glue
+from .grow import active_surface, refresh
+
+MIN_LENGTH = CORE_MIN_LENGTH  # L/a; the core's bound (the shipped P-fine goes to 0.0028, below the 0.003 once proposed)
+MAX_LATTICE = 10  # cells per axis
+MAX_PARTICLES = 1_000_000  # estimated, in the lattice the preset asks for
+MAX_BYTES = 256 * 1024
+BLENDER_KEYS = {"display": str, "lattice": list, "weld": bool, "substeps": int, "time_budget": (int, float)}
+NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9 _.-]{0,62}$")
+
+
+def _package() -> str:
+    return __package__.rpartition(".")[0]
+
+
+def user_dir(create: bool = True) -> Path:
+    try:
+        return Path(bpy.utils.extension_path_user(_package(), path="presets", create=create))
+    except (ValueError, RuntimeError):  # imported outside an extension repository (development)
+        path = Path(bpy.utils.user_resource('CONFIG', path="tpms_grower_presets", create=create))
+        return path
+
+
+def builtin_paths() -> list[Path]:
+    return sorted(PRESET_DIR.glob("*.json"), key=lambda p: p.stem.lower())
+
+
+def user_paths() -> list[Path]:
+    folder = user_dir(create=False)
+    return sorted(folder.glob("*.json"), key=lambda p: p.stem.lower()) if folder.is_dir() else []
+
+
+def _reject_constant(name):
+    raise ValueError(f"{name} is not a number JSON allows")
+
+
+def parse_preset(text: str, source: str):
+    """(settings, blender options) of a preset's text; raises SettingsError with a one-line message."""
+    if len(text.encode("utf-8", "replace")) > MAX_BYTES:
+        raise SettingsError(f"preset {source}: larger than {MAX_BYTES // 1024} KB, not a preset")
+    try:
+        data = json.loads(text, parse_constant=_reject_constant)
+    except ValueError as exc:
+        raise SettingsError(f"preset {source}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise SettingsError(f"preset {source}: not a JSON object")
+    data = dict(data)
+    options = data.pop("blender", {})
+    if not isinstance(options, dict):
+        raise SettingsError(f"preset {source}: 'blender' must be an object")
+    for key, value in options.items():
+        if key not in BLENDER_KEYS:
+            raise SettingsError(f"preset {source}: unknown key 'blender.{key}'")
+        if isinstance(value, bool) and BLENDER_KEYS[key] is not bool or not isinstance(value, BLENDER_KEYS[key]):
+            raise SettingsError(f"preset {source}: blender.{key} has the wrong type ({type(value).__name__})")
+    if "display" in options and options["display"] not in ("PATCH", "MODULE", "LATTICE"):
+        raise SettingsError(f"preset {source}: blender.display must be PATCH, MODULE or LATTICE")
+    lattice = options.get("lattice", [1, 1, 1])
+    if len(lattice) != 3 or not all(isinstance(v, int) and not isinstance(v, bool) for v in lattice):
+        raise SettingsError(f"preset {source}: blender.lattice must be three whole numbers")
+    if not all(1 <= v <= MAX_LATTICE for v in lattice):
+        raise SettingsError(f"preset {source}: lattice {lattice} has more than {MAX_LATTICE} cells per axis "
+                            "(or fewer than 1)")
+    if not 1 <= options.get("substeps", 1) <= 100000 or not 1 <= options.get("time_budget", 1) <= 2000:
+        raise SettingsError(f"preset {source}: substeps must be 1-100000 and time_budget 1-2000 ms")
+    settings = settings_from_dict(data, source)
+    smallest = min(settings.levels())
+    if smallest < MIN_LENGTH:
+        raise SettingsError(f"preset {source}: ideal length L/a = {smallest:g} is below {MIN_LENGTH:g}")
+    particles = estimate.lattice_particles(settings, tuple(lattice))
+    if particles > MAX_PARTICLES:
+        raise SettingsError(f"preset {source}: about {particles:,} particles estimated in its lattice, "
+                            f"more than {MAX_PARTICLES:,}")
+    return settings, options
+
+
+def read_preset(path: Path):
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SettingsError(f"preset {path.name}: cannot be read ({exc})") from None
+    return parse_preset(text, path.name)
+
+
+def apply_preset(obj, path: Path) -> str:
+    """Validate, then apply to the surface and reset it to the seed; nothing changes on an error."""
+    settings, options = read_preset(path)
+    props = obj.tpms
+    size = glue._float(props, "size", glue._exact(props))
+    glue.apply_settings(props, settings)
+    props.size = size  # the cell size is the scene's, not the preset's
+    glue.remember_exact(props, {"size": size})
+    if "display" in options:
+        props.display = options["display"]
+    if "lattice" in options:
+        props.lattice_x, props.lattice_y, props.lattice_z = options["lattice"]
+    for key in ("weld", "substeps", "time_budget"):
+        if key in options:
+            setattr(props, key, options[key])
+    sim = glue.reset_simulation(obj, glue.settings_from_props(props))
+    refresh(obj, sim)
+    props.status = f"preset {Path(path).stem} applied: {settings.description or 'no description'}"
+    return props.status
+
+
+def preset_dict(obj, name: str) -> dict:
+    props = obj.tpms
+    settings = glue.settings_from_props(props)
+    data = {"schema_version": PRESET_SCHEMA_VERSION, "name": name}
+    data.update(settings.to_json_dict())
+    data["blender"] = {"display": props.display, "lattice": [props.lattice_x, props.lattice_y, props.lattice_z],
+                       "weld": bool(props.weld), "substeps": int(props.substeps),
+                       "time_budget": float(props.time_budget)}
+    return data
+
+
+def find_preset(name: str) -> Path | None:
+    for path in user_paths() + builtin_paths():
+        if path.stem.lower() == name.lower():
+            return path
+    return None
+
+
+class TPMS_OT_preset_apply(bpy.types.Operator):
+    """Apply a preset to the active surface (settings and display; the cell size stays) and reset it to the seed"""
+
+    bl_idname = "tpms.preset_apply"
+    bl_label = "Apply Preset"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    name: StringProperty(name="Preset", description="Name of a shipped or saved preset")
+    filepath: StringProperty(name="File", subtype='FILE_PATH', description="A preset .json file (instead of a name)")
+
+    @classmethod
+    def poll(cls, context):
+        return active_surface(context) is not None
+
+    def execute(self, context):
+        obj = active_surface(context)
+        path = Path(bpy.path.abspath(self.filepath)) if self.filepath else find_preset(self.name)
+        if path is None:
+            self.report({'ERROR'}, f"no preset called {self.name!r}")
+            return {'CANCELLED'}
+        try:
+            message = apply_preset(obj, path)
+        except SettingsError as exc:
+            obj.tpms.status = str(exc)
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        self.report({'INFO'}, message)
+        return {'FINISHED'}
+
+
+class TPMS_OT_preset_save(bpy.types.Operator):
+    """Save the active surface's settings as a preset of your own (JSON, in the extension's user folder)"""
+
+    bl_idname = "tpms.preset_save"
+    bl_label = "Save Preset"
+
+    name: StringProperty(name="Name", default="My preset",
+                         description="Name of the preset: letters, digits, spaces, '-', '_' and '.'")
+
+    @classmethod
+    def poll(cls, context):
+        return active_surface(context) is not None
+
+    def invoke(self, context, event):
+        return context.window_manager.invoke_props_dialog(self)
+
+    def execute(self, context):
+        obj = active_surface(context)
+        if not NAME_PATTERN.match(self.name):
+            self.report({'ERROR'}, f"preset name {self.name!r}: use letters, digits, spaces, '-', '_', '.'")
+            return {'CANCELLED'}
+        try:
+            data = preset_dict(obj, self.name)
+            parse_preset(json.dumps(data), self.name)  # never save what could not be loaded
+        except SettingsError as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        path = user_dir() / f"{self.name}.json"
+        path.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+        self.report({'INFO'}, f"saved preset {self.name} to {path}")
+        return {'FINISHED'}
+
+
+class TPMS_OT_preset_delete(bpy.types.Operator):
+    """Delete one of your own presets (shipped presets cannot be deleted)"""
+
+    bl_idname = "tpms.preset_delete"
+    bl_label = "Delete Preset"
+
+    name: StringProperty(name="Name", description="Name of a preset you saved")
+
+    def invoke(self, context, event):
+        return context.window_manager.invoke_confirm(self, event)
+
+    def execute(self, context):
+        for path in user_paths():
+            if path.stem == self.name:
+                path.unlink()
+                self.report({'INFO'}, f"deleted preset {self.name}")
+                return {'FINISHED'}
+        self.report({'ERROR'}, f"no preset of yours called {self.name!r} (shipped presets cannot be deleted)")
+        return {'CANCELLED'}
+
+
+class TPMS_MT_presets(bpy.types.Menu):
+    bl_idname = "TPMS_MT_presets"
+    bl_label = "Presets"
+
+    def draw(self, context):
+        layout = self.layout
+        for path in builtin_paths():
+            layout.operator(TPMS_OT_preset_apply.bl_idname, text=path.stem).name = path.stem
+        users = user_paths()
+        if users:
+            layout.separator()
+            for path in users:
+                row = layout.row(align=True)
+                row.operator(TPMS_OT_preset_apply.bl_idname, text=path.stem).filepath = str(path)
+                row.operator(TPMS_OT_preset_delete.bl_idname, text="", icon='X').name = path.stem
+        layout.separator()
+        layout.operator(TPMS_OT_preset_save.bl_idname, icon='ADD')
+
+
+classes = (TPMS_OT_preset_apply, TPMS_OT_preset_save, TPMS_OT_preset_delete, TPMS_MT_presets)

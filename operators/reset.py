@@ -1,0 +1,41 @@
+"""``tpms.reset``: the active surface back to its cell's seed (5 particles for P), settings kept."""
+
+from __future__ import annotations
+
+import bpy
+
+from ..core.settings import SettingsError
+from . import glue
+from .grow import RUNNING, active_surface, figures, refresh
+
+
+class TPMS_OT_reset(bpy.types.Operator):
+    """Return the active TPMS surface to its seed; the settings stay as they are"""
+
+    bl_idname = "tpms.reset"
+    bl_label = "Reset"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        obj = active_surface(context)
+        return obj is not None and obj.mode == 'OBJECT'
+
+    def execute(self, context):
+        obj = active_surface(context)
+        for session in RUNNING:
+            if session.uid == obj.tpms.uid:
+                session.stop("the surface was reset: growth stopped")
+        try:
+            settings = glue.settings_from_props(obj.tpms)
+        except SettingsError as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        sim = glue.reset_simulation(obj, settings)
+        refresh(obj, sim)
+        obj.tpms.status = "reset to the seed: " + figures(sim)
+        self.report({'INFO'}, obj.tpms.status)
+        return {'FINISHED'}
+
+
+classes = (TPMS_OT_reset,)

@@ -1,0 +1,256 @@
+"""The reflect-to-array modifier stack: one Geometry Nodes group for every cell, operations as data.
+
+The patch (the surface object's own mesh) is instanced on the points of a small "operations" mesh
+whose ``FLOAT4X4`` point attribute ``tpms_matrix`` holds the cell's symmetry operations (from
+``core.symmetry.group_closure``, translations scaled by the cell size) and whose boolean
+``tpms_flip`` marks the copies whose winding reverses.  Set Instance Transform places each copy: the
+module, as unrealized instances.  The lattice nests the module on three Mesh Lines (X, Y, Z), still
+instances.  Realizing happens only for the welded display, for render (Is Viewport) and for bake.
+
+Welding uses the seam map core knows (``core.symmetry.reflect``), never Merge by Distance: weld.py
+keeps a helper mesh welded live (topology only when the patch's changes, positions each tick) and
+the group shows it through a second Object Info when Weld is on.  The live, unwelded view
+is smooth across seams too: the patch's normals are set so that they agree with every copy's
+(glue.seam_normals).
+
+Only node settings common to Blender 4.2-5.0 are used (no Mode of Merge by Distance or Transform
+Geometry, which became sockets in 5.0, are needed; Realize Instances' extra 5.0 inputs are left at
+their defaults).
+"""
+
+from __future__ import annotations
+
+import bpy
+import numpy as np
+
+from ..core.cells import load_cell
+
+GROUP_NAME = "TPMS Reflect"
+GROUP_VERSION = 2
+MODIFIER_NAME = "TPMS Reflect"
+SOLIDIFY_NAME = "TPMS Thickness"
+# Faces above which a display level falls back to the next smaller one.
+VIEW_FACE_LIMIT = {False: 8_000_000, True: 2_000_000}  # live instances, welded (realized) geometry
+
+INPUTS = (
+    ("Operations", "NodeSocketObject", None),
+    ("Module", "NodeSocketBool", False),
+    ("Lattice", "NodeSocketBool", False),
+    ("Weld", "NodeSocketBool", False),
+    ("Welded", "NodeSocketObject", None),
+    ("Period", "NodeSocketFloat", 1.0),
+    ("Count X", "NodeSocketInt", 1),
+    ("Count Y", "NodeSocketInt", 1),
+    ("Count Z", "NodeSocketInt", 1),
+)
+
+
+def _build_group() -> bpy.types.NodeTree:
+    nt = bpy.data.node_groups.new(GROUP_NAME, 'GeometryNodeTree')
+    nt["tpms_version"] = GROUP_VERSION
+    iface = nt.interface
+    iface.new_socket("Geometry", in_out='INPUT', socket_type='NodeSocketGeometry')
+    for name, socket_type, default in INPUTS:
+        item = iface.new_socket(name, in_out='INPUT', socket_type=socket_type)
+        if default is not None:
+            item.default_value = default
+        if socket_type == "NodeSocketInt":
+            item.min_value = 1
+    iface.new_socket("Geometry", in_out='OUTPUT', socket_type='NodeSocketGeometry')
+
+    N, L = nt.nodes, nt.links
+    gi = N.new("NodeGroupInput")
+    go = N.new("NodeGroupOutput")
+    patch = gi.outputs["Geometry"]
+
+    def node(kind, **settings):
+        n = N.new(kind)
+        for key, value in settings.items():
+            setattr(n, key, value)
+        return n
+
+    def named(name, data_type):
+        n = node("GeometryNodeInputNamedAttribute", data_type=data_type)
+        n.inputs["Name"].default_value = name
+        return n.outputs["Attribute"]
+
+    def switch(flag, false, true):
+        n = node("GeometryNodeSwitch", input_type='GEOMETRY')
+        L.new(flag, n.inputs["Switch"])
+        L.new(false, n.inputs["False"])
+        L.new(true, n.inputs["True"])
+        return n.outputs[0]
+
+    def instance(points, geometry):
+        n = node("GeometryNodeInstanceOnPoints")
+        L.new(points, n.inputs["Points"])
+        L.new(geometry, n.inputs["Instance"])
+        return n.outputs["Instances"]
+
+    info = node("GeometryNodeObjectInfo")
+    L.new(gi.outputs["Operations"], info.inputs["Object"])
+    placed = node("GeometryNodeSetInstanceTransform")
+    L.new(instance(info.outputs["Geometry"], patch), placed.inputs["Instances"])
+    L.new(named("tpms_matrix", 'FLOAT4X4'), placed.inputs["Transform"])
+    module = placed.outputs[0]
+
+    lattice = module
+    for axis, count in zip("XYZ", ("Count X", "Count Y", "Count Z")):
+        line = node("GeometryNodeMeshLine")
+        L.new(gi.outputs[count], line.inputs["Count"])
+        offset = node("ShaderNodeCombineXYZ")
+        L.new(gi.outputs["Period"], offset.inputs[axis])
+        L.new(offset.outputs[0], line.inputs["Offset"])
+        lattice = instance(line.outputs[0], lattice)
+
+    welded = node("GeometryNodeObjectInfo")  # the helper mesh that weld.py keeps welded (original space)
+    L.new(gi.outputs["Welded"], welded.inputs["Object"])
+    module_out = switch(gi.outputs["Weld"], module, welded.outputs["Geometry"])
+    lattice_out = switch(gi.outputs["Weld"], lattice, welded.outputs["Geometry"])
+    shown = switch(gi.outputs["Lattice"], switch(gi.outputs["Module"], patch, module_out), lattice_out)
+
+    viewport = node("GeometryNodeIsViewport")
+    render = node("GeometryNodeRealizeInstances")
+    L.new(shown, render.inputs[0])
+    L.new(switch(viewport.outputs[0], render.outputs[0], shown), go.inputs[0])
+    for i, n in enumerate(N):
+        n.location = (200 * (i % 8), -150 * (i // 8))
+    return nt
+
+
+def ensure_group() -> bpy.types.NodeTree:
+    nt = bpy.data.node_groups.get(GROUP_NAME)
+    if nt is not None and nt.get("tpms_version") == GROUP_VERSION:
+        return nt
+    if nt is not None:
+        nt.name = GROUP_NAME + " (old)"
+    return _build_group()
+
+
+def operations_object(cell_name: str, size: float) -> bpy.types.Object:
+    """The mesh of points carrying the cell's operations (matrices in scene units), shared per cell and size."""
+    name = f"TPMS Operations {cell_name} {size:.9g}"
+    obj = bpy.data.objects.get(name)
+    if obj is not None and obj.type == 'MESH' and "tpms_matrix" in obj.data.attributes:
+        return obj
+    from .glue import group_for
+
+    group = group_for(cell_name)
+    mats = group.matrices.copy()
+    mats[:, :3, 3] *= size
+    mesh = bpy.data.meshes.new(name)
+    mesh.vertices.add(len(mats))
+    mesh.attributes["position"].data.foreach_set("vector", np.ascontiguousarray(mats[:, :3, 3], np.float32).ravel())
+    # Blender stores 4x4 matrices column by column
+    mesh.attributes.new("tpms_matrix", 'FLOAT4X4', 'POINT').data.foreach_set(
+        "value", np.ascontiguousarray(mats.transpose(0, 2, 1), np.float32).ravel())
+    mesh.attributes.new("tpms_flip", 'BOOLEAN', 'POINT').data.foreach_set("value", group.parity.astype(bool))
+    if obj is None:
+        obj = bpy.data.objects.new(name, mesh)
+    else:
+        obj.data = mesh
+    obj.hide_render = True
+    return obj
+
+
+def _identifiers(nt):
+    return {item.name: item.identifier for item in nt.interface.items_tree
+            if getattr(item, "item_type", "SOCKET") == 'SOCKET' and item.in_out == 'INPUT'}
+
+
+def ensure_stack(obj) -> bpy.types.Modifier:
+    mod = obj.modifiers.get(MODIFIER_NAME)
+    if mod is None or mod.type != 'NODES':
+        mod = obj.modifiers.new(MODIFIER_NAME, 'NODES')
+    nt = ensure_group()
+    if mod.node_group is not nt:
+        mod.node_group = nt
+    sol = obj.modifiers.get(SOLIDIFY_NAME)
+    if sol is None:
+        sol = obj.modifiers.new(SOLIDIFY_NAME, 'SOLIDIFY')
+        sol.offset = 0.0
+        sol.use_even_offset = True
+    return mod
+
+
+def effective_display(props, triangles: int) -> str:
+    """The display level shown: the one asked for, or smaller when its face count is too high."""
+    limit = VIEW_FACE_LIMIT[bool(props.weld)]
+    order = ["PATCH", "MODULE", "LATTICE"]
+    level = order.index(props.display)
+    copies = load_cell(props.cell).group_order
+    faces = {"PATCH": triangles, "MODULE": triangles * copies,
+             "LATTICE": triangles * copies * props.lattice_x * props.lattice_y * props.lattice_z}
+    while level > 0 and faces[order[level]] > limit:
+        level -= 1
+    return order[level]
+
+
+def welded_object(obj, shown: str):
+    """The welded helper for the shown level, brought up to date (None when nothing welded is shown)."""
+    from . import glue, weld
+
+    props = obj.tpms
+    if not props.weld or shown == "PATCH" or not props.uid:
+        return None
+    sim = glue.cached(obj)
+    if sim is None:
+        try:
+            sim, _ = glue.load_simulation(obj, glue.settings_from_props(props))
+        except Exception:  # settings that cannot be used: show nothing welded
+            return None
+    counts = (props.lattice_x, props.lattice_y, props.lattice_z) if shown == "LATTICE" else (1, 1, 1)
+    return weld.update_welded(props.uid, sim, counts)
+
+
+def update_stack(obj, triangles: int | None = None) -> str:
+    """Set the stack's inputs from the object's properties; returns the display level shown."""
+    props = obj.tpms
+    mod = ensure_stack(obj)
+    ids = _identifiers(mod.node_group)
+    if triangles is None:
+        triangles = len(obj.data.polygons)
+    shown = effective_display(props, triangles)
+    size = float(props.size)
+    cell = load_cell(props.cell)
+    values = {
+        "Operations": operations_object(props.cell, size),
+        "Module": shown in ("MODULE", "LATTICE"),
+        "Lattice": shown == "LATTICE",
+        "Weld": bool(props.weld),
+        "Welded": welded_object(obj, shown),
+        "Period": cell.lattice_period * size,
+        "Count X": int(props.lattice_x),
+        "Count Y": int(props.lattice_y),
+        "Count Z": int(props.lattice_z),
+    }
+    changed = False
+    for name, value in values.items():
+        key = ids[name]
+        if value is None:
+            continue
+        current = mod.get(key)
+        if isinstance(value, float):
+            same = current is not None and abs(float(current) - value) <= 1e-12 * max(1.0, abs(value))
+        else:
+            same = current == value
+        if not same:
+            mod[key] = value
+            changed = True
+    sol = obj.modifiers[SOLIDIFY_NAME]
+    if sol.show_viewport != props.use_solidify or sol.show_render != props.use_solidify:
+        sol.show_viewport = sol.show_render = props.use_solidify
+    if abs(sol.thickness - props.thickness) > 1e-12:
+        sol.thickness = props.thickness
+    from . import glue
+
+    seams = not props.weld and shown != "PATCH"
+    if seams != ("custom_normal" in obj.data.attributes):
+        sim = glue.cached(obj)
+        if sim is not None and glue.mesh_matches_written(obj, sim):
+            glue.write(obj, sim)  # sets or clears the seam normals
+    if props.display_effective != shown:
+        props.display_effective = shown
+    if changed:
+        obj.update_tag()
+    return shown

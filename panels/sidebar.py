@@ -1,0 +1,185 @@
+"""The sidebar tab "TPMS": Cell, Growth, Solver, Reflect & Lattice, Analysis, Bake; presets in the header."""
+
+from __future__ import annotations
+
+import bpy
+
+from ..core import estimate
+from ..core.settings import SettingsError
+from ..operators import glue
+from ..operators.grow import RUNNING, active_surface
+from . import plots
+
+
+SOAP_PROPS = ("newton_per_level", "refactor_every", "remesh_passes", "relax_iterations", "final_relax_iterations",
+              "area_window")
+
+
+class TPMS_PT_base:
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "TPMS"
+
+
+class TPMS_PT_main(TPMS_PT_base, bpy.types.Panel):
+    bl_idname = "TPMS_PT_main"
+    bl_label = "TPMS Grower"
+
+    def draw_header_preset(self, context):
+        if active_surface(context) is not None:
+            self.layout.menu("TPMS_MT_presets", text="Presets", icon='PRESET')
+
+    def draw(self, context):
+        layout = self.layout
+        obj = active_surface(context)
+        if obj is None:
+            layout.label(text="No TPMS surface is active")
+            layout.operator("tpms.add_surface", icon='ADD')
+            return
+        row = layout.row(align=True)
+        running = any(s.uid == obj.tpms.uid for s in RUNNING)
+        row.operator("tpms.grow", text="Growing…" if running else "Grow", icon='PLAY', depress=running)
+        row.operator("tpms.reset", icon='FILE_REFRESH')
+        if obj.tpms.status:
+            layout.label(text=obj.tpms.status[:120], icon='INFO')
+
+
+class TPMS_PT_sub(TPMS_PT_base):
+    bl_parent_id = "TPMS_PT_main"
+
+    @classmethod
+    def poll(cls, context):
+        return active_surface(context) is not None
+
+
+class TPMS_PT_cell(TPMS_PT_sub, bpy.types.Panel):
+    bl_idname = "TPMS_PT_cell"
+    bl_label = "Cell"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        props = active_surface(context).tpms
+        layout.prop(props, "cell")
+        layout.prop(props, "size")
+        layout.prop(props, "mode")
+        if props.description:
+            layout.label(text=props.description[:120])
+
+
+class TPMS_PT_growth(TPMS_PT_sub, bpy.types.Panel):
+    bl_idname = "TPMS_PT_growth"
+    bl_label = "Growth"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        props = active_surface(context).tpms
+        col = layout.column(align=True)
+        col.prop(props, "length_start")
+        col.prop(props, "length_target")
+        col.prop(props, "length_rate")
+        layout.prop(props, "length_levels")
+        layout.prop(props, "lengths")
+        if props.lengths == 'MULTIPLE':
+            layout.prop(props, "ring_radii")
+        col = layout.column(align=True)
+        col.prop(props, "substeps")
+        col.prop(props, "time_budget")
+        col.prop(props, "tick_interval")
+        try:
+            settings = glue.settings_from_props(props)
+            box = layout.box()
+            box.label(text=f"Estimated: {estimate.patch_particles(settings):,} particles in the patch, "
+                           f"{estimate.patch_particles(settings) * estimate.module_copies(settings):,} in the module")
+            box.label(text=f"Strut length: {estimate.strut_length(settings):.4g} (L/a {min(settings.levels()):.4g})")
+        except SettingsError as exc:
+            layout.label(text=str(exc)[:120], icon='ERROR')
+
+
+class TPMS_PT_solver(TPMS_PT_sub, bpy.types.Panel):
+    bl_idname = "TPMS_PT_solver"
+    bl_label = "Solver"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        props = active_surface(context).tpms
+        for name in ("stiffness", "k", "dt", "damping", "split_threshold", "collapse_threshold",
+                     "topology_every", "settle_tolerance", "level_step_cap", "seed"):
+            layout.prop(props, name)
+        if props.mode == 'SOAP':
+            box = layout.box()
+            box.label(text="Soap film")
+            for name in SOAP_PROPS:
+                box.prop(props, name)
+
+
+class TPMS_PT_reflect(TPMS_PT_sub, bpy.types.Panel):
+    bl_idname = "TPMS_PT_reflect"
+    bl_label = "Reflect & Lattice"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        props = active_surface(context).tpms
+        layout.prop(props, "display")
+        col = layout.column(align=True)
+        col.prop(props, "lattice_x")
+        col.prop(props, "lattice_y")
+        col.prop(props, "lattice_z")
+        layout.prop(props, "weld")
+        row = layout.row(heading="Thickness")
+        row.prop(props, "use_solidify", text="")
+        sub = row.row()
+        sub.active = props.use_solidify
+        sub.prop(props, "thickness", text="")
+        if props.display_effective and props.display_effective != props.display:
+            layout.label(text=f"Showing {props.display_effective.lower()}: too many faces", icon='INFO')
+
+
+class TPMS_PT_analysis(TPMS_PT_sub, bpy.types.Panel):
+    bl_idname = "TPMS_PT_analysis"
+    bl_label = "Analysis"
+
+    def draw(self, context):
+        layout = self.layout
+        obj = active_surface(context)
+        sim = glue.cached(obj)
+        if sim is None:
+            layout.label(text=f"{len(obj.data.vertices)} particles, {len(obj.data.edges)} springs")
+        else:
+            m = sim.metrics()
+            col = layout.column(align=True)
+            col.label(text=f"Particles {m['particles']:,}   Springs {m['springs']:,}")
+            col.label(text=f"Ideal length {sim.ideal_length:.4g}   Iteration {sim.iteration}")
+            col.label(text=f"Area error {100 * m['area_error']:+.3f} %   Spread {100 * m['length_cv']:.2f} %")
+        growth, lengths = plots.plot_images(obj)
+        for title, img in (("Growth: particles (blue), |area error| (orange)", growth),
+                           ("Spring length / L (0–2)", lengths)):
+            if img is not None:
+                layout.label(text=title)
+                layout.template_icon(icon_value=layout.icon(img), scale=6.0)
+
+
+class TPMS_PT_bake(TPMS_PT_sub, bpy.types.Panel):
+    bl_idname = "TPMS_PT_bake"
+    bl_label = "Bake"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        props = active_surface(context).tpms
+        layout.prop(props, "bake_what")
+        layout.prop(props, "bake_struts")
+        row = layout.row(heading="Record Stages")
+        row.prop(props, "record_stages", text="")
+        sub = row.row()
+        sub.active = props.record_stages
+        sub.prop(props, "record_every")
+        layout.operator("tpms.bake", icon='MESH_DATA')
+
+
+classes = (TPMS_PT_main, TPMS_PT_cell, TPMS_PT_growth, TPMS_PT_solver, TPMS_PT_reflect, TPMS_PT_analysis,
+           TPMS_PT_bake)

@@ -1,0 +1,176 @@
+"""``Object.tpms``: every setting of a surface, its display and its bake, as one PropertyGroup.
+
+The solver settings mirror :class:`core.settings.Settings` field by field (same names); the
+translation to a ``Settings`` lives in ``operators/glue.py``.  Lengths of the schedule are
+fractions of the cell size ``a`` (L/a); the cell size itself is a scene distance.
+"""
+
+import bpy
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
+
+CELL_ITEMS = [
+    ("P", "P (Schwarz)", "Schwarz P surface: the 1/48 orthoscheme of the cube, 4 mirrors"),
+    ("D", "D (Schwarz)", "Schwarz D surface: a patch bounded by mirrors and half-turn lines"),
+]
+MODE_ITEMS = [
+    ("SOAP", "Soap film", "Soap-film solver: the net relaxes towards a true minimal surface (area and spacing)"),
+    ("THESIS", "Thesis", "The thesis's particle-spring model: springs only, one ideal length per level"),
+]
+DISPLAY_ITEMS = [
+    ("PATCH", "Patch", "Show only the grown patch, the fundamental piece the solver works on"),
+    ("MODULE", "Module", "Show the patch mapped by the cell's symmetry operations into the cube module"),
+    ("LATTICE", "Lattice", "Show the module repeated as a lattice of X × Y × Z cells"),
+]
+LENGTHS_ITEMS = [
+    ("SINGLE", "Single", "Every spring has the level's ideal length L"),
+    ("MULTIPLE", "Multiple", "Rings of springs around a particle get their own lengths (fractions of L, thesis 4.3)"),
+]
+BAKE_ITEMS = [
+    ("MODULE", "Module", "Bake the welded module (48 copies of the patch for P and D)"),
+    ("LATTICE", "Lattice", "Bake the realized, welded lattice of X × Y × Z modules"),
+]
+
+
+def _stack_update(self, context):
+    from .operators import stack
+
+    obj = self.id_data
+    if isinstance(obj, bpy.types.Object) and self.is_surface:
+        try:
+            stack.update_stack(obj)
+        except ReferenceError:
+            pass
+
+
+class TPMS_ObjectSettings(bpy.types.PropertyGroup):
+    is_surface: BoolProperty(
+        name="TPMS Surface", default=False,
+        description="Marks an object owned by TPMS Grower: its mesh is the solver's patch (no unit)")
+    uid: StringProperty(
+        name="Surface ID", default="",
+        description="Identifies the surface's solver state across renames (internal, no unit)")
+
+    # --- cell -------------------------------------------------------------------------------
+    cell: EnumProperty(name="Cell", items=CELL_ITEMS, default="P",
+                       description="Which triply periodic minimal surface to grow (changing it resets the growth)")
+    size: FloatProperty(
+        name="Cell Size", default=2.0, min=1e-4, soft_max=100.0, subtype='DISTANCE', unit='LENGTH',
+        description="Edge a of the cubic cell, in scene length units (changing it resets the growth)")
+    mode: EnumProperty(name="Mode", items=MODE_ITEMS, default="THESIS",
+                       description="Which model moves the particles (changing it resets the growth)")
+
+    # --- growth (ideal-length schedule) --------------------------------------------------------
+    length_start: FloatProperty(
+        name="Start Length", default=0.23, min=1e-4, max=1.0, soft_min=0.002, precision=4,
+        description="Ideal spring length L at the first level, as a fraction of the cell size a (L/a)")
+    length_target: FloatProperty(
+        name="Target Length", default=0.031, min=1e-4, max=1.0, soft_min=0.002, precision=4,
+        description="Ideal spring length L at the last level, as a fraction of the cell size a (L/a); "
+                    "smaller means more particles")
+    length_rate: FloatProperty(
+        name="Rate", default=0.7, min=1e-3, max=0.999, soft_min=0.05, soft_max=0.95, precision=3,
+        description="Each level's ideal length is the previous one times this factor (no unit, 0–1)")
+    length_levels: StringProperty(
+        name="Levels", default="",
+        description="Explicit ideal lengths, comma-separated, largest first; empty: use start, target and rate (fractions L/a)")
+    lengths: EnumProperty(name="Lengths", items=LENGTHS_ITEMS, default="SINGLE",
+                          description="One ideal length for every spring, or ring lengths around each particle (choice)")
+    ring_radii: StringProperty(
+        name="Ring Radii", default="",
+        description="With multiple lengths: ring radii as fractions of L, comma-separated, largest first (0–1)")
+
+    # --- solver -------------------------------------------------------------------------------
+    stiffness: FloatProperty(name="Stiffness", default=1.0, min=1e-9, soft_max=10.0,
+                             description="Spring stiffness s: force per unit of length difference (1/time)")
+    k: FloatProperty(name="k", default=10.0, min=1e-9, soft_max=1000.0,
+                     description="A stretched spring pulls k times harder than a compressed one pushes (ratio, no unit)")
+    dt: FloatProperty(name="Time Step", default=0.02, min=1e-9, soft_max=1.0, precision=4,
+                      description="Time step: a particle moves by this times its summed force per iteration (time)")
+    damping: FloatProperty(name="Damping", default=0.0, min=0.0, max=0.999,
+                           description="Spring damper c: fraction of the relative velocity removed (0–1, no unit)")
+    split_threshold: FloatProperty(
+        name="Split", default=1.5, min=1e-3, soft_min=1.01, soft_max=4.0,
+        description="A spring longer than this times L gets a new particle at its middle (multiple of L)")
+    collapse_threshold: FloatProperty(
+        name="Collapse", default=0.5, min=1e-3, soft_max=0.99,
+        description="A spring shorter than this times L loses one of its particles (multiple of L)")
+    topology_every: IntProperty(name="Topology Every", default=10, min=1, soft_max=1000,
+                                description="Iterations between growth (split, collapse, re-join) passes (iterations)")
+    settle_tolerance: FloatProperty(
+        name="Settle Tolerance", default=1e-4, min=1e-12, soft_max=1.0, precision=6,
+        description="A level has settled when no particle moves more than this times L per iteration (multiple of L)")
+    level_step_cap: IntProperty(name="Level Cap", default=3000, min=1, soft_max=100000,
+                                description="Iterations per level at most (iterations)")
+    seed: IntProperty(name="Seed", default=0, min=0,
+                      description="Seed of the random numbers (jitter of new particles); same seed, same growth (no unit)")
+    # soap mode (core/soap.py); the thesis mode ignores these
+    newton_per_level: IntProperty(name="Newton per Level", default=1, min=0, soft_max=1000,
+                                  description="Soap: Newton iterations on the area at each level before the last "
+                                              "(iterations)")
+    refactor_every: IntProperty(name="Refactor Every", default=2, min=1, soft_max=1000,
+                                description="Soap: Newton iterations per factorization of the area Hessian "
+                                            "(iterations)")
+    remesh_passes: IntProperty(name="Remesh Passes", default=1, min=0, soft_max=100,
+                               description="Soap: remeshing passes at the start of each level (passes)")
+    relax_iterations: IntProperty(name="Relax Iterations", default=8, min=0, soft_max=10000,
+                                  description="Soap: tangential spring relaxations in each remeshing pass "
+                                              "(iterations)")
+    final_relax_iterations: IntProperty(name="Final Relax", default=20, min=0, soft_max=100000,
+                                        description="Soap: extra relaxations before the last level's Newton "
+                                                    "iterations (iterations)")
+    area_window: IntProperty(name="Area Window", default=2, min=1, soft_max=1000,
+                             description="Soap: converged when the relative area change stays at most 1e-10 over "
+                                         "this many iterations (iterations)")
+    exact_values: StringProperty(
+        name="Exact Values", default="",
+        description="The float64 values last applied from a preset (Blender keeps float properties in float32; "
+                    "a property still equal to its float32 value keeps the exact number) (internal)")
+    extra_settings: StringProperty(
+        name="Extra Settings", default="",
+        description="Further solver settings from a preset, as JSON (fields this panel does not show)")
+    description: StringProperty(name="Description", default="",
+                                description="What these settings are for (text, from the preset)")
+
+    # --- live run -------------------------------------------------------------------------------
+    substeps: IntProperty(name="Steps per Tick", default=50, min=1, max=100000,
+                          description="Solver iterations per viewport update at most (iterations)")
+    time_budget: FloatProperty(name="Time Budget", default=30.0, min=1.0, max=2000.0,
+                               description="Solver time per viewport update at most, in milliseconds")
+    tick_interval: FloatProperty(name="Tick Interval", default=0.04, min=0.0, max=2.0,
+                                 description="Seconds between viewport updates while growing (seconds)")
+
+    # --- reflect & lattice ----------------------------------------------------------------------
+    display: EnumProperty(name="Display", items=DISPLAY_ITEMS, default="MODULE", update=_stack_update,
+                          description="What the viewport shows; falls back to a smaller level when it would be too heavy (choice)")
+    lattice_x: IntProperty(name="X", default=2, min=1, max=10, update=_stack_update,
+                           description="Modules along X in the lattice (cells)")
+    lattice_y: IntProperty(name="Y", default=2, min=1, max=10, update=_stack_update,
+                           description="Modules along Y in the lattice (cells)")
+    lattice_z: IntProperty(name="Z", default=2, min=1, max=10, update=_stack_update,
+                           description="Modules along Z in the lattice (cells)")
+    weld: BoolProperty(name="Weld Seams", default=False, update=_stack_update,
+                       description="Realize the copies and join them at the seam vertices the solver knows "
+                                   "(slower; the live view already matches normals across seams)")
+    use_solidify: BoolProperty(name="Thickness", default=False, update=_stack_update,
+                               description="Give the surface a thickness (Solidify at the end of the stack), for printing")
+    thickness: FloatProperty(name="Thickness", default=0.02, min=0.0, soft_max=1.0, subtype='DISTANCE',
+                             unit='LENGTH', update=_stack_update,
+                             description="Wall thickness of the solidified surface, in scene length units")
+    display_effective: StringProperty(name="Shown", default="",
+                                      description="The display level actually shown after the face-count fallback (read only, text)")
+
+    # --- bake ---------------------------------------------------------------------------------
+    bake_what: EnumProperty(name="Bake", items=BAKE_ITEMS, default="MODULE",
+                            description="What Bake turns into a plain mesh object (choice)")
+    bake_struts: BoolProperty(name="Struts", default=False,
+                              description="Also bake the springs as a mesh of edges (struts), no faces")
+    record_stages: BoolProperty(name="Record Stages", default=False,
+                                description="While growing, keep a copy of the state every N ticks in a collection (on/off)")
+    record_every: IntProperty(name="Every", default=20, min=1, max=100000,
+                              description="Ticks between recorded stages (ticks)")
+
+    # --- status (written by the operators) -----------------------------------------------------
+    status: StringProperty(name="Status", default="", description="What the last operation reported (text)")
+
+
+classes = (TPMS_ObjectSettings,)

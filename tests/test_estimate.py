@@ -1,0 +1,29 @@
+"""Estimates shown before Grow: particles and strut length from the settings alone (no Blender)."""
+
+from dataclasses import replace
+
+from tpms_grower.core import estimate
+from tpms_grower.core.settings import load_preset
+from tpms_grower.core.simulation import Simulation
+
+
+def test_the_particle_estimate_is_close_to_a_grown_thesis_run(grown_thesis, thesis_settings):
+    guess = estimate.patch_particles(thesis_settings)
+    assert 0.7 * grown_thesis.state.particle_count <= guess <= 1.3 * grown_thesis.state.particle_count
+    assert estimate.strut_length(thesis_settings) == min(thesis_settings.levels()) * thesis_settings.size
+
+
+def test_estimates_scale_with_the_length_and_the_lattice(thesis_settings):
+    finer = replace(thesis_settings, length_levels=(0.2, 0.01))
+    assert estimate.patch_particles(finer) > 8 * estimate.patch_particles(thesis_settings)
+    assert estimate.lattice_particles(finer, (2, 3, 4)) == estimate.patch_particles(finer) * 48 * 24
+    assert estimate.patch_particles(replace(thesis_settings, length_levels=(0.5,))) == 5  # never below the seed
+
+
+def test_the_soap_preset_estimate_is_in_the_right_range():
+    name, settings = load_preset("P")
+    if settings.mode != "soap":
+        return
+    sim = Simulation(settings)
+    sim.run()
+    assert 0.5 * sim.state.particle_count <= estimate.patch_particles(settings) <= 2 * sim.state.particle_count
