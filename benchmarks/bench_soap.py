@@ -58,8 +58,10 @@ def evolver_run():
 CONFIGS = {
     # the P preset as shipped: spacing evened out (CV <= 0.08)
     "P preset": {},
-    # the same growth without the spacing rounds and with fewer relaxations: the shape alone, fastest
-    "P, speed settings": dict(spacing_rounds=0, relax_iterations=4, final_relax_iterations=10),
+    # the shape alone, fastest: no spacing rounds, fewer relaxations, one factorization per three
+    # Newton iterations, and the schedule started one level lower (L about 0.19 instead of 0.38)
+    "P, speed settings": dict(spacing_rounds=0, relax_iterations=2, final_relax_iterations=0, refactor_every=3,
+                              drop_first_levels=1),
 }
 
 
@@ -71,7 +73,9 @@ def settings_for(preset: str, target: float | None = None, changes: dict | None 
     settings = load_preset(preset)[1]
     if target is not None:
         settings = settings.with_target(target)
-    return replace(settings, **(changes or {}))
+    changes = dict(changes or {})
+    drop = changes.pop("drop_first_levels", 0)
+    return replace(settings, length_levels=settings.length_levels[drop:], **changes)
 
 
 def grow(preset: str, target: float | None = None, repeats: int = 3, changes: dict | None = None):
@@ -89,7 +93,9 @@ def grow(preset: str, target: float | None = None, repeats: int = 3, changes: di
 
 GROW_ONLY = ("import json, sys; from dataclasses import replace; from tpms_grower.core.settings import load_preset; "
              "from tpms_grower.core.simulation import Simulation; "
-             "s = Simulation(replace(load_preset('P')[1].with_target(float(sys.argv[1])), **json.loads(sys.argv[2]))); "
+             "c = json.loads(sys.argv[2]); d = c.pop('drop_first_levels', 0); "
+             "t = load_preset('P')[1].with_target(float(sys.argv[1])); "
+             "s = Simulation(replace(t, length_levels=t.length_levels[d:], **c)); "
              "s.run(); assert s.engine.converged")
 
 
@@ -106,8 +112,8 @@ def reach_table(evolver):
     import json
 
     rows = []
-    goals = [(4, 2.85e-5, (0.0072, 0.0068, 0.0064, 0.0062, 0.006, 0.0058)),
-             (5, 7.11e-6, (0.0036, 0.0034, 0.0032, 0.0031, 0.003, 0.0029))]
+    goals = [(4, 2.85e-5, (0.0072, 0.0068, 0.0064, 0.0062, 0.006, 0.0058, 0.0056, 0.0054, 0.0052)),
+             (5, 7.11e-6, (0.0036, 0.0034, 0.0032, 0.0031, 0.003, 0.0029, 0.0028, 0.0027))]
     for config, changes in CONFIGS.items():
         for level, fallback, candidates in goals:
             ev = evolver["levels"].get(level) if evolver else None
@@ -168,9 +174,9 @@ def per_iteration_table():
 
     print("### Cost per iteration (Schwarz P, the solved half of the patch)\n")
     print("| particles (patch) | Newton iteration, refactor ms | Newton iteration, reused factor ms | "
-          "remeshing pass ms |")
-    print("|---|---|---|---|")
-    targets = (0.0088, 0.0028) if QUICK else (0.0088, 0.0028, 0.00088)
+          "remeshing pass ms | remeshing pass with the preset's spacing rounds ms |")
+    print("|---|---|---|---|---|")
+    targets = (0.0088, 0.0028) if QUICK else (0.0088, 0.0028, 0.00088)  # about 1k, 10k, 100k particles
     for target in targets:
         sim, _ = grow("P", target, repeats=1)
         eng, s = sim.engine, sim.settings
@@ -187,13 +193,15 @@ def per_iteration_table():
             area, g, d, _ = newton.evaluate(X, hessian=False)
             newton_step(newton, X, area, g, d, None)
             t_re += time.perf_counter() - started
-        started = time.perf_counter()
-        for _ in range(reps):
-            remesh_pass(X, T, kind, cid, eng.geometry, sim.ideal_length, s.split_threshold, s.collapse_threshold,
-                        s.relax_iterations)
-        t_mesh = time.perf_counter() - started
+        timings = []
+        for rounds in (0, s.spacing_rounds):
+            started = time.perf_counter()
+            for _ in range(reps):
+                remesh_pass(X, T, kind, cid, eng.geometry, sim.ideal_length, s.split_threshold, s.collapse_threshold,
+                            s.relax_iterations, None, rounds, s.spacing_band, mask)
+            timings.append(1e3 * (time.perf_counter() - started) / reps)
         print(f"| {sim.state.particle_count} | {1e3 * t_ref / reps:.1f} | {1e3 * t_re / reps:.1f} | "
-              f"{1e3 * t_mesh / reps:.1f} |")
+              f"{timings[0]:.1f} | {timings[1]:.1f} |")
     print()
 
 

@@ -81,6 +81,23 @@ class EdgeTopology:
 
 
 
+_LAST_TOPOLOGY: list = []
+
+
+def topology_of(T: np.ndarray, n: int) -> EdgeTopology:
+    """The topology of ``T``, reused while the same triangle array comes back.
+
+    Every edit here makes a new triangle array (never changes one in place), so the array's
+    identity is its version: a pass asks for the topology of an unchanged net many times.
+    """
+    for cached_T, cached_n, topology in _LAST_TOPOLOGY:
+        if cached_T is T and cached_n == n:
+            return topology
+    topology = EdgeTopology(T, n)
+    _LAST_TOPOLOGY[:] = [(T, n, topology)] + _LAST_TOPOLOGY[:1]
+    return topology
+
+
 def relax_tangential(X, T, kind, cidx, geo, iters=10, lam=0.4, topo=None, renormal=5, bnd_mode="curve",
                      max_frac=0.2, check_every=4, mask=None):
     """Tangential springs (rest length = current mean edge length).  Free particles move
@@ -89,7 +106,7 @@ def relax_tangential(X, T, kind, cidx, geo, iters=10, lam=0.4, topo=None, renorm
     order (re-solve the shape afterwards)."""
     if iters <= 0:
         return X
-    tp = topo or EdgeTopology(T, len(X))
+    tp = topo or topology_of(T, len(X))
     E = tp.E
     n = len(X)
     deg = np.maximum(tp.val, 1).astype(float)
@@ -202,7 +219,7 @@ def split_long(X, T, kind, cidx, mask, geo, Lmax, curved=True, select=None):
     """Split every edge longer than Lmax (or the flagged edges) in one batch (red/green
     patterns).  Midpoints get the common constraint of a constrained edge."""
     n = len(X)
-    tp = EdgeTopology(T, n)
+    tp = topology_of(T, n)
     E = tp.E
     e = X[E[:, 1]] - X[E[:, 0]]
     l = np.sqrt((e * e).sum(1))
@@ -296,7 +313,7 @@ def collapse_short(X, T, kind, cidx, mask, geo, Lmin, Lmax, rounds=3, select=Non
     total = 0
     for _ in range(rounds):
         n = len(X)
-        tp = EdgeTopology(T, n)
+        tp = topology_of(T, n)
         E = tp.E
         l = np.linalg.norm(X[E[:, 1]] - X[E[:, 0]], axis=1)
         cand = np.nonzero((l < Lmin) if select is None else select(X, tp))[0]
@@ -407,14 +424,14 @@ def flip_valence(X, T, mask, geo, rounds=6, cos_min=0.3):
     edges, never creates an edge whose particles share a cell element."""
     n = len(X)
     total = 0
-    tp = EdgeTopology(T, n)
+    tp = topology_of(T, n)
     bvert = np.zeros(n, bool)
     bvert[tp.E[tp.bnd].ravel()] = True
     tgt = np.rint(_angle_sums(X, T, n) / (np.pi / 3)) + bvert
     tgt = np.maximum(tgt, 2 + 0 * tgt)
     for _ in range(rounds):
         if _ > 0:
-            tp = EdgeTopology(T, n)
+            tp = topology_of(T, n)
         E = tp.E
         inner = np.nonzero(~tp.bnd)[0]
         common = mask[E[inner, 0]] & mask[E[inner, 1]]
@@ -462,7 +479,7 @@ def flip_length(X, T, mask, geo, rounds=6, margin=0.05, cos_min=0.5):
     n = len(X)
     total = 0
     for _ in range(rounds):
-        tp = EdgeTopology(T, n)
+        tp = topology_of(T, n)
         E = tp.E
         lall = np.linalg.norm(X[E[:, 1]] - X[E[:, 0]], axis=1)
         Lm = lall.mean()
@@ -504,14 +521,14 @@ def _max_edge(X, T):
 
 
 def mean_edge_length(X, T) -> float:
-    tp = EdgeTopology(T, len(X))
+    tp = topology_of(T, len(X))
     return float(np.linalg.norm(X[tp.E[:, 1]] - X[tp.E[:, 0]], axis=1).mean())
 
 
 def even_out_spacing(X, T, kind, cidx, mask, geo, rounds, band=1.25, relax_iterations=3):
     """Rounds that cut the tails of the edge-length distribution: split edges longer than ``band``
     times the mean, collapse those shorter than ``2 - band`` times it, each followed by tangential
-    relaxation and length flips.
+    relaxation, and length flips (an edge flips when its other diagonal is closer to the mean).
 
     A pass at a halved L splits every edge, so the refined net keeps the shapes of the coarse
     triangles (the seed's right triangles, sheared), which relaxation and valence flips cannot
@@ -524,13 +541,12 @@ def even_out_spacing(X, T, kind, cidx, mask, geo, rounds, band=1.25, relax_itera
         mean = mean_edge_length(X, T)
         X, T, kind, cidx, mask, splits = split_long(X, T, kind, cidx, mask, geo, band * mean)
         X = relax_tangential(X, T, kind, cidx, geo, iters=relax_iterations, mask=mask)
-        T, flips = flip_length(X, T, mask, geo, rounds=3, margin=0.02, cos_min=0.3)
         mean = mean_edge_length(X, T)
         X, T, kind, cidx, mask, collapses = collapse_short(X, T, kind, cidx, mask, geo, (2 - band) * mean,
                                                            band * mean, rounds=2)
         X = relax_tangential(X, T, kind, cidx, geo, iters=relax_iterations, mask=mask)
-        T, more = flip_length(X, T, mask, geo, rounds=3, margin=0.02, cos_min=0.3)
-        edits += splits + collapses + flips + more
+        T, flips = flip_length(X, T, mask, geo, rounds=2, margin=0.02, cos_min=0.3)
+        edits += splits + collapses + flips
     return X, T, kind, cidx, mask, edits
 
 

@@ -64,7 +64,14 @@ class Settings:
         return tuple(out)
 
     def with_target(self, target: float) -> "Settings":
-        """The same schedule, cut or extended to end at ``target`` (L/a)."""
+        """The same schedule, cut or extended to end at ``target`` (L/a); the soap mode's keeps halving."""
+        if self.mode == "soap":
+            # the soap growth halves L per level, so that each remeshing pass splits every edge once
+            # (a level that splits only some edges leaves slivers): the whole schedule is rescaled
+            # to halve down to the target from about the same first length
+            first = self.levels()[0]
+            k = max(0, round(math.log2(first / target)))
+            return replace(self, length_levels=tuple(target * 2.0**i for i in range(k, -1, -1)))
         if self.length_levels:
             kept = tuple(l for l in self.length_levels if l > target * (1 + 1e-12))
             return replace(self, length_levels=kept + (target,))

@@ -27,7 +27,7 @@ import numpy as np
 from .cells import FACE, SEGMENT, half_turn_matrix
 from .shape import AreaNewton, ElementGeometry, newton_step
 from .state import NetState, edges_of, seed_state
-from .topology import check_disk
+from .topology import TopologyError, check_disk
 
 AREA_TOLERANCE = 1e-10
 GRADIENT_TOLERANCE = 1e-8  # times A/a
@@ -204,11 +204,17 @@ class SoapEngine:
                                                     counts, s.spacing_rounds, s.spacing_band, mask)
             if final and s.final_relax_iterations:
                 X = relax_tangential(X, T, kind, cid, self.geometry, iters=s.final_relax_iterations, mask=mask)
+            before = (self.mesh, self.whole, self.published, sim.state)
             self.mesh = (X, T, kind, cid, mask)
             self.last_counts = counts
             self._topology_changed()
             self.publish(sim)
-            self.check()
+            try:
+                self.check()
+            except TopologyError:  # keep the last good net, as a diverging solver does
+                self.mesh, self.whole, self.published, sim.state = before
+                self._reset_solver()
+                raise
         X, T, kind, cid, mask = self.mesh
         if self.newton is None:
             e = X[T[:, [1, 2, 0]]] - X[T]
@@ -227,7 +233,10 @@ class SoapEngine:
             areas = self.areas
             if final:
                 areas = (self.areas + [area])[-(s.area_window + 1):]
-                if self._criterion_met(areas, whole_area, gmax, sim.size, s.area_window):
+                met = self._criterion_met(areas, whole_area, gmax, sim.size, s.area_window)
+                if sim.level > last:  # polishing after the growth finished: step on, and say if it still holds
+                    self.converged = met
+                elif met:
                     self.areas = areas
                     self.converged = True
                     sim.iteration += 1
@@ -263,7 +272,8 @@ class SoapEngine:
                 and self.last_move <= MOVE_TOLERANCE * size)
 
     def polish(self, sim, iterations: int) -> None:
-        """More Newton iterations on the final net after the growth finished (converged stays honest)."""
+        """More Newton steps on the final net after the growth finished; ``converged`` is re-checked
+        before each step, so it says whether the run's criterion still holds."""
         for _ in range(iterations):
             self.iterate(sim)
 

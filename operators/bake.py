@@ -16,7 +16,7 @@ from ..core.settings import SettingsError
 from ..core.state import edges_of
 from ..core.symmetry import reflect
 from . import glue, stack
-from .grow import active_surface
+from .grow import SurfaceOperator, active_surface
 
 BAKE_FACE_LIMIT = 4_000_000  # faces one bake may create at most (about 1 GB of mesh in Blender)
 
@@ -98,7 +98,7 @@ def record_stage(obj, sim) -> bpy.types.Object:
     return stage
 
 
-class TPMS_OT_bake(bpy.types.Operator):
+class TPMS_OT_bake(SurfaceOperator, bpy.types.Operator):
     """Turn the current state of the active TPMS surface into new plain mesh objects (no modifiers)"""
 
     bl_idname = "tpms.bake"
@@ -110,11 +110,6 @@ class TPMS_OT_bake(bpy.types.Operator):
                                             ("LATTICE", "Lattice", "The welded, realized lattice")],
                        default="SETTING", description="What to bake")
 
-    @classmethod
-    def poll(cls, context):
-        obj = active_surface(context)
-        return obj is not None and obj.mode == 'OBJECT'
-
     def execute(self, context):
         obj = active_surface(context)
         try:
@@ -124,9 +119,7 @@ class TPMS_OT_bake(bpy.types.Operator):
             what = obj.tpms.bake_what if self.what == 'SETTING' else self.what
             made = bake_objects(obj, sim, what, obj.tpms.bake_struts)
         except SettingsError as exc:
-            self.report({'ERROR'}, str(exc))
-            obj.tpms.status = str(exc)
-            return {'CANCELLED'}
+            return self.refuse(exc, obj)
         context.view_layer.objects.active = obj
         names = ", ".join(o.name for o in made)
         self.report({'INFO'}, f"baked {names}: {sum(len(o.data.polygons) for o in made):,} faces")

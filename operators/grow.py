@@ -36,6 +36,22 @@ def active_surface(context):
     return None
 
 
+class SurfaceOperator:
+    """What the operators acting on the active surface share: available in Object Mode only."""
+
+    @classmethod
+    def poll(cls, context):
+        obj = active_surface(context)
+        return obj is not None and obj.mode == 'OBJECT'
+
+    def refuse(self, exc: Exception, obj=None) -> set:
+        """Report why the operator cannot run (and show it as the surface's status); it is cancelled."""
+        self.report({'ERROR'}, str(exc))
+        if obj is not None:
+            obj.tpms.status = str(exc)
+        return {'CANCELLED'}
+
+
 def figures(sim: Simulation) -> str:
     m = sim.metrics()
     text = (f"TPMS: {m['particles']} particles, {m['springs']} springs, L {sim.ideal_length:.4g}, "
@@ -276,7 +292,7 @@ def stop_all(reason: str) -> None:
         session.stop(reason)
 
 
-class TPMS_OT_grow(bpy.types.Operator):
+class TPMS_OT_grow(SurfaceOperator, bpy.types.Operator):
     """Grow the active TPMS surface: live in the viewport (Enter keeps, Esc cancels, P pauses), or exactly N steps from a script"""
 
     bl_idname = "tpms.grow"
@@ -286,19 +302,12 @@ class TPMS_OT_grow(bpy.types.Operator):
     steps: IntProperty(name="Steps", default=100, min=1, max=10_000_000,
                        description="Solver iterations to run when executed from a script (iterations)")
 
-    @classmethod
-    def poll(cls, context):
-        obj = active_surface(context)
-        return obj is not None and obj.mode == 'OBJECT'
-
     def execute(self, context):
         obj = active_surface(context)
         try:
             session = GrowSession(context, obj, timed=False)
         except SettingsError as exc:
-            self.report({'ERROR'}, str(exc))
-            obj.tpms.status = str(exc)
-            return {'CANCELLED'}
+            return self.refuse(exc, obj)
         if session.message:
             self.report({'WARNING'}, session.message)
         result = session.run_steps(self.steps)
@@ -319,8 +328,7 @@ class TPMS_OT_grow(bpy.types.Operator):
         try:
             session = GrowSession(context, obj, timed=True)
         except SettingsError as exc:
-            self.report({'ERROR'}, str(exc))
-            return {'CANCELLED'}
+            return self.refuse(exc)
         if session.message:
             self.report({'WARNING'}, session.message)
         wm = context.window_manager

@@ -6,20 +6,15 @@ import bpy
 
 from ..core.settings import SettingsError
 from . import glue
-from .grow import RUNNING, active_surface, figures, refresh
+from .grow import RUNNING, SurfaceOperator, active_surface, figures, refresh
 
 
-class TPMS_OT_reset(bpy.types.Operator):
+class TPMS_OT_reset(SurfaceOperator, bpy.types.Operator):
     """Return the active TPMS surface to its seed; the settings stay as they are"""
 
     bl_idname = "tpms.reset"
     bl_label = "Reset"
     bl_options = {'REGISTER', 'UNDO'}
-
-    @classmethod
-    def poll(cls, context):
-        obj = active_surface(context)
-        return obj is not None and obj.mode == 'OBJECT'
 
     def execute(self, context):
         obj = active_surface(context)
@@ -29,8 +24,7 @@ class TPMS_OT_reset(bpy.types.Operator):
         try:
             settings = glue.settings_from_props(obj.tpms)
         except SettingsError as exc:
-            self.report({'ERROR'}, str(exc))
-            return {'CANCELLED'}
+            return self.refuse(exc)
         sim = glue.reset_simulation(obj, settings)
         refresh(obj, sim)
         obj.tpms.status = "reset to the seed: " + figures(sim)

@@ -2,10 +2,28 @@
 
 The patch (the surface object's own mesh) is instanced on the points of a small "operations" mesh
 whose ``FLOAT4X4`` point attribute ``tpms_matrix`` holds the cell's symmetry operations (from
-``core.symmetry.group_closure``, translations scaled by the cell size) and whose boolean
-``tpms_flip`` marks the copies whose winding reverses.  Set Instance Transform places each copy: the
-module, as unrealized instances.  The lattice nests the module on three Mesh Lines (X, Y, Z), still
-instances.  Realizing happens only for the welded display, for render (Is Viewport) and for bake.
+``core.symmetry.group_closure``, translations scaled by the cell size).  Set Instance Transform
+places each copy: the module, as unrealized instances.  The lattice nests the module on three Mesh
+Lines (X, Y, Z), still instances.  Realizing happens only for the welded display, for render (Is
+Viewport) and for bake.
+
+Orientation.  Core orients copy ``g`` as its transformed patch with the winding reversed where
+``parity[g]`` (and, in a lattice, where a module's translation swaps the surface's sides:
+``core.symmetry.module_flips``), so every seam joins faces wound the same way.  Blender does not
+orient instances that way by itself:
+
+- a mirrored copy (det -1) keeps its winding through Realize Instances, so its faces turn against
+  its normals; drawn as an instance, the viewport's negative-scale handling keeps them agreeing;
+- a half-turn about a line of the surface (D, det +1) turns the copy's side over: its normals and
+  winding agree, but point the other way from its neighbours'.
+
+So each operation point also carries ``tpms_turn`` (parity XOR det < 0: the copy shows the turned
+patch, faces flipped and custom normals negated) and ``tpms_mirror`` (det < 0: after Realize, Flip
+Faces).  The lattice picks the module or the turned module per position through the "Flip X/Y/Z"
+inputs (the module flips per unit step).  Measured in 4.2 and 5.0: Flip Faces negates the custom
+normals in 4.2-4.4 (stored relative to the faces) and leaves them in 4.5+ (a free ``custom_normal``
+attribute, negated here explicitly); Realize Instances and Transform keep the winding of a
+negative-determinant copy in both; 4.2 drops custom normals in Realize Instances.
 
 Welding uses the seam map core knows (``core.symmetry.reflect``), never Merge by Distance: weld.py
 keeps a helper mesh welded live (topology only when the patch's changes, positions each tick) and
@@ -20,17 +38,22 @@ their defaults).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import bpy
 import numpy as np
 
 from ..core.cells import load_cell
+from .glue import FREE_NORMALS  # custom normals a free attribute, which Flip Faces keeps (4.5+)
 
 GROUP_NAME = "TPMS Reflect"
-GROUP_VERSION = 2
+GROUP_VERSION = 3
 MODIFIER_NAME = "TPMS Reflect"
 SOLIDIFY_NAME = "TPMS Thickness"
 # Faces above which a display level falls back to the next smaller one.
 VIEW_FACE_LIMIT = {False: 8_000_000, True: 2_000_000}  # live instances, welded (realized) geometry
+# Attributes of the operation points that instancing carries onto the copies; removed once used.
+OPERATION_ATTRIBUTES = ("tpms_matrix", "tpms_turn", "tpms_mirror")
 
 INPUTS = (
     ("Operations", "NodeSocketObject", None),
@@ -42,12 +65,16 @@ INPUTS = (
     ("Count X", "NodeSocketInt", 1),
     ("Count Y", "NodeSocketInt", 1),
     ("Count Z", "NodeSocketInt", 1),
+    ("Flip X", "NodeSocketBool", False),
+    ("Flip Y", "NodeSocketBool", False),
+    ("Flip Z", "NodeSocketBool", False),
 )
 
 
 def _build_group() -> bpy.types.NodeTree:
     nt = bpy.data.node_groups.new(GROUP_NAME, 'GeometryNodeTree')
     nt["tpms_version"] = GROUP_VERSION
+    nt["tpms_free_normals"] = FREE_NORMALS
     iface = nt.interface
     iface.new_socket("Geometry", in_out='INPUT', socket_type='NodeSocketGeometry')
     for name, socket_type, default in INPUTS:
@@ -69,39 +96,73 @@ def _build_group() -> bpy.types.NodeTree:
             setattr(n, key, value)
         return n
 
-    def named(name, data_type):
+    def named(name, data_type, output="Attribute"):
         n = node("GeometryNodeInputNamedAttribute", data_type=data_type)
         n.inputs["Name"].default_value = name
-        return n.outputs["Attribute"]
+        return n.outputs[output]
 
-    def switch(flag, false, true):
-        n = node("GeometryNodeSwitch", input_type='GEOMETRY')
+    def switch(flag, false, true, input_type='GEOMETRY'):
+        n = node("GeometryNodeSwitch", input_type=input_type)
         L.new(flag, n.inputs["Switch"])
         L.new(false, n.inputs["False"])
         L.new(true, n.inputs["True"])
         return n.outputs[0]
 
-    def instance(points, geometry):
+    def pick(points, choices, index):
+        """Instances on the points, each the choice its index names (0: the first)."""
+        pair = node("GeometryNodeGeometryToInstance")
+        for choice in choices:
+            L.new(choice, pair.inputs["Geometry"])
         n = node("GeometryNodeInstanceOnPoints")
         L.new(points, n.inputs["Points"])
-        L.new(geometry, n.inputs["Instance"])
+        L.new(pair.outputs[0], n.inputs["Instance"])
+        n.inputs["Pick Instance"].default_value = True
+        L.new(index, n.inputs["Instance Index"])
         return n.outputs["Instances"]
+
+    # The turned patch: faces flipped, custom normals negated (4.5+: Flip Faces keeps them as they are).
+    flipped = node("GeometryNodeFlipFaces")
+    L.new(patch, flipped.inputs["Mesh"])
+    turned = flipped.outputs[0]
+    if FREE_NORMALS:
+        negated = node("ShaderNodeVectorMath", operation='SCALE')
+        L.new(named("custom_normal", 'FLOAT_VECTOR'), negated.inputs[0])
+        negated.inputs["Scale"].default_value = -1.0
+        normal = node("GeometryNodeInputNormal")  # no custom normals: the flipped mesh's own
+        store = node("GeometryNodeStoreNamedAttribute", data_type='FLOAT_VECTOR', domain='POINT')
+        store.inputs["Name"].default_value = "custom_normal"
+        L.new(turned, store.inputs["Geometry"])
+        L.new(switch(named("custom_normal", 'FLOAT_VECTOR', "Exists"), normal.outputs["Normal"],
+                     negated.outputs["Vector"], 'VECTOR'), store.inputs["Value"])
+        turned = store.outputs[0]
 
     info = node("GeometryNodeObjectInfo")
     L.new(gi.outputs["Operations"], info.inputs["Object"])
-    placed = node("GeometryNodeSetInstanceTransform")
-    L.new(instance(info.outputs["Geometry"], patch), placed.inputs["Instances"])
-    L.new(named("tpms_matrix", 'FLOAT4X4'), placed.inputs["Transform"])
-    module = placed.outputs[0]
+    turn = named("tpms_turn", 'BOOLEAN')
 
-    lattice = module
-    for axis, count in zip("XYZ", ("Count X", "Count Y", "Count Z")):
+    def placed(choices):
+        n = node("GeometryNodeSetInstanceTransform")
+        L.new(pick(info.outputs["Geometry"], choices, turn), n.inputs["Instances"])
+        L.new(named("tpms_matrix", 'FLOAT4X4'), n.inputs["Transform"])
+        return n.outputs[0]
+
+    module, module_turned = placed((patch, turned)), placed((turned, patch))
+
+    lattice, lattice_turned = module, module_turned
+    for axis, count, flip in zip("XYZ", ("Count X", "Count Y", "Count Z"), ("Flip X", "Flip Y", "Flip Z")):
         line = node("GeometryNodeMeshLine")
         L.new(gi.outputs[count], line.inputs["Count"])
         offset = node("ShaderNodeCombineXYZ")
         L.new(gi.outputs["Period"], offset.inputs[axis])
         L.new(offset.outputs[0], line.inputs["Offset"])
-        lattice = instance(line.outputs[0], lattice)
+        odd = node("ShaderNodeMath", operation='MODULO')  # the turned one at odd steps when the axis flips
+        L.new(node("GeometryNodeInputIndex").outputs[0], odd.inputs[0])
+        odd.inputs[1].default_value = 2.0
+        index = node("ShaderNodeMath", operation='MULTIPLY')
+        L.new(odd.outputs[0], index.inputs[0])
+        L.new(gi.outputs[flip], index.inputs[1])
+        lattice, lattice_turned = (pick(line.outputs[0], (lattice, lattice_turned), index.outputs[0]),
+                                   pick(line.outputs[0], (lattice_turned, lattice), index.outputs[0]))
 
     welded = node("GeometryNodeObjectInfo")  # the helper mesh that weld.py keeps welded (original space)
     L.new(gi.outputs["Welded"], welded.inputs["Object"])
@@ -109,10 +170,20 @@ def _build_group() -> bpy.types.NodeTree:
     lattice_out = switch(gi.outputs["Weld"], lattice, welded.outputs["Geometry"])
     shown = switch(gi.outputs["Lattice"], switch(gi.outputs["Module"], patch, module_out), lattice_out)
 
+    # Render: realized, the mirrored copies' faces flipped back to agree with their normals.
     viewport = node("GeometryNodeIsViewport")
     render = node("GeometryNodeRealizeInstances")
     L.new(shown, render.inputs[0])
-    L.new(switch(viewport.outputs[0], render.outputs[0], shown), go.inputs[0])
+    unmirror = node("GeometryNodeFlipFaces")
+    L.new(render.outputs[0], unmirror.inputs["Mesh"])
+    L.new(named("tpms_mirror", 'BOOLEAN'), unmirror.inputs["Selection"])
+    realized = unmirror.outputs[0]
+    for name in OPERATION_ATTRIBUTES:
+        remove = node("GeometryNodeRemoveAttribute")
+        L.new(realized, remove.inputs["Geometry"])
+        remove.inputs["Name"].default_value = name
+        realized = remove.outputs[0]
+    L.new(switch(viewport.outputs[0], realized, shown), go.inputs[0])
     for i, n in enumerate(N):
         n.location = (200 * (i % 8), -150 * (i // 8))
     return nt
@@ -120,22 +191,44 @@ def _build_group() -> bpy.types.NodeTree:
 
 def ensure_group() -> bpy.types.NodeTree:
     nt = bpy.data.node_groups.get(GROUP_NAME)
-    if nt is not None and nt.get("tpms_version") == GROUP_VERSION:
+    if nt is not None and nt.get("tpms_version") == GROUP_VERSION \
+            and bool(nt.get("tpms_free_normals")) == FREE_NORMALS:
         return nt
     if nt is not None:
         nt.name = GROUP_NAME + " (old)"
     return _build_group()
 
 
+@lru_cache(maxsize=None)
+def orientation(cell_name: str):
+    """(turn, mirror) per operation and, per lattice axis, whether a unit step turns the module over.
+
+    turn: the copy shows the turned patch (core's winding parity disagrees with the determinant's);
+    mirror: det < 0, its faces are flipped after Realize.  The axis flips are
+    ``core.symmetry.module_flips`` with every seam taken as populated (a seam without vertices joins
+    nothing, so its flip cannot matter).
+    """
+    from ..core.symmetry import module_flips
+    from .glue import group_for
+
+    group = group_for(cell_name)
+    mirror = np.linalg.det(group.matrices[:, :3, :3]) < 0
+    turn = group.parity.astype(bool) ^ mirror
+    every = np.full(1, -1, np.int64)
+    axes = module_flips(load_cell(cell_name), group, every, every, np.eye(3, dtype=np.int64))
+    return turn, mirror, tuple(bool(v) for v in axes)
+
+
 def operations_object(cell_name: str, size: float) -> bpy.types.Object:
     """The mesh of points carrying the cell's operations (matrices in scene units), shared per cell and size."""
     name = f"TPMS Operations {cell_name} {size:.9g}"
     obj = bpy.data.objects.get(name)
-    if obj is not None and obj.type == 'MESH' and "tpms_matrix" in obj.data.attributes:
+    if obj is not None and obj.type == 'MESH' and all(a in obj.data.attributes for a in OPERATION_ATTRIBUTES):
         return obj
     from .glue import group_for
 
     group = group_for(cell_name)
+    turn, mirror, _ = orientation(cell_name)
     mats = group.matrices.copy()
     mats[:, :3, 3] *= size
     mesh = bpy.data.meshes.new(name)
@@ -144,7 +237,8 @@ def operations_object(cell_name: str, size: float) -> bpy.types.Object:
     # Blender stores 4x4 matrices column by column
     mesh.attributes.new("tpms_matrix", 'FLOAT4X4', 'POINT').data.foreach_set(
         "value", np.ascontiguousarray(mats.transpose(0, 2, 1), np.float32).ravel())
-    mesh.attributes.new("tpms_flip", 'BOOLEAN', 'POINT').data.foreach_set("value", group.parity.astype(bool))
+    mesh.attributes.new("tpms_turn", 'BOOLEAN', 'POINT').data.foreach_set("value", turn)
+    mesh.attributes.new("tpms_mirror", 'BOOLEAN', 'POINT').data.foreach_set("value", mirror)
     if obj is None:
         obj = bpy.data.objects.new(name, mesh)
     else:
@@ -224,6 +318,7 @@ def update_stack(obj, triangles: int | None = None) -> str:
         "Count Y": int(props.lattice_y),
         "Count Z": int(props.lattice_z),
     }
+    values.update(zip(("Flip X", "Flip Y", "Flip Z"), orientation(props.cell)[2]))
     changed = False
     for name, value in values.items():
         key = ids[name]

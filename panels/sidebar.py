@@ -15,6 +15,22 @@ SOAP_PROPS = ("newton_per_level", "refactor_every", "remesh_passes", "relax_iter
               "area_window")
 
 
+def settings_layout(panel, context):
+    """The panel's layout, set for label-and-value rows, and the active surface's settings."""
+    layout = panel.layout
+    layout.use_property_split = True
+    return layout, active_surface(context).tpms
+
+
+def toggled(layout, props, flag: str, value: str, heading: str, **kw) -> None:
+    """One row: a checkbox and the value it enables, greyed out while the box is off."""
+    row = layout.row(heading=heading)
+    row.prop(props, flag, text="")
+    sub = row.row()
+    sub.active = getattr(props, flag)
+    sub.prop(props, value, **kw)
+
+
 class TPMS_PT_base:
     bl_space_type = 'VIEW_3D'
     bl_region_type = 'UI'
@@ -57,9 +73,7 @@ class TPMS_PT_cell(TPMS_PT_sub, bpy.types.Panel):
     bl_label = "Cell"
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        props = active_surface(context).tpms
+        layout, props = settings_layout(self, context)
         layout.prop(props, "cell")
         layout.prop(props, "size")
         layout.prop(props, "mode")
@@ -72,9 +86,7 @@ class TPMS_PT_growth(TPMS_PT_sub, bpy.types.Panel):
     bl_label = "Growth"
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        props = active_surface(context).tpms
+        layout, props = settings_layout(self, context)
         col = layout.column(align=True)
         col.prop(props, "length_start")
         col.prop(props, "length_target")
@@ -103,9 +115,7 @@ class TPMS_PT_solver(TPMS_PT_sub, bpy.types.Panel):
     bl_options = {'DEFAULT_CLOSED'}
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        props = active_surface(context).tpms
+        layout, props = settings_layout(self, context)
         for name in ("stiffness", "k", "dt", "damping", "split_threshold", "collapse_threshold",
                      "topology_every", "settle_tolerance", "level_step_cap", "seed"):
             layout.prop(props, name)
@@ -121,20 +131,14 @@ class TPMS_PT_reflect(TPMS_PT_sub, bpy.types.Panel):
     bl_label = "Reflect & Lattice"
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        props = active_surface(context).tpms
+        layout, props = settings_layout(self, context)
         layout.prop(props, "display")
         col = layout.column(align=True)
         col.prop(props, "lattice_x")
         col.prop(props, "lattice_y")
         col.prop(props, "lattice_z")
         layout.prop(props, "weld")
-        row = layout.row(heading="Thickness")
-        row.prop(props, "use_solidify", text="")
-        sub = row.row()
-        sub.active = props.use_solidify
-        sub.prop(props, "thickness", text="")
+        toggled(layout, props, "use_solidify", "thickness", "Thickness", text="")
         if props.display_effective and props.display_effective != props.display:
             layout.label(text=f"Showing {props.display_effective.lower()}: too many faces", icon='INFO')
 
@@ -168,16 +172,10 @@ class TPMS_PT_bake(TPMS_PT_sub, bpy.types.Panel):
     bl_label = "Bake"
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        props = active_surface(context).tpms
+        layout, props = settings_layout(self, context)
         layout.prop(props, "bake_what")
         layout.prop(props, "bake_struts")
-        row = layout.row(heading="Record Stages")
-        row.prop(props, "record_stages", text="")
-        sub = row.row()
-        sub.active = props.record_stages
-        sub.prop(props, "record_every")
+        toggled(layout, props, "record_stages", "record_every", "Record Stages")
         layout.operator("tpms.bake", icon='MESH_DATA')
 
 

@@ -162,6 +162,23 @@ def test_d_lattice_has_no_interior_boundary_edge(soap_runs):
     assert len(np.unique(directed, axis=0)) == len(directed)
 
 
+def test_the_triangles_stay_well_shaped(soap_runs):
+    from tpms_grower.core.topology import triangle_angles
+
+    for name in ("P", "D", "P-fine", "D-fine"):
+        sim = soap_runs[name]
+        assert triangle_angles(sim.state.positions, sim.state.triangles).min() >= 10.0, name
+
+
+def test_a_soap_target_length_keeps_the_schedule_halving():
+    for preset, target in (("P", 0.002), ("P", 0.0031), ("D-fine", 0.012), ("P-fine", 0.00088)):
+        settings = load_preset(preset)[1]
+        levels = settings.with_target(target).length_levels
+        assert levels[-1] == target
+        assert np.allclose(np.array(levels[:-1]) / np.array(levels[1:]), 2.0, rtol=1e-12, atol=0)
+        assert 2**-0.5 <= levels[0] / settings.length_levels[0] <= 2**0.5
+
+
 # --- the D cell as data -------------------------------------------------------------------------
 def test_d_cell_seed_base_plane_and_group():
     cell = load_cell("D")
@@ -177,11 +194,15 @@ def test_d_cell_seed_base_plane_and_group():
 
 
 # --- convergence --------------------------------------------------------------------------------
-def test_ten_times_the_iterations_after_convergence_change_nothing():
-    sim = grown("P")
+@pytest.mark.parametrize("preset", ["P", "D"])
+def test_ten_times_the_iterations_after_convergence_change_nothing(preset):
+    sim = grown(preset)
     assert sim.engine.converged
     area = sim.metrics()["patch_area"]
-    sim.engine.polish(sim, 10 * sim.iteration)
+    done = sim.iteration
+    since = sim.engine.since_factor
+    sim.engine.polish(sim, 10 * done)
+    assert sim.iteration == 11 * done and sim.engine.since_factor == since + 10 * done  # Newton steps, taken
     m = sim.metrics()
     assert abs(m["patch_area"] / area - 1) <= 1e-6
     assert m["converged"] is True
