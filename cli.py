@@ -111,7 +111,7 @@ def grow(args) -> int:
 def run_growth(preset_name: str, settings, folder: Path) -> dict:
     """Grow, reflect and write every output file into ``folder``; report.json is written last."""
     from .core import io
-    from .core.metrics import boundary_loops, euler_characteristic, is_manifold
+    from .core.metrics import mesh_topology
     from .core.simulation import HISTORY_COLUMNS, Simulation
     from .core.symmetry import group_closure, reflect
 
@@ -136,6 +136,7 @@ def run_growth(preset_name: str, settings, folder: Path) -> dict:
     io.write_csv(folder / "growth.csv", HISTORY_COLUMNS, sim.history)
 
     m = sim.metrics()
+    topology = mesh_topology(len(module.vertices), module.faces)
     report = {"cell": sim.cell.name, "mode": settings.mode, "preset": preset_name, "size": sim.size, **m}
     report.update(
         module_triangles=len(module.faces),
@@ -145,9 +146,9 @@ def run_growth(preset_name: str, settings, folder: Path) -> dict:
                                      "of radius R = a/4, as the thesis measured; the exact surface scores 0.954 % "
                                      "(its neck is not a circle)",
         reference_area_per_unit_cell=sim.cell.reference_area,
-        module_euler_characteristic=euler_characteristic(len(module.vertices), module.faces),
-        module_boundary_loops=len(boundary_loops(module.faces)),
-        module_manifold=is_manifold(len(module.vertices), module.faces),
+        module_euler_characteristic=topology.euler_characteristic,
+        module_boundary_loops=len(topology.boundary_loops),
+        module_manifold=topology.manifold,
         levels=sim.level_rows(),
         settings=settings.to_json_dict(),
     )

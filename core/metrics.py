@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .cells import Cell
@@ -139,6 +141,20 @@ def patch_metrics(cell: Cell, constraints: CellConstraints, state: NetState, ide
     }
 
 
+@dataclass(frozen=True)
+class MeshTopology:
+    euler_characteristic: int
+    boundary_loops: list  # loops of vertex indices
+    manifold: bool
+
+
+def mesh_topology(vertex_count: int, faces: np.ndarray) -> MeshTopology:
+    """Euler characteristic, boundary loops and manifoldness, from one pass over the edges."""
+    edges, counts = edge_counts(faces)
+    return MeshTopology(int(vertex_count - len(edges) + len(faces)), _loops(edges[counts == 1]),
+                        _manifold(vertex_count, faces, edges, counts))
+
+
 def euler_characteristic(vertex_count: int, faces: np.ndarray) -> int:
     edges, _ = edge_counts(faces)
     return int(vertex_count - len(edges) + len(faces))
@@ -147,11 +163,20 @@ def euler_characteristic(vertex_count: int, faces: np.ndarray) -> int:
 def boundary_loops(faces: np.ndarray) -> list[np.ndarray]:
     """The boundary of a manifold triangle mesh as loops of vertex indices."""
     edges, counts = edge_counts(faces)
-    boundary = edges[counts == 1]
+    return _loops(edges[counts == 1])
+
+
+def is_manifold(vertex_count: int, faces: np.ndarray) -> bool:
+    """Every edge in one or two faces, consistently oriented, every vertex a single fan."""
+    edges, counts = edge_counts(faces)
+    return _manifold(vertex_count, faces, edges, counts)
+
+
+def _loops(boundary: np.ndarray) -> list[np.ndarray]:
     nxt: dict[int, list[int]] = {}
-    for a, b in boundary:
-        nxt.setdefault(int(a), []).append(int(b))
-        nxt.setdefault(int(b), []).append(int(a))
+    for a, b in boundary.tolist():
+        nxt.setdefault(a, []).append(b)
+        nxt.setdefault(b, []).append(a)
     loops, seen = [], set()
     for start in nxt:
         if start in seen:
@@ -171,12 +196,8 @@ def boundary_loops(faces: np.ndarray) -> list[np.ndarray]:
     return loops
 
 
-def is_manifold(vertex_count: int, faces: np.ndarray) -> bool:
-    """Every edge in one or two faces, consistently oriented, every vertex a single fan."""
-    if has_repeated_directed_edge(faces):
-        return False
-    edges, counts = edge_counts(faces)
-    if (counts > 2).any():
+def _manifold(vertex_count: int, faces: np.ndarray, edges: np.ndarray, counts: np.ndarray) -> bool:
+    if has_repeated_directed_edge(faces) or (counts > 2).any():
         return False
     incident = np.bincount(faces.ravel(), minlength=vertex_count)
     inner_edges = np.bincount(edges[counts == 2].ravel(), minlength=vertex_count)
