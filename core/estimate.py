@@ -1,9 +1,11 @@
 """Estimates before a growth: how many particles the settings give and how long a strut is.
 
-A net of near-equilateral triangles with edge L covers about (sqrt(3)/2) L^2 of surface per
+A net of near-equilateral triangles with edge h covers about (sqrt(3)/2) h^2 of surface per
 particle, so the patch of a cell with area A per unit cell (edge 1) and C copies per unit cell holds
-about A / C / (sqrt(3)/2 (L/a)^2) particles.  The P-thesis run (L/a = 0.031) estimates 59 against
-64 grown.  Used by the Blender panel and the preset checks; no Blender module here.
+about A / C / (sqrt(3)/2 (h/a)^2) particles.  The mean edge h is a mode's share of the final ideal
+length L: the thesis's springs settle at about L (P-thesis: 59 estimated, 64 grown); the soap mode's
+remeshing keeps edges between 4/5 and 4/3 of L and settles at about 0.8 L (P: 2 448 estimated,
+2 470 grown).  Used by the Blender panel and the preset checks; no Blender module here.
 """
 
 from __future__ import annotations
@@ -14,14 +16,15 @@ from .cells import load_cell
 from .settings import Settings
 
 PARTICLE_AREA = math.sqrt(3.0) / 2.0
+MEAN_EDGE = {"thesis": 1.0, "soap": 0.8}  # mean edge / L of grown nets (see above)
 
 
 def patch_particles(settings: Settings) -> int:
     """Estimated particles of the grown patch (the solver's state) at the schedule's last length."""
     cell = load_cell(settings.cell)
-    target = min(settings.levels())
+    edge = min(settings.levels()) * MEAN_EDGE[settings.mode]
     patch_area = cell.reference_area / cell.copies_per_unit_cell
-    return max(len(cell.seed), int(round(patch_area / (PARTICLE_AREA * target * target))))
+    return max(len(cell.seed), int(round(patch_area / (PARTICLE_AREA * edge * edge))))
 
 
 def module_copies(settings: Settings) -> int:

@@ -20,10 +20,9 @@ def test_estimates_scale_with_the_length_and_the_lattice(thesis_settings):
     assert estimate.patch_particles(replace(thesis_settings, length_levels=(0.5,))) == 5  # never below the seed
 
 
-def test_the_soap_preset_estimate_is_in_the_right_range():
-    name, settings = load_preset("P")
-    if settings.mode != "soap":
-        return
-    sim = Simulation(settings)
-    sim.run()
-    assert 0.5 * sim.state.particle_count <= estimate.patch_particles(settings) <= 2 * sim.state.particle_count
+def test_the_soap_preset_estimates_are_within_30_percent():
+    for name in ("P", "D"):
+        settings = load_preset(name)[1]
+        sim = Simulation(settings)
+        sim.run()
+        assert 0.7 * sim.state.particle_count <= estimate.patch_particles(settings) <= 1.3 * sim.state.particle_count
