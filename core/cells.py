@@ -18,7 +18,6 @@ CELL_DIR = Path(__file__).with_name("cells")
 
 # Particle kinds (the ``kind`` array of a state).
 FREE, FIXED, FACE, SEGMENT = 0, 1, 2, 3
-KIND_NAMES = {FREE: "free", FIXED: "fixed", FACE: "face", SEGMENT: "segment"}
 
 # A point lies on a plane or line of the cell when it is this close (units of a).
 ON_ELEMENT_TOLERANCE = 1e-9
@@ -79,9 +78,6 @@ class Cell:
 
     def segment_index(self, name: str) -> int:
         return self.segment_names.index(name)
-
-    def seed_index(self, name: str) -> int:
-        return [p.name for p in self.seed].index(name)
 
     def faces_containing(self, point: np.ndarray, tol: float = ON_ELEMENT_TOLERANCE) -> int:
         """Bit mask of the faces whose polygon contains ``point`` (units of a)."""

@@ -231,7 +231,7 @@ def removable_end(state: NetState, i: int, j: int) -> int:
     Never a fixed particle; a face or segment particle only when the other end lies on the same
     face or segment, so the boundary stays covered; a free end is preferred.
     """
-    for a, b in ((i, j), (j, i)):
+    for a in (i, j):
         if state.kind[a] == FREE:
             return a
     for a, b in ((i, j), (j, i)):
