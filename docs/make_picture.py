@@ -1,6 +1,8 @@
-"""Renders docs/p_thesis.png (the README's picture) from a growth's module.obj, headless.
+"""Renders docs/tpms.png (the README's picture), headless: the P module (soap), a 2x2x2 lattice of
+D (soap) and the thesis's P module as struts.
 
-    .venv/bin/python -m tpms_grower grow --out /tmp/tpms_pic && .venv/bin/python docs/make_picture.py /tmp/tpms_pic
+    for p in P P-thesis; do .venv/bin/python -m tpms_grower grow --preset $p --out /tmp/pic_$p; done
+    .venv/bin/python docs/make_picture.py /tmp/pic_P /tmp/pic_P-thesis
 """
 
 import os
@@ -12,6 +14,18 @@ os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp())
 import bpy  # noqa: E402
 
 from tpms_grower.core.io import read_obj  # noqa: E402
+from tpms_grower.core.settings import load_preset  # noqa: E402
+from tpms_grower.core.simulation import Simulation  # noqa: E402
+from tpms_grower.core.symmetry import group_closure, reflect  # noqa: E402
+
+
+def d_lattice():
+    sim = Simulation(load_preset("D")[1])
+    sim.run()
+    st = sim.state
+    mesh = reflect(sim.cell, group_closure(sim.cell), st.positions, st.triangles, st.on_faces, st.on_segments,
+                   sim.size, (2, 2, 2))
+    return mesh.vertices, mesh.faces
 
 
 def add_mesh(name, vertices, faces, colour, location=(0, 0, 0), strut=0.0):
@@ -29,35 +43,36 @@ def add_mesh(name, vertices, faces, colour, location=(0, 0, 0), strut=0.0):
     return obj
 
 
-def main(folder: Path, out: Path):
+def main(p_folder: Path, thesis_folder: Path, out: Path):
     bpy.ops.wm.read_homefile(use_empty=True)
     scene = bpy.context.scene
-    v, f = read_obj(folder / "module.obj")
-    a = 2 * abs(v).max()
-    v = v / a
-    add_mesh("module", v, f, (0.85, 0.55, 0.25, 1), location=(-0.7, 0, 0))
-    add_mesh("springs", v, f, (0.15, 0.3, 0.55, 1), location=(0.7, 0, 0), strut=0.006)
+    for name, mesh, x, colour, strut in (("P", read_obj(p_folder / "module.obj"), -1.3, (0.85, 0.55, 0.25, 1), 0.0),
+                                          ("D", d_lattice(), 0.0, (0.35, 0.6, 0.45, 1), 0.0),
+                                          ("struts", read_obj(thesis_folder / "module.obj"), 1.3,
+                                           (0.15, 0.3, 0.55, 1), 0.006)):
+        v, f = mesh
+        centre = (v.max(axis=0) + v.min(axis=0)) / 2
+        a = v.max(axis=0) - v.min(axis=0)
+        add_mesh(name, (v - centre) / a.max(), f, colour, location=(x, 0, 0), strut=strut)
     target = bpy.data.objects.new("target", None)
     scene.collection.objects.link(target)
     cam = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
     scene.collection.objects.link(cam)
-    cam.location = (1.2, -3.4, 2.0)
+    cam.location = (1.1, -4.6, 2.3)
     cam.constraints.new("TRACK_TO").target = target
-    cam.data.lens = 42
+    cam.data.lens = 40
     scene.camera = cam
     scene.render.engine = "BLENDER_WORKBENCH"
     shading = scene.display.shading
     shading.light = "STUDIO"
     shading.color_type = "OBJECT"
     shading.show_cavity = True
-    shading.show_object_outline = False
     scene.display.render_aa = "8"
-    scene.render.resolution_x, scene.render.resolution_y = 1400, 560
-    scene.render.film_transparent = False
+    scene.render.resolution_x, scene.render.resolution_y = 1500, 560
     scene.world = bpy.data.worlds.new("world")
     scene.render.filepath = str(out)
     bpy.ops.render.render(write_still=True)
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]), Path(__file__).with_name("p_thesis.png"))
+    main(Path(sys.argv[1]), Path(sys.argv[2]), Path(__file__).with_name("tpms.png"))
