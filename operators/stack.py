@@ -19,11 +19,12 @@ orient instances that way by itself:
 
 So each operation point also carries ``tpms_turn`` (parity XOR det < 0: the copy shows the turned
 patch, faces flipped and custom normals negated) and ``tpms_mirror`` (det < 0: after Realize, Flip
-Faces).  The lattice picks the module or the turned module per position through the "Flip X/Y/Z"
+Faces).  The lattice places the module or the turned module per position through the "Flip X/Y/Z"
 inputs (the module flips per unit step).  Measured in 4.2 and 5.0: Flip Faces negates the custom
-normals in 4.2-4.4 (stored relative to the faces) and leaves them in 4.5+ (a free ``custom_normal``
-attribute, negated here explicitly); Realize Instances and Transform keep the winding of a
-negative-determinant copy in both; 4.2 drops custom normals in Realize Instances.
+normals in 4.2-4.4 (stored relative to the faces, to about a degree) and leaves them in 4.5+ (a free
+``custom_normal`` attribute, negated here explicitly); Realize Instances and Transform keep the
+winding of a negative-determinant copy in both; 4.2 drops custom normals in Realize Instances, so
+there the realized copies shade with their own normals (within about a degree at the seams).
 
 Welding uses the seam map core knows (``core.symmetry.reflect``), never Merge by Distance: weld.py
 keeps a helper mesh welded live (topology only when the patch's changes, positions each tick) and
@@ -47,7 +48,7 @@ from ..core.cells import load_cell
 from .glue import FREE_NORMALS  # custom normals a free attribute, which Flip Faces keeps (4.5+)
 
 GROUP_NAME = "TPMS Reflect"
-GROUP_VERSION = 3
+GROUP_VERSION = 4  # 3: an interim tree that picked copies by multi-input order (wrong in 4.2)
 MODIFIER_NAME = "TPMS Reflect"
 SOLIDIFY_NAME = "TPMS Thickness"
 # Faces above which a display level falls back to the next smaller one.
@@ -108,17 +109,22 @@ def _build_group() -> bpy.types.NodeTree:
         L.new(true, n.inputs["True"])
         return n.outputs[0]
 
-    def pick(points, choices, index):
-        """Instances on the points, each the choice its index names (0: the first)."""
-        pair = node("GeometryNodeGeometryToInstance")
-        for choice in choices:
-            L.new(choice, pair.inputs["Geometry"])
-        n = node("GeometryNodeInstanceOnPoints")
-        L.new(points, n.inputs["Points"])
-        L.new(pair.outputs[0], n.inputs["Instance"])
-        n.inputs["Pick Instance"].default_value = True
-        L.new(index, n.inputs["Instance Index"])
-        return n.outputs["Instances"]
+    def pick(points, choices, turned):
+        """Instances on the points: the first choice where ``turned`` is off, the second where it is on.
+
+        (Two Instance on Points and a Join rather than Pick Instance: the order of the links into a
+        multi-input socket, which Pick Instance's index would depend on, differs in 4.2 and 5.0.)
+        """
+        join = node("GeometryNodeJoinGeometry")
+        inverted = node("FunctionNodeBooleanMath", operation='NOT')
+        L.new(turned, inverted.inputs[0])
+        for choice, selection in zip(choices, (inverted.outputs[0], turned)):
+            n = node("GeometryNodeInstanceOnPoints")
+            L.new(points, n.inputs["Points"])
+            L.new(selection, n.inputs["Selection"])
+            L.new(choice, n.inputs["Instance"])
+            L.new(n.outputs["Instances"], join.inputs["Geometry"])
+        return join.outputs[0]
 
     # The turned patch: faces flipped, custom normals negated (4.5+: Flip Faces keeps them as they are).
     flipped = node("GeometryNodeFlipFaces")
@@ -158,11 +164,12 @@ def _build_group() -> bpy.types.NodeTree:
         odd = node("ShaderNodeMath", operation='MODULO')  # the turned one at odd steps when the axis flips
         L.new(node("GeometryNodeInputIndex").outputs[0], odd.inputs[0])
         odd.inputs[1].default_value = 2.0
-        index = node("ShaderNodeMath", operation='MULTIPLY')
-        L.new(odd.outputs[0], index.inputs[0])
-        L.new(gi.outputs[flip], index.inputs[1])
-        lattice, lattice_turned = (pick(line.outputs[0], (lattice, lattice_turned), index.outputs[0]),
-                                   pick(line.outputs[0], (lattice_turned, lattice), index.outputs[0]))
+        step_turns = node("FunctionNodeBooleanMath", operation='AND')
+        L.new(odd.outputs[0], step_turns.inputs[0])
+        L.new(gi.outputs[flip], step_turns.inputs[1])
+        turns = step_turns.outputs[0]
+        lattice, lattice_turned = (pick(line.outputs[0], (lattice, lattice_turned), turns),
+                                   pick(line.outputs[0], (lattice_turned, lattice), turns))
 
     welded = node("GeometryNodeObjectInfo")  # the helper mesh that weld.py keeps welded (original space)
     L.new(gi.outputs["Welded"], welded.inputs["Object"])

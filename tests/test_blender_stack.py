@@ -9,7 +9,8 @@ Two views of the same stack, both evaluated headless in real bpy:
 
 For each: every face's winding normal agrees with its corner (custom) normals, and after merging
 coincident vertices (1e-6·a) every interior edge is used once in each direction -- the copies are
-wound alike across every seam, and the merge closes exactly the seams core's welded module closes.
+wound alike across every seam, and the merge closes exactly the seams core's welded module closes --
+and the copies meeting at a seam vertex agree on its normal (exactly in 4.5+, see SEAM_DEGREES).
 """
 
 import numpy as np
@@ -130,6 +131,13 @@ def edge_uses(tris):
     return forward, backward
 
 
+# How far the copies meeting at a seam vertex may disagree on its normal, in degrees: float32 where
+# custom normals are a free attribute (4.5+); 4.2-4.4 store them relative to the faces (Flip Faces, which
+# turns the half-turn copies of D over, moves them up to about 1.2 degrees) and Realize Instances drops
+# them (realized copies shade with their own normals, about 0.8 degrees off at the seams here).
+SEAM_DEGREES = 0.1 if bpy.app.version >= (4, 5, 0) else 2.0
+
+
 def assert_consistently_oriented(obj, co, tris, normals, counts):
     a = obj.tpms.size
     glue = ext("operators.glue")
@@ -152,6 +160,12 @@ def assert_consistently_oriented(obj, co, tris, normals, counts):
     assert interior.any() and (forward[interior] == 1).all()
     welded_uses = np.add(*edge_uses(welded.faces))
     assert len(forward) == len(welded_uses) and int((~interior).sum()) == int((welded_uses == 1).sum())
+    # and shaded smooth across them: the copies meeting at a vertex agree on its normal
+    unit = normals.reshape(-1, 3) / np.linalg.norm(normals.reshape(-1, 3), axis=1)[:, None]
+    mean = np.zeros((count, 3))
+    np.add.at(mean, faces.ravel(), unit)
+    mean /= np.linalg.norm(mean, axis=1)[:, None]
+    assert np.degrees(np.arccos(np.clip((unit * mean[faces.ravel()]).sum(axis=1), -1, 1))).max() < SEAM_DEGREES
 
 
 CASES = [("P", "MODULE", (1, 1, 1)), ("D", "MODULE", (1, 1, 1)),
@@ -162,8 +176,7 @@ CASES = [("P", "MODULE", (1, 1, 1)), ("D", "MODULE", (1, 1, 1)),
 def test_the_realized_stack_for_render_is_wound_with_its_normals_and_across_the_seams(capture, cell, display,
                                                                                       counts):
     obj = grown(cell, display, counts)
-    co, tris, normals = rendered(obj, capture)
-    assert_consistently_oriented(obj, co, tris, normals, counts)
+    assert_consistently_oriented(obj, *rendered(obj, capture), counts)
 
 
 @pytest.mark.parametrize("cell, display, counts", CASES)
