@@ -5,8 +5,9 @@
 1. Surface Evolver's P run to level 5 (``evolver-nox-d -i -x -frun_p96_l5.cmd p96.fe`` in a copy of
    ``/work/shared/docs/evolver``; skipped with a note when it is not installed): its area errors and
    its own clock (process CPU seconds) at levels 4 and 5.
-2. Our growth from the 5-particle seed to the same errors: the largest target L/a of a few whose
-   converged area error is at most Evolver's, our ``seconds`` (Simulation.run, best of 3, the CLI's
+2. Our growth from the 5-particle seed to the same errors, with the P preset's own settings (only
+   the target length changed): the largest target L/a of a few whose converged area error is at
+   most Evolver's, our ``seconds`` (Simulation.run, best of 3, the CLI's
    figure) against Evolver's clock, and whole-process wall times (a fresh interpreter growing the
    patch only, and the full CLI writing patch.obj, module.obj, growth.csv and report.json) beside
    Evolver's whole process.
@@ -55,33 +56,18 @@ def evolver_run():
     return dict(levels=levels, wall=wall)
 
 
-CONFIGS = {
-    # the P preset as shipped: spacing evened out (CV <= 0.08)
-    "P preset": {},
-    # the shape alone, fastest: no spacing rounds, fewer relaxations, one factorization per three
-    # Newton iterations, and the schedule started one level lower (L about 0.19 instead of 0.38)
-    "P, speed settings": dict(spacing_rounds=0, relax_iterations=2, final_relax_iterations=0, refactor_every=3,
-                              drop_first_levels=1),
-}
-
-
-def settings_for(preset: str, target: float | None = None, changes: dict | None = None):
-    from dataclasses import replace
-
+def settings_for(preset: str, target: float | None = None):
+    """A preset's own settings, with only the target length changed (as ``grow --preset --length``)."""
     from tpms_grower.core.settings import load_preset
 
     settings = load_preset(preset)[1]
-    if target is not None:
-        settings = settings.with_target(target)
-    changes = dict(changes or {})
-    drop = changes.pop("drop_first_levels", 0)
-    return replace(settings, length_levels=settings.length_levels[drop:], **changes)
+    return settings if target is None else settings.with_target(target)
 
 
-def grow(preset: str, target: float | None = None, repeats: int = 3, changes: dict | None = None):
+def grow(preset: str, target: float | None = None, repeats: int = 3):
     from tpms_grower.core.simulation import Simulation
 
-    settings = settings_for(preset, target, changes)
+    settings = settings_for(preset, target)
     best, sim = np.inf, None
     for _ in range(repeats):
         sim = Simulation(settings)
@@ -91,11 +77,9 @@ def grow(preset: str, target: float | None = None, repeats: int = 3, changes: di
     return sim, best
 
 
-GROW_ONLY = ("import json, sys; from dataclasses import replace; from tpms_grower.core.settings import load_preset; "
+GROW_ONLY = ("import sys; from tpms_grower.core.settings import load_preset; "
              "from tpms_grower.core.simulation import Simulation; "
-             "c = json.loads(sys.argv[2]); d = c.pop('drop_first_levels', 0); "
-             "t = load_preset('P')[1].with_target(float(sys.argv[1])); "
-             "s = Simulation(replace(t, length_levels=t.length_levels[d:], **c)); "
+             "s = Simulation(load_preset('P')[1].with_target(float(sys.argv[1]))); "
              "s.run(); assert s.engine.converged")
 
 
@@ -109,46 +93,46 @@ def process_wall(args: list[str], repeats: int = 3) -> float:
 
 
 def reach_table(evolver):
-    import json
-
     rows = []
-    goals = [(4, 2.85e-5, (0.0072, 0.0068, 0.0064, 0.0062, 0.006, 0.0058, 0.0056, 0.0054, 0.0052)),
-             (5, 7.11e-6, (0.0036, 0.0034, 0.0032, 0.0031, 0.003, 0.0029, 0.0028, 0.0027))]
-    for config, changes in CONFIGS.items():
-        for level, fallback, candidates in goals:
-            ev = evolver["levels"].get(level) if evolver else None
-            goal = ev["error"] if ev else fallback
-            chosen = None
-            for target in candidates:  # largest L first: the fewest particles that reach the goal
-                sim, seconds = grow("P", target, repeats=1, changes=changes)
-                m = sim.metrics()
-                if m["converged"] and 0 < m["area_error"] <= goal:
-                    sim, seconds = grow("P", target, changes=changes)
-                    chosen = (target, sim, seconds, sim.metrics())
-                    break
-            if chosen is None:
-                rows.append(f"| {config} | {level} | {goal:.3e} | not reached by L/a in {candidates} |||||||||")
-                continue
-            target, sim, seconds, m = chosen
-            grow_only = process_wall([sys.executable, "-c", GROW_ONLY, str(target), json.dumps(changes)])
-            if changes:
-                cli = "-"
-            else:
-                out = Path(tempfile.mkdtemp(prefix="tpms-bench-cli-"))
-                cli = f"{process_wall([sys.executable, '-m', 'tpms_grower', 'grow', '--preset', 'P', '--length', str(target), '--out', str(out / 'o')]):.3f}"
-                shutil.rmtree(out, ignore_errors=True)
-            ev_clock = f"{ev['clock']:.3f}" if ev else "n/a"
-            ratio = f"{seconds / ev['clock']:.2f}" if ev else "n/a"
-            rows.append(f"| {config} | {level} | {goal:.3e} | {target:g} | {m['particles']} | {m['area_error']:.3e} | "
-                        f"{m['length_cv']:.3f} | {seconds:.3f} | {ev_clock} | {ratio} | {grow_only:.3f} | {cli} |")
-    print("### Time to Surface Evolver's errors (Schwarz P)\n")
+    goals = [(4, 2.85e-5, (0.0072, 0.007, 0.0068, 0.0066, 0.0064, 0.0062, 0.006, 0.0058, 0.0056, 0.0054)),
+             (5, 7.11e-6, (0.0036, 0.0035, 0.0034, 0.0033, 0.0032, 0.0031, 0.003, 0.0029, 0.0028, 0.0027))]
+    for level, fallback, candidates in goals:
+        ev = evolver["levels"].get(level) if evolver else None
+        goal = ev["error"] if ev else fallback
+        chosen = None
+        reached = []
+        for target in candidates:  # the fewest particles that reach the goal (not monotonic in L: the
+            sim, _ = grow("P", target, repeats=1)  # schedule's first length is rounded to a power of 2)
+            m = sim.metrics()
+            if m["converged"] and 0 < m["area_error"] <= goal:
+                reached.append((m["particles"], target))
+        if reached:
+            target = min(reached)[1]
+            sim, seconds = grow("P", target)
+            chosen = (target, sim, seconds, sim.metrics())
+        if chosen is None:
+            rows.append(f"| {level} | {goal:.3e} | not reached by L/a in {candidates} |||||||||")
+            continue
+        target, sim, seconds, m = chosen
+        grow_only = process_wall([sys.executable, "-c", GROW_ONLY, str(target)])
+        out = Path(tempfile.mkdtemp(prefix="tpms-bench-cli-"))
+        cli = process_wall([sys.executable, "-m", "tpms_grower", "grow", "--preset", "P", "--length", str(target),
+                            "--out", str(out / "o")])
+        shutil.rmtree(out, ignore_errors=True)
+        ev_clock = f"{ev['clock']:.3f}" if ev else "n/a"
+        ratio = f"{seconds / ev['clock']:.2f}" if ev else "n/a"
+        ev_wall = f"{evolver['wall']:.3f}" if evolver else "n/a"
+        rows.append(f"| {level} | {goal:.3e} | {target:g} | {m['particles']} | {m['area_error']:.3e} | "
+                    f"{m['length_cv']:.3f} | {seconds:.3f} | {ev_clock} | {ratio} | {grow_only:.3f} | {cli:.3f} | "
+                    f"{ev_wall} |")
+    print("### Time to Surface Evolver's errors (Schwarz P, the P preset's settings, only L changed)\n")
     if evolver:
         print(f"Evolver whole process (wall, to level 5): {evolver['wall']:.3f} s; its clock is process CPU.\n")
     else:
         print("Surface Evolver (evolver-nox-d) is not installed: the comparison is skipped, goals from "
               "references.md.\n")
-    print("| settings | Evolver level | its error | our L/a | particles | our error | spacing CV | our seconds | "
-          "Evolver clock s | ratio | our process, grow only s | our CLI process s |")
+    print("| Evolver level | its error | our L/a | particles | our error | spacing CV | our seconds | "
+          "Evolver clock s | ratio | our process, grow only s | our CLI process s | Evolver process (to level 5) s |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(r)
@@ -174,7 +158,7 @@ def per_iteration_table():
 
     print("### Cost per iteration (Schwarz P, the solved half of the patch)\n")
     print("| particles (patch) | Newton iteration, refactor ms | Newton iteration, reused factor ms | "
-          "remeshing pass ms | remeshing pass with the preset's spacing rounds ms |")
+          "remeshing pass ms | remeshing pass with the preset's last-level spacing rounds ms |")
     print("|---|---|---|---|---|")
     targets = (0.0088, 0.0028) if QUICK else (0.0088, 0.0028, 0.00088)  # about 1k, 10k, 100k particles
     for target in targets:
@@ -194,7 +178,7 @@ def per_iteration_table():
             newton_step(newton, X, area, g, d, None)
             t_re += time.perf_counter() - started
         timings = []
-        for rounds in (0, s.spacing_rounds):
+        for rounds in (0, s.final_spacing_rounds):
             started = time.perf_counter()
             for _ in range(reps):
                 remesh_pass(X, T, kind, cid, eng.geometry, sim.ideal_length, s.split_threshold, s.collapse_threshold,

@@ -141,6 +141,28 @@ def patch_metrics(cell: Cell, constraints: CellConstraints, state: NetState, ide
     }
 
 
+def history_metrics(cell: Cell, constraints: CellConstraints, state: NetState, ideal_length: float) -> dict:
+    """The figures of a history row (simulation.HISTORY_COLUMNS): the same values as
+    :func:`patch_metrics`, without the ones a row does not keep (it is logged at every level)."""
+    size = constraints.size
+    lengths = spring_lengths(state)
+    deviation = np.abs(lengths - state.rest_lengths) / state.rest_lengths
+    area = float(triangle_areas(state.positions, state.triangles).sum())
+    per_cell = cell.copies_per_unit_cell * area / size**2
+    return {
+        "particles": state.particle_count,
+        "springs": state.spring_count,
+        "triangles": len(state.triangles),
+        "ideal_length": float(ideal_length),
+        "mean_length_deviation": float(deviation.mean()),
+        "length_deviation_spread": float(deviation.std()),
+        "length_cv": float(lengths.std() / lengths.mean()),
+        "patch_area": area,
+        "area_error": per_cell / cell.reference_area - 1.0,
+        "thesis_radius_deviation": thesis_radius_deviation(cell, state, size),
+    }
+
+
 @dataclass(frozen=True)
 class MeshTopology:
     euler_characteristic: int

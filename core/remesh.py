@@ -5,7 +5,8 @@ once), collapse edges shorter than ``collapse_factor * L`` as an independent set
 boundary side and line the edge count ``round(length / mean interior edge)``, flip interior edges
 towards the valence their angle sum asks for (6 inside a flat star), and relax the particles
 tangentially; then, where asked, rounds of :func:`even_out_spacing` cut the tails of the
-edge-length distribution (the spacing goal: CV <= 0.08).  Edges on a boundary element or a line of the surface are never flipped, and only
+edge-length distribution (the spacing goal: CV <= 0.08), followed by two rounds of valence flips
+(the length flips can leave a needle triangle at a sharp corner).  Edges on a boundary element or a line of the surface are never flipped, and only
 collapsed along that element, so the boundary stays covered and the feature line stays a line of
 springs.  After every pass the net is a valid triangulated disk (the engine checks it).
 
@@ -27,20 +28,33 @@ def _directions(X, T, kind, cidx, geo):
     return d, t, N
 
 
+def sorted_order(key: np.ndarray, bound: int) -> tuple[np.ndarray, np.ndarray]:
+    """(sorted keys, the stable order that sorts them) for non-negative int64 keys below ``bound``.
+
+    The keys and their indices are packed into one int64 and sorted with numpy's (vectorized)
+    quicksort, about 8x faster than a stable argsort; ties keep the index order, as a stable sort.
+    """
+    k = len(key)
+    if bound * max(k, 1) < 2**62:
+        packed = np.sort(key * k + np.arange(k, dtype=np.int64))
+        sk = packed // max(k, 1)
+        return sk, packed - sk * k
+    order = np.argsort(key, kind="stable")
+    return key[order], order
+
+
 class EdgeTopology:
     """Edges and incidences of a triangle mesh (rebuilt after each topology edit)."""
 
     def __init__(self, T, n):
         self.n, self.T = n, T
         F = len(T)
-        he = np.empty((F, 3, 2), np.int64)
-        he[:, :, 0] = T
-        he[:, :, 1] = T[:, [1, 2, 0]]
-        he = he.reshape(-1, 2)
-        key = he.min(1) * n + he.max(1)
-        # one stable sort gives the unique edges, each half-edge's edge and the edges' half-edges
-        order = np.argsort(key, kind="stable")
-        sk = key[order]
+        T64 = T.astype(np.int64, copy=False)
+        h0 = T64.ravel()
+        h1 = T64[:, [1, 2, 0]].ravel()
+        key = np.minimum(h0, h1) * n + np.maximum(h0, h1)
+        # one sort gives the unique edges, each half-edge's edge and the edges' half-edges
+        sk, order = sorted_order(key, n * n)
         first = np.empty(len(sk), bool)
         first[:1] = True
         np.not_equal(sk[1:], sk[:-1], out=first[1:])
@@ -59,12 +73,18 @@ class EdgeTopology:
         h1[two] = order[start[two] + 1]
         self.eh1 = h1
         self.bnd = cnt == 1
-        # vertex -> neighbours CSR
-        Eall = np.concatenate([self.E, self.E[:, ::-1]])
-        o = np.argsort(Eall[:, 0], kind="stable")
-        self.nb = Eall[o, 1]
-        self.nb_ptr = np.concatenate([[0], np.cumsum(np.bincount(Eall[:, 0], minlength=n))])
-        self.val = np.diff(self.nb_ptr)
+        # vertex -> neighbours CSR (each vertex's neighbours in increasing order), with the edge of
+        # each entry and whether the vertex is the edge's first end
+        E0, E1 = self.E[:, 0], self.E[:, 1]
+        both, order = sorted_order(np.concatenate([uk, E1 * n + E0]), n * n)
+        self.nb = both % n
+        ne = len(uk)
+        self.nb_edge = order % max(ne, 1)
+        self.nb_first = order < ne
+        self._relax = None
+        self.val = np.bincount(self.E.ravel(), minlength=n)
+        self.nb_ptr = np.concatenate([[0], np.cumsum(self.val)])
+        self._vertex_tris = None
 
     def has_edge(self, a, b):
         k = np.minimum(a, b) * self.n + np.maximum(a, b)
@@ -73,11 +93,12 @@ class EdgeTopology:
         return self.key[i] == k
 
     def vertex_tris(self):
-        F = len(self.T)
-        v = self.T.ravel()
-        o = np.argsort(v, kind="stable")
-        ptr = np.concatenate([[0], np.cumsum(np.bincount(v, minlength=self.n))])
-        return o // 3, ptr
+        if self._vertex_tris is None:
+            v = self.T.ravel().astype(np.int64)
+            _, o = sorted_order(v, self.n)
+            ptr = np.concatenate([[0], np.cumsum(np.bincount(v, minlength=self.n))])
+            self._vertex_tris = (o // 3, ptr)
+        return self._vertex_tris
 
 
 
@@ -98,6 +119,27 @@ def topology_of(T: np.ndarray, n: int) -> EdgeTopology:
     return topology
 
 
+def _relax_operator(tp, kind, mask, geo):
+    """The signed, scaled incidence of the spring forces (cached on the topology): the force on a
+    free particle is the mean of its springs' pulls (1/valence each), a particle on a curve or line
+    feels only the springs along it (1/2 each)."""
+    cached = tp._relax
+    if cached is not None and cached[0] is kind and cached[1] is mask:
+        return cached[2]
+    import scipy.sparse as sp
+
+    E = tp.E
+    n = tp.n
+    free = kind == FREE
+    cm = mask[E[:, 0]] & mask[E[:, 1]]
+    cons = tp.bnd | ((cm & geo.segment_bits) != 0)
+    row = np.repeat(np.arange(n), tp.val)
+    w = np.where(free[row], 1.0 / np.maximum(tp.val, 1)[row], np.where(cons[tp.nb_edge], 0.5, 0.0))
+    B = sp.csr_matrix((np.where(tp.nb_first, w, -w), tp.nb_edge, tp.nb_ptr), shape=(n, len(E)))
+    tp._relax = (kind, mask, B)
+    return B
+
+
 def relax_tangential(X, T, kind, cidx, geo, iters=10, lam=0.4, topo=None, renormal=5, bnd_mode="curve",
                      max_frac=0.2, check_every=4, mask=None):
     """Tangential springs (rest length = current mean edge length).  Free particles move
@@ -106,61 +148,53 @@ def relax_tangential(X, T, kind, cidx, geo, iters=10, lam=0.4, topo=None, renorm
     order (re-solve the shape afterwards)."""
     if iters <= 0:
         return X
+    if bnd_mode != "curve":
+        raise ValueError(f"unknown bnd_mode {bnd_mode!r}")
     tp = topo or topology_of(T, len(X))
     E = tp.E
     n = len(X)
-    deg = np.maximum(tp.val, 1).astype(float)
-    free = kind == FREE
-    one = ~free
     mk = geo.masks_of(kind, cidx, X) if mask is None else mask
-    cm = mk[E[:, 0]] & mk[E[:, 1]]
-    cons = tp.bnd | ((cm & geo.segment_bits) != 0)
-    # signed incidence (force on E0 = +f, on E1 = -f), rows scaled: 1/deg for free
-    # particles, 1/2 and curve edges only for 1-D particles (bnd_mode == "curve")
-    ne = len(E)
-    rows = np.concatenate([E[:, 0], E[:, 1]])
-    cols = np.concatenate([np.arange(ne), np.arange(ne)])
-    vals = np.concatenate([np.ones(ne), -np.ones(ne)])
-    w = 1.0 / deg[rows]
-    if bnd_mode == "curve":
-        onerow = one[rows]
-        w = np.where(onerow, np.where(np.concatenate([cons, cons]), 0.5, 0.0), w)
-    import scipy.sparse as sp
-
-    B = sp.csr_matrix((vals * w, (rows, cols)), shape=(n, ne))
+    B = _relax_operator(tp, kind, mk, geo)
+    free = (kind == FREE)[:, None]
+    freef = free.astype(np.float64)
     X = X.copy()
-    Tf = T
     e0, e1 = np.ascontiguousarray(E[:, 0]), np.ascontiguousarray(E[:, 1])
-    free_col = free[:, None]
     rowdot = lambda a, b: np.einsum("ij,ij->i", a, b)
     for it in range(iters):
         if it % renormal == 0:
-            d, t, N = _directions(X, T, kind, cidx, geo)
-        e = X[e1] - X[e0]
+            cross = triangle_cross(X, T)
+            N = vertex_normals(X, T, cross)
+            d, t = geo.directions(N, kind, cidx)
+            # free particles move in their tangent plane (F - (F.N) N), the others along their curve
+            # or line ((F.t) t; t = 0: not at all)
+            U = np.where(free, N, t)
+            sign = np.where(free[:, 0], -1.0, 1.0)
+        e = np.take(X, e1, axis=0)
+        e -= np.take(X, e0, axis=0)
         l = np.sqrt(rowdot(e, e))
         L0 = l.mean()
-        f = ((l - L0) / l)[:, None] * e
-        Fv = B @ f
-        # free particles move in their tangent plane, the others along their curve or line (t = 0: not at all)
-        Fv = np.where(free_col, Fv - rowdot(Fv, N)[:, None] * N, rowdot(Fv, t)[:, None] * t)
+        e *= ((l - L0) / l)[:, None]
+        Fv = B @ e
+        along = sign * rowdot(Fv, U)
+        Fv *= freef
+        Fv += along[:, None] * U
         # safeguards: move at most max_frac of the shortest incident edge, and undo the
         # moves of the particles of any triangle that would turn by more than 60 deg
         if it == 0:
-            lmin = np.full(n, np.inf)
-            np.minimum.at(lmin, e0, l)
-            np.minimum.at(lmin, e1, l)
-            Xc, u0 = X.copy(), triangle_cross(X, Tf)
-        mv = lam * Fv
-        mn = np.sqrt(rowdot(mv, mv))
-        sc = np.minimum(1.0, max_frac * lmin / np.maximum(mn, 1e-300))
-        X = geo.project(X + mv * sc[:, None], kind, cidx)
+            lmin = np.minimum.reduceat(l[tp.nb_edge], tp.nb_ptr[:-1]) if len(l) else np.full(n, np.inf)
+            Xc, u0 = X.copy(), cross
+        mn = lam * np.sqrt(rowdot(Fv, Fv))
+        sc = lam * np.minimum(1.0, max_frac * lmin / np.maximum(mn, 1e-300))
+        Fv *= sc[:, None]
+        Fv += X
+        X = geo.project(Fv, kind, cidx)
         if it % check_every == check_every - 1 or it == iters - 1:
             for _ in range(5):
-                u1 = triangle_cross(X, Tf)
+                u1 = triangle_cross(X, T)
                 bad = rowdot(u0, u1) < 0.5 * np.sqrt(rowdot(u0, u0) * rowdot(u1, u1))
                 if not bad.any():
                     break
-                bv = np.unique(Tf[bad].ravel())
+                bv = np.unique(T[bad].ravel())
                 X[bv] = Xc[bv]
             Xc, u0 = X.copy(), u1
     return X
@@ -169,7 +203,7 @@ def relax_tangential(X, T, kind, cidx, geo, iters=10, lam=0.4, topo=None, renorm
 def _edge_normals(X, T, kind, cidx, geo, E, common):
     """Unit normals at both edge ends, projected into the common plane of boundary edges."""
     N = vertex_normals(X, T)
-    n0, n1 = N[E[:, 0]].copy(), N[E[:, 1]].copy()
+    n0, n1 = np.take(N, E[:, 0], axis=0).copy(), np.take(N, E[:, 1], axis=0).copy()
     pm = common & ((1 << geo.face_count) - 1)
     for p in range(geo.face_count):
         sel = (pm >> p) & 1 == 1
@@ -199,7 +233,7 @@ def boundary_counts(X, tp, mask, geo, L):
     round(length / L); return edge flags to split (longest first) and to collapse
     (shortest first) so that the count moves to k*."""
     E = tp.E
-    l = np.linalg.norm(X[E[:, 1]] - X[E[:, 0]], axis=1)
+    l = np.linalg.norm(np.take(X, E[:, 1], axis=0) - np.take(X, E[:, 0], axis=0), axis=1)
     g = _edge_groups(tp, mask, geo)
     spl = np.zeros(len(E), bool)
     col = np.zeros(len(E), bool)
@@ -221,7 +255,7 @@ def split_long(X, T, kind, cidx, mask, geo, Lmax, curved=True, select=None):
     n = len(X)
     tp = topology_of(T, n)
     E = tp.E
-    e = X[E[:, 1]] - X[E[:, 0]]
+    e = np.take(X, E[:, 1], axis=0) - np.take(X, E[:, 0], axis=0)
     l = np.sqrt((e * e).sum(1))
     s = (l > Lmax) if select is None else select(X, tp)
     ns = int(s.sum())
@@ -231,7 +265,7 @@ def split_long(X, T, kind, cidx, mask, geo, Lmax, curved=True, select=None):
     common = mask[Es[:, 0]] & mask[Es[:, 1]]
     constrained = tp.bnd[s] | ((common & geo.segment_bits) != 0)
     common = np.where(constrained, common, 0)
-    mid = 0.5 * (X[Es[:, 0]] + X[Es[:, 1]])
+    mid = 0.5 * (np.take(X, Es[:, 0], axis=0) + np.take(X, Es[:, 1], axis=0))
     if curved:
         n0, n1 = _edge_normals(X, T, kind, cidx, geo, Es, common)
         nm = n0 + n1
@@ -268,8 +302,8 @@ def split_long(X, T, kind, cidx, mask, geo, Lmax, curved=True, select=None):
         else:
             m0, m1 = me[:, 0], me[:, 1]
             out.append(np.stack([m0, v[:, 1], m1], 1))
-            dA = np.linalg.norm(X2[v[:, 0]] - X2[m1], axis=1)
-            dB = np.linalg.norm(X2[m0] - X2[v[:, 2]], axis=1)
+            dA = np.linalg.norm(np.take(X2, v[:, 0], axis=0) - np.take(X2, m1, axis=0), axis=1)
+            dB = np.linalg.norm(np.take(X2, m0, axis=0) - np.take(X2, v[:, 2], axis=0), axis=1)
             useA = dA <= dB
             out.append(np.where(useA[:, None], np.stack([v[:, 0], m0, m1], 1),
                                 np.stack([v[:, 0], m0, v[:, 2]], 1)))
@@ -315,7 +349,7 @@ def collapse_short(X, T, kind, cidx, mask, geo, Lmin, Lmax, rounds=3, select=Non
         n = len(X)
         tp = topology_of(T, n)
         E = tp.E
-        l = np.linalg.norm(X[E[:, 1]] - X[E[:, 0]], axis=1)
+        l = np.linalg.norm(np.take(X, E[:, 1], axis=0) - np.take(X, E[:, 0], axis=0), axis=1)
         cand = np.nonzero((l < Lmin) if select is None else select(X, tp))[0]
         if len(cand) == 0:
             break
@@ -347,9 +381,9 @@ def collapse_short(X, T, kind, cidx, mask, geo, Lmin, Lmax, rounds=3, select=Non
         bad_bits = ((mask[bb] & mask[w]) & ~(mask[a[rep]] & mask[w])) != 0
         # target position: the midpoint when both ends may go there, else b
         mid = (mask[a] == mask[b])
-        pos = np.where(mid[:, None], 0.5 * (X[a] + X[b]), X[b])
+        pos = np.where(mid[:, None], 0.5 * (np.take(X, a, axis=0) + np.take(X, b, axis=0)), np.take(X, b, axis=0))
         # edges from the merged particle (at pos, not at b) to a's ring must not become too long
-        long_ = np.linalg.norm(X[w] - pos[rep], axis=1) > Lmax
+        long_ = np.linalg.norm(np.take(X, w, axis=0) - pos[rep], axis=1) > Lmax
         bad = np.bincount(rep, newe & (bad_bits | long_), minlength=len(a)) > 0
         # fold test on star(a) triangles not containing b
         vt, vptr = tp.vertex_tris()
@@ -359,7 +393,7 @@ def collapse_short(X, T, kind, cidx, mask, geo, Lmin, Lmax, rounds=3, select=Non
         f = vt[vptr[a][rep2] + off2]
         Tf = T[f]
         keepf = ~(Tf == b[rep2][:, None]).any(1)
-        P = X[Tf]
+        P = np.take(X, Tf, axis=0)
         u_old = cross3(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
         Pn = P.copy()
         isa = Tf == a[rep2][:, None]
@@ -409,7 +443,7 @@ def collapse_short(X, T, kind, cidx, mask, geo, Lmin, Lmax, rounds=3, select=Non
 
 
 def _angle_sums(X, T, n):
-    P = X[T]
+    P = np.take(X, T, axis=0)
     ang = np.empty((len(T), 3))
     for i in range(3):
         u = P[:, (i + 1) % 3] - P[:, i]
@@ -418,59 +452,107 @@ def _angle_sums(X, T, n):
     return np.bincount(T.ravel(), ang.ravel(), minlength=n)
 
 
+class _Flips:
+    """The interior edges of a net as quadrilaterals, updated in place by batches of edge flips.
+
+    A batch is an independent set (no two flipped quadrilaterals share a particle), so its flips
+    do not interact: each rewrites its two triangles, its own edge and the half-edges of the four
+    edges around it, and no topology is rebuilt between the rounds of a flip pass.
+    """
+
+    def __init__(self, T, n, mask):
+        tp = topology_of(T, n)
+        self.n = n
+        self.T = T.copy()
+        self.te = tp.te.copy()
+        self.eh0, self.eh1 = tp.eh0.copy(), tp.eh1.copy()
+        self.val = tp.val.copy()
+        self.ekey = tp.key.copy()
+        self.sorted_keys = tp.key
+        E = tp.E
+        # boundary and line edges are never flipped, and a flip never makes one
+        self.inner = np.flatnonzero(~tp.bnd & ((mask[E[:, 0]] & mask[E[:, 1]]) == 0))
+        self.boundary_vertices = np.zeros(n, bool)
+        self.boundary_vertices[E[tp.bnd].ravel()] = True
+
+    def quads(self, edges):
+        """(a, b, c, d, f1, i1, f2, i2): edge a-b, a->b in triangle f1 (corner i1) with c opposite, b->a in
+        f2 (corner i2) with d opposite."""
+        h0, h1 = self.eh0[edges], self.eh1[edges]
+        f1, i1 = h0 // 3, h0 % 3
+        f2, i2 = h1 // 3, h1 % 3
+        T = self.T
+        return (T[f1, i1], T[f1, (i1 + 1) % 3], T[f1, (i1 + 2) % 3], T[f2, (i2 + 2) % 3], f1, i1, f2, i2)
+
+    def has_edge(self, u, v):
+        k = np.minimum(u, v).astype(np.int64) * self.n + np.maximum(u, v)
+        i = np.minimum(np.searchsorted(self.sorted_keys, k), len(self.sorted_keys) - 1)
+        return self.sorted_keys[i] == k
+
+    def flip(self, edges, a, b, c, d, f1, i1, f2, i2):
+        te = self.te
+        e_bc, e_ca = te[f1, (i1 + 1) % 3], te[f1, (i1 + 2) % 3]
+        e_ad, e_db = te[f2, (i2 + 1) % 3], te[f2, (i2 + 2) % 3]
+        old = dict(bc=f1 * 3 + (i1 + 1) % 3, ca=f1 * 3 + (i1 + 2) % 3, ad=f2 * 3 + (i2 + 1) % 3,
+                   db=f2 * 3 + (i2 + 2) % 3)
+        # new triangles f1 = (a, d, c), f2 = (d, b, c)
+        self.T[f1] = np.stack([a, d, c], 1)
+        self.T[f2] = np.stack([d, b, c], 1)
+        te[f1] = np.stack([e_ad, edges, e_ca], 1)
+        te[f2] = np.stack([e_db, e_bc, edges], 1)
+        for e, h_old, h_new in ((e_ad, old["ad"], f1 * 3), (e_ca, old["ca"], f1 * 3 + 2),
+                                (e_db, old["db"], f2 * 3), (e_bc, old["bc"], f2 * 3 + 1)):
+            first = self.eh0[e] == h_old
+            self.eh0[e[first]] = h_new[first]
+            self.eh1[e[~first]] = h_new[~first]
+        self.eh0[edges], self.eh1[edges] = f1 * 3 + 1, f2 * 3 + 2
+        np.subtract.at(self.val, a, 1)
+        np.subtract.at(self.val, b, 1)
+        np.add.at(self.val, c, 1)
+        np.add.at(self.val, d, 1)
+        self.ekey[edges] = np.minimum(c, d).astype(np.int64) * self.n + np.maximum(c, d)
+        self.sorted_keys = np.sort(self.ekey)
+
+
+def _not_folding(X, a, b, c, d, cos_min):
+    """The flipped triangles (a, d, c) and (d, b, c) keep the orientation of the quadrilateral."""
+    Xa, Xb, Xc, Xd = np.take(X, a, axis=0), np.take(X, b, axis=0), np.take(X, c, axis=0), np.take(X, d, axis=0)
+    nrm = lambda v: v / (np.sqrt(np.einsum("ij,ij->i", v, v))[:, None] + 1e-300)
+    n1 = nrm(cross3(Xd - Xa, Xc - Xa))
+    n2 = nrm(cross3(Xb - Xd, Xc - Xd))
+    no = nrm(cross3(Xb - Xa, Xc - Xa) + cross3(Xa - Xb, Xd - Xb))
+    dot = lambda u, v: np.einsum("ij,ij->i", u, v)
+    return (dot(n1, n2) > cos_min) & (dot(n1, no) > cos_min) & (dot(n2, no) > cos_min)
+
+
 def flip_valence(X, T, mask, geo, rounds=6, cos_min=0.3):
     """Independent-set edge flips that reduce sum (valence - target)^2; target from the
     angle sum (round(sum/60deg) (+1 on the boundary)).  Never flips boundary or line
     edges, never creates an edge whose particles share a cell element."""
     n = len(X)
     total = 0
-    tp = topology_of(T, n)
-    bvert = np.zeros(n, bool)
-    bvert[tp.E[tp.bnd].ravel()] = True
-    tgt = np.rint(_angle_sums(X, T, n) / (np.pi / 3)) + bvert
-    tgt = np.maximum(tgt, 2 + 0 * tgt)
+    fl = _Flips(T, n, mask)
+    tgt = np.rint(_angle_sums(X, T, n) / (np.pi / 3)) + fl.boundary_vertices
+    tgt = np.maximum(tgt, 2).astype(np.int64)
+    inner = fl.inner
     for _ in range(rounds):
-        if _ > 0:
-            tp = topology_of(T, n)
-        E = tp.E
-        inner = np.nonzero(~tp.bnd)[0]
-        common = mask[E[inner, 0]] & mask[E[inner, 1]]
-        inner = inner[common == 0]
-        h0, h1 = tp.eh0[inner], tp.eh1[inner]
-        f1, i1 = h0 // 3, h0 % 3
-        f2, i2 = h1 // 3, h1 % 3
-        a = T[f1, i1]; b = T[f1, (i1 + 1) % 3]; c = T[f1, (i1 + 2) % 3]
-        d = T[f2, (i2 + 2) % 3]
-        val = tp.val.astype(float)
-        dev = lambda v, t: (v - t) ** 2
-        before = dev(val[a], tgt[a]) + dev(val[b], tgt[b]) + dev(val[c], tgt[c]) + dev(val[d], tgt[d])
-        after = (dev(val[a] - 1, tgt[a]) + dev(val[b] - 1, tgt[b]) +
-                 dev(val[c] + 1, tgt[c]) + dev(val[d] + 1, tgt[d]))
-        gain = before - after
-        ok = (gain > 0) & ((mask[c] & mask[d]) == 0) & ~tp.has_edge(c, d) & (val[a] > 3) & (val[b] > 3)
-        if not ok.any():
-            break
-        sel = np.nonzero(ok)[0]
-        a, b, c, d, f1, f2, gain = a[sel], b[sel], c[sel], d[sel], f1[sel], f2[sel], gain[sel]
-        # geometry: the new triangles (a,d,c), (d,b,c) must not fold
-        Xa, Xb, Xc, Xd = X[a], X[b], X[c], X[d]
-        n1 = cross3(Xd - Xa, Xc - Xa)
-        n2 = cross3(Xb - Xd, Xc - Xd)
-        no = cross3(Xb - Xa, Xc - Xa) + cross3(Xa - Xb, Xd - Xb)
-        nrm = lambda v: v / (np.linalg.norm(v, axis=1)[:, None] + 1e-300)
-        n1, n2, no = nrm(n1), nrm(n2), nrm(no)
-        geo = ((n1 * n2).sum(1) > cos_min) & ((n1 * no).sum(1) > cos_min) & ((n2 * no).sum(1) > cos_min)
-        sel = np.nonzero(geo)[0]
+        a, b, c, d, f1, i1, f2, i2 = fl.quads(inner)
+        r = fl.val - tgt
+        # sum (v - t)^2 before minus after: a and b lose an edge, c and d gain one
+        gain = 2 * (r[a] + r[b] - r[c] - r[d]) - 4
+        ok = (gain > 0) & ((mask[c] & mask[d]) == 0) & (fl.val[a] > 3) & (fl.val[b] > 3)
+        sel = np.flatnonzero(ok)
         if len(sel) == 0:
             break
-        a, b, c, d, f1, f2, gain = a[sel], b[sel], c[sel], d[sel], f1[sel], f2[sel], gain[sel]
-        win = _winners(np.stack([a, b, c, d], 1), -gain + 1e-9 * np.arange(len(a)), n)
-        a, b, c, d, f1, f2 = a[win], b[win], c[win], d[win], f1[win], f2[win]
-        T = T.copy()
-        T[f1] = np.stack([a, d, c], 1)
-        T[f2] = np.stack([d, b, c], 1)
-        total += len(a)
-    return T, total
+        sel = sel[~fl.has_edge(c[sel], d[sel])]
+        sel = sel[_not_folding(X, a[sel], b[sel], c[sel], d[sel], cos_min)]
+        if len(sel) == 0:
+            break
+        win = sel[_winners(np.stack([a[sel], b[sel], c[sel], d[sel]], 1), -gain[sel] + 1e-9 * np.arange(len(sel)),
+                           n)]
+        fl.flip(inner[win], a[win], b[win], c[win], d[win], f1[win], i1[win], f2[win], i2[win])
+        total += len(win)
+    return (fl.T if total else T), total
 
 
 def flip_length(X, T, mask, geo, rounds=6, margin=0.05, cos_min=0.5):
@@ -478,51 +560,39 @@ def flip_length(X, T, mask, geo, rounds=6, margin=0.05, cos_min=0.5):
     (relative improvement > margin); the new triangles must not fold."""
     n = len(X)
     total = 0
+    fl = _Flips(T, n, mask)
+    inner = fl.inner
     for _ in range(rounds):
-        tp = topology_of(T, n)
-        E = tp.E
-        lall = np.linalg.norm(X[E[:, 1]] - X[E[:, 0]], axis=1)
+        u, v = fl.ekey // n, fl.ekey % n
+        e = np.take(X, v, axis=0) - np.take(X, u, axis=0)
+        lall = np.sqrt(np.einsum("ij,ij->i", e, e))
         Lm = lall.mean()
-        inner = np.nonzero(~tp.bnd)[0]
-        common = mask[E[inner, 0]] & mask[E[inner, 1]]
-        inner = inner[common == 0]
-        h0, h1 = tp.eh0[inner], tp.eh1[inner]
-        f1, i1 = h0 // 3, h0 % 3
-        f2, i2 = h1 // 3, h1 % 3
-        a = T[f1, i1]; b = T[f1, (i1 + 1) % 3]; c = T[f1, (i1 + 2) % 3]
-        d = T[f2, (i2 + 2) % 3]
-        Xa, Xb, Xc, Xd = X[a], X[b], X[c], X[d]
-        lab = lall[inner]
-        lcd = np.linalg.norm(Xd - Xc, axis=1)
-        gain = np.abs(lab / Lm - 1) - np.abs(lcd / Lm - 1)
-        nrm = lambda v: v / (np.linalg.norm(v, axis=1)[:, None] + 1e-300)
-        n1 = nrm(cross3(Xd - Xa, Xc - Xa))
-        n2 = nrm(cross3(Xb - Xd, Xc - Xd))
-        no = nrm(cross3(Xb - Xa, Xc - Xa) + cross3(Xa - Xb, Xd - Xb))
-        geo = ((n1 * n2).sum(1) > cos_min) & ((n1 * no).sum(1) > cos_min) & ((n2 * no).sum(1) > cos_min)
-        ok = (gain > margin) & geo & ((mask[c] & mask[d]) == 0) & ~tp.has_edge(c, d)
-        sel = np.nonzero(ok)[0]
+        a, b, c, d, f1, i1, f2, i2 = fl.quads(inner)
+        ecd = np.take(X, d, axis=0) - np.take(X, c, axis=0)
+        lcd = np.sqrt(np.einsum("ij,ij->i", ecd, ecd))
+        gain = np.abs(lall[inner] / Lm - 1) - np.abs(lcd / Lm - 1)
+        sel = np.flatnonzero((gain > margin) & ((mask[c] & mask[d]) == 0))
+        if len(sel):
+            sel = sel[_not_folding(X, a[sel], b[sel], c[sel], d[sel], cos_min)]
+        if len(sel):
+            sel = sel[~fl.has_edge(c[sel], d[sel])]
         if len(sel) == 0:
             break
-        a, b, c, d, f1, f2, gain = a[sel], b[sel], c[sel], d[sel], f1[sel], f2[sel], gain[sel]
-        win = _winners(np.stack([a, b, c, d], 1), -gain, n)
-        a, b, c, d, f1, f2 = a[win], b[win], c[win], d[win], f1[win], f2[win]
-        T = T.copy()
-        T[f1] = np.stack([a, d, c], 1)
-        T[f2] = np.stack([d, b, c], 1)
-        total += len(a)
-    return T, total
+        win = sel[_winners(np.stack([a[sel], b[sel], c[sel], d[sel]], 1), -gain[sel], n)]
+        fl.flip(inner[win], a[win], b[win], c[win], d[win], f1[win], i1[win], f2[win], i2[win])
+        total += len(win)
+    return (fl.T if total else T), total
 
 
 def _max_edge(X, T):
-    P = X[T]
+    P = np.take(X, T, axis=0)
     return np.sqrt(max(((P[:, 1] - P[:, 0]) ** 2).sum(1).max(), ((P[:, 2] - P[:, 1]) ** 2).sum(1).max(),
                        ((P[:, 0] - P[:, 2]) ** 2).sum(1).max()))
 
 
 def mean_edge_length(X, T) -> float:
     tp = topology_of(T, len(X))
-    return float(np.linalg.norm(X[tp.E[:, 1]] - X[tp.E[:, 0]], axis=1).mean())
+    return float(np.linalg.norm(np.take(X, tp.E[:, 1], axis=0) - np.take(X, tp.E[:, 0], axis=0), axis=1).mean())
 
 
 def even_out_spacing(X, T, kind, cidx, mask, geo, rounds, band=1.25, relax_iterations=3):
@@ -566,7 +636,7 @@ def remesh_pass(X, T, kind, cidx, geo, L, split_factor=4.0 / 3.0, collapse_facto
                                                        split_factor * L, rounds=1)
 
     def interior_mean(X, tp):
-        l = np.linalg.norm(X[tp.E[:, 1]] - X[tp.E[:, 0]], axis=1)
+        l = np.linalg.norm(np.take(X, tp.E[:, 1], axis=0) - np.take(X, tp.E[:, 0], axis=0), axis=1)
         inner = l[_edge_groups(tp, mask, geo) < 0]
         return inner.mean() if len(inner) >= 10 else L
 
@@ -585,6 +655,12 @@ def remesh_pass(X, T, kind, cidx, geo, L, split_factor=4.0 / 3.0, collapse_facto
     if spacing_rounds and len(X) > 30:  # below that, the net is the seed's few triangles: nothing to even out
         X, T, kind, cidx, mask, spacing_edits = even_out_spacing(X, T, kind, cidx, mask, geo, spacing_rounds,
                                                                  spacing_band)
+        # the length flips can leave a particle of too low a valence (a needle triangle at a sharp
+        # corner) that relaxation cannot open: the valence flips once more
+        T, more = flip_valence(X, T, mask, geo, rounds=2)
+        if more:
+            X = relax_tangential(X, T, kind, cidx, geo, iters=2, mask=mask)
+        flips += more
     if counts is not None:
         counts.update(splits=splits, collapses=collapses, flips=flips, spacing_edits=spacing_edits)
     return X, T, kind, cidx, mask

@@ -48,7 +48,9 @@ class Settings:
     relax_iterations: int = 8  # tangential spring relaxations in each remeshing pass
     final_relax_iterations: int = 20  # extra relaxations before the last level's Newton iterations
     area_window: int = 2  # iterations over which the relative area change must be <= 1e-10
-    spacing_rounds: int = 0  # rounds per remeshing pass that split/collapse the edge-length outliers
+    spacing_rounds: int = 0  # rounds per remeshing pass before the last level that split/collapse the
+    # edge-length outliers (the defects they make are inherited by every finer level)
+    final_spacing_rounds: int = 0  # the same in the last level's remeshing pass
     spacing_band: float = 1.25  # ... longer than this times the mean edge, or shorter than 2 minus it
     description: str = ""
 
@@ -117,7 +119,7 @@ class Settings:
                 raise SettingsError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
         if not 1 < self.spacing_band < 2:
             raise SettingsError(f"spacing_band must be between 1 and 2, got {self.spacing_band!r}")
-        for name in ("relax_iterations", "final_relax_iterations", "spacing_rounds"):
+        for name in ("relax_iterations", "final_relax_iterations", "spacing_rounds", "final_spacing_rounds"):
             if not isinstance(getattr(self, name), int) or getattr(self, name) < 0:
                 raise SettingsError(f"{name} must be a non-negative integer, got {getattr(self, name)!r}")
         if not isinstance(self.seed, int) or self.seed < 0:

@@ -31,10 +31,17 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
+def _rowdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot products of (m, 3) arrays, rounded the same whatever the arrays' memory layout."""
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
+
+
 def triangle_cross(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """(t, 3) cross products of the triangles' edges: twice the area times the unit normal."""
-    p0 = positions[triangles[:, 0]]
-    return cross3(positions[triangles[:, 1]] - p0, positions[triangles[:, 2]] - p0)
+    # np.take gathers rows several times faster than fancy indexing
+    p = np.take(positions, triangles, axis=0)
+    p0 = p[:, 0]
+    return cross3(p[:, 1] - p0, p[:, 2] - p0)
 
 
 def total_area(positions: np.ndarray, triangles: np.ndarray) -> float:
@@ -53,8 +60,14 @@ def vertex_normals(positions: np.ndarray, triangles: np.ndarray, cross: np.ndarr
     """Area-weighted unit vertex normals (the direction of the area gradient of a flat star)."""
     if cross is None:
         cross = triangle_cross(positions, triangles)
-    summed = scatter3(triangles.ravel(), np.repeat(cross, 3, axis=0), len(positions))
-    return summed / np.linalg.norm(summed, axis=1)[:, None]
+    n = len(positions)
+    corners = triangles.T
+    summed = np.empty((n, 3))
+    for k in range(3):
+        c = cross[:, k]
+        summed[:, k] = (np.bincount(corners[0], c, minlength=n) + np.bincount(corners[1], c, minlength=n)
+                        + np.bincount(corners[2], c, minlength=n))
+    return summed / np.sqrt(np.einsum("ij,ij->i", summed, summed))[:, None]
 
 
 class ElementGeometry:
@@ -105,13 +118,59 @@ class ElementGeometry:
         return self.combined_mask(on_faces, on_segments)
 
     def project(self, positions: np.ndarray, kind: np.ndarray, cid: np.ndarray) -> np.ndarray:
-        """Every particle exactly on its constraint (fixed ones stay where they are)."""
-        from .state import constraint_groups
+        """Every particle exactly on its constraint (fixed ones stay where they are).
 
+        The same as CellConstraints' projection, vectorized over all particles of a kind: the
+        plane and segment projections at once, the polygon and cell clamps only for the few
+        particles outside them.
+        """
         # the same constraint arrays come back many times between topology edits (which replace them)
         if self._groups_of is None or self._groups_of[0] is not kind or self._groups_of[1] is not cid:
-            self._groups_of = (kind, cid, constraint_groups(kind, cid))
-        return self.constraints._project_groups(self._groups_of[2], positions, positions)
+            self._groups_of = (kind, cid, self._projection_plan(kind, cid))
+        face, fn, fo, en, eo, fcid, seg, p0, d, inv, free = self._groups_of[2]
+        out = positions.copy()
+        if len(face):
+            q = np.take(positions, face, axis=0)
+            # elementwise sums, not einsum: its SIMD loops round differently with the arrays' alignment,
+            # and a resumed run must repeat the straight run bit for bit
+            q -= (_rowdot(q, fn) - fo)[:, None] * fn
+            inside = en[:, :, 0] * q[:, 0, None] + en[:, :, 1] * q[:, 1, None] + en[:, :, 2] * q[:, 2, None]
+            outside = np.flatnonzero((inside < eo).any(axis=1))
+            for f in np.unique(fcid[outside]):  # clamped to the polygon: rare
+                sel = outside[fcid[outside] == f]
+                q[sel] = self.constraints.faces[f].closest(q[sel])
+            out[face] = q
+        if len(seg):
+            t = np.clip(_rowdot(np.take(positions, seg, axis=0) - p0, d) * inv, 0.0, 1.0)
+            out[seg] = p0 + t[:, None] * d
+        if len(free):
+            c = self.constraints
+            pf = np.take(positions, free, axis=0)
+            outside = np.flatnonzero((pf @ c.normals.T > c.offsets).any(axis=1))
+            if len(outside):
+                out[free[outside]] = c.clamp_into_cell(pf[outside])
+        return out
+
+    def _projection_plan(self, kind: np.ndarray, cid: np.ndarray):
+        c = self.constraints
+        face = np.flatnonzero(kind == FACE)
+        fcid = cid[face].astype(np.int64)
+        fn = c.normals[fcid]
+        fo = c.offsets[fcid]
+        k = max(len(poly.polygon) for poly in c.faces)
+        # per face its polygon's inward edge normals, padded with never-violated rows
+        en_face = np.zeros((len(c.faces), k, 3))
+        eo_face = np.full((len(c.faces), k), -np.inf)
+        for f, poly in enumerate(c.faces):
+            en_face[f, :len(poly.polygon)] = poly.edge_normals
+            eo_face[f, :len(poly.polygon)] = poly.edge_offsets
+        seg = np.flatnonzero(kind == SEGMENT)
+        ends = c.segments[cid[seg].astype(np.int64)]
+        p0 = ends[:, 0]
+        d = ends[:, 1] - ends[:, 0]
+        inv = 1.0 / _rowdot(d, d)
+        free = np.flatnonzero(kind == FREE)
+        return face, fn, fo, en_face[fcid], eo_face[fcid], fcid, seg, p0, d, inv, free
 
     def directions(self, normals: np.ndarray, kind: np.ndarray, cid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per particle the unit shape direction ``d`` (0 where none) and, for particles that move in
@@ -143,12 +202,13 @@ class ElementGeometry:
 
 def _triangle_terms(positions, triangles, d):
     """Per triangle: unit normal, twice the area, and w_k = d_k x (p_{k+1} - p_{k+2})."""
-    p = positions[triangles]
-    dd = d[triangles]
-    u = cross3(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    twice = np.linalg.norm(u, axis=1)
+    p = np.take(positions, triangles, axis=0)
+    dd = np.take(d, triangles, axis=0)
+    p0, p1, p2 = p[:, 0], p[:, 1], p[:, 2]
+    u = cross3(p1 - p0, p2 - p0)
+    twice = np.sqrt(_rowdot(u, u))
     n = u / twice[:, None]
-    w = cross3(dd, p[:, [1, 2, 0]] - p[:, [2, 0, 1]])
+    w = cross3(dd, np.stack([p1 - p2, p2 - p0, p0 - p1], axis=1))  # p_{k+1} - p_{k+2}
     nw = np.einsum("fkj,fj->fk", w, n)  # twice the area's derivative along d_k
     return n, twice, w, nw, dd
 
@@ -164,6 +224,23 @@ def shape_gradient(geometry: ElementGeometry, positions, triangles, kind, cid):
     g = np.bincount(triangles.ravel(), 0.5 * nw.ravel(), minlength=len(positions))
     bary = np.bincount(triangles.ravel(), np.repeat(twice / 6.0, 3), minlength=len(positions))
     return 0.5 * float(twice.sum()), g, d, normals, bary, has
+
+
+def _unique_inverse(key: np.ndarray, bound: int) -> tuple[np.ndarray, np.ndarray]:
+    """np.unique(key, return_inverse=True) for non-negative int64 keys below ``bound``, with one
+    vectorized sort of the keys packed with their indices (several times faster)."""
+    k = len(key)
+    if k == 0 or bound * k >= 2**62:
+        return np.unique(key, return_inverse=True)
+    packed = np.sort(key.astype(np.int64) * k + np.arange(k, dtype=np.int64))
+    sk = packed // k
+    order = packed - sk * k
+    first = np.empty(k, bool)
+    first[0] = True
+    np.not_equal(sk[1:], sk[:-1], out=first[1:])
+    inverse = np.empty(k, np.int64)
+    inverse[order] = np.cumsum(first) - 1
+    return sk[first], inverse
 
 
 class AreaNewton:
@@ -182,7 +259,7 @@ class AreaNewton:
         rows = np.repeat(D, 3, axis=1).ravel()
         cols = np.tile(D, (1, 3)).ravel()
         self.valid = (rows >= 0) & (cols >= 0)
-        keys, self.inverse = np.unique(rows[self.valid] * max(self.m, 1) + cols[self.valid], return_inverse=True)
+        keys, self.inverse = _unique_inverse(rows[self.valid] * max(self.m, 1) + cols[self.valid], max(self.m, 1) ** 2)
         r, c = keys // max(self.m, 1), keys % max(self.m, 1)
         # sorted by (row, col): as CSR of a symmetric matrix it is also its CSC
         self.indices = c.astype(np.int32)
@@ -230,7 +307,7 @@ class AreaNewton:
 
     def moved(self, positions: np.ndarray, d: np.ndarray, delta: np.ndarray) -> np.ndarray:
         out = positions.copy()
-        out[self.moving] += delta[self.dof[self.moving]][:, None] * d[self.moving]
+        out[self.moving] += delta[self.dof[self.moving]][:, None] * np.take(d, self.moving, axis=0)
         return self.geometry.project(out, self.kind, self.cid)
 
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from .cells import load_cell
 from .constraints import CellConstraints
-from .metrics import patch_metrics, shape_metrics
+from .metrics import history_metrics, patch_metrics, shape_metrics
 from .settings import Settings
 from .state import NetState
 from .topology import check_disk
@@ -99,7 +99,7 @@ class Simulation:
 
     def log(self, level_end: bool) -> None:
         """Append a history row (HISTORY_COLUMNS) for the current state."""
-        m = patch_metrics(self.cell, self.constraints, self.state, self.ideal_length)
+        m = history_metrics(self.cell, self.constraints, self.state, self.ideal_length)
         m.update(iteration=self.iteration, level=self.level, level_end=int(level_end))
         self.history.append(tuple(_history_value(c, m[c]) for c in HISTORY_COLUMNS))
 
