@@ -109,7 +109,9 @@ class Settings:
         if self.collapse_threshold >= self.split_threshold:
             raise SettingsError(
                 f"collapse_threshold {self.collapse_threshold:g} must be below split_threshold {self.split_threshold:g}")
-        if 2 * self.collapse_threshold >= self.split_threshold:
+        # The thesis's collapse has no long-edge check (the soap remeshing refuses a collapse that would
+        # make an edge longer than split_threshold * L), so there the halves of a split must stay.
+        if self.mode == "thesis" and 2 * self.collapse_threshold >= self.split_threshold:
             raise SettingsError(
                 f"collapse_threshold {self.collapse_threshold:g} must be below half the split_threshold "
                 f"{self.split_threshold:g}, or the halves of a split spring would be collapsed again")
