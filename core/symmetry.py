@@ -125,9 +125,10 @@ def reflect(cell: Cell, group: SymmetryGroup, positions: np.ndarray, triangles: 
     M = len(modules)
     flip = module_flips(cell, group, on_faces, on_segments, modules)
 
+    fixed = [np.flatnonzero(fixed_vertex_mask(cell, on_faces, on_segments, s)) for s in range(len(cell.generators))]
     rows, cols = [], []
     for g, s, h, t in group.relations:
-        verts = np.flatnonzero(fixed_vertex_mask(cell, on_faces, on_segments, s))
+        verts = fixed[s]
         if len(verts) == 0:
             continue
         target = modules + group.translations[t]
@@ -144,15 +145,17 @@ def reflect(cell: Cell, group: SymmetryGroup, positions: np.ndarray, triangles: 
     _, first, compact = np.unique(labels, return_index=True, return_inverse=True)
 
     period = cell.lattice_period * size
-    copies = np.einsum("gij,vj->gvi", group.matrices[:, :3, :3], positions) + (group.matrices[:, :3, 3] * size)[:, None]
-    all_points = (copies[None] + modules[:, None, None, :] * period).reshape(-1, 3)
-    vertices = all_points[first]
+    # only the welded vertices' positions: copy g of patch vertex v in module m, for each representative
+    m_of, g_of, v_of = np.unravel_index(first, (M, G, V))
+    rotation, shift = group.matrices[:, :3, :3], group.matrices[:, :3, 3] * size
+    vertices = (np.einsum("nij,nj->ni", rotation[g_of], positions[v_of]) + shift[g_of]
+                + modules[m_of] * period)
 
     copy = np.arange(M * G)  # copy index m * G + g
     reverse = (group.parity[copy % G] ^ flip[copy // G]).astype(bool)
     tris = np.where(reverse[:, None, None], triangles[None, :, ::-1], triangles[None])  # (M*G, t, 3)
     faces = compact[copy[:, None, None] * V + tris].reshape(-1, 3)
-    source = np.stack(np.unravel_index(first, (M, G, V)), axis=1)
+    source = np.stack([m_of, g_of, v_of], axis=1)
     return WeldedMesh(vertices, faces.astype(np.int64), source)
 
 
