@@ -104,18 +104,18 @@ class TPMS_ObjectSettings(bpy.types.PropertyGroup):
     seed: IntProperty(name="Seed", default=0, min=0,
                       description="Seed of the random numbers (jitter of new particles); same seed, same growth (no unit)")
     # soap mode (core/soap.py); the thesis mode ignores these
-    newton_per_level: IntProperty(name="Newton per Level", default=1, min=0, soft_max=1000,
+    newton_per_level: IntProperty(name="Newton per Level", default=1, min=1, soft_max=1000,
                                   description="Soap: Newton iterations on the area at each level before the last "
                                               "(iterations)")
     refactor_every: IntProperty(name="Refactor Every", default=2, min=1, soft_max=1000,
                                 description="Soap: Newton iterations per factorization of the area Hessian "
                                             "(iterations)")
-    remesh_passes: IntProperty(name="Remesh Passes", default=1, min=0, soft_max=100,
+    remesh_passes: IntProperty(name="Remesh Passes", default=1, min=1, soft_max=100,
                                description="Soap: remeshing passes at the start of each level (passes)")
     relax_iterations: IntProperty(name="Relax Iterations", default=8, min=0, soft_max=10000,
                                   description="Soap: tangential spring relaxations in each remeshing pass "
                                               "(iterations)")
-    final_relax_iterations: IntProperty(name="Final Relax", default=20, min=0, soft_max=100000,
+    final_relax_iterations: IntProperty(name="Final Relax", default=0, min=0, soft_max=100000,
                                         description="Soap: extra relaxations before the last level's Newton "
                                                     "iterations (iterations)")
     area_window: IntProperty(name="Area Window", default=2, min=1, soft_max=1000,

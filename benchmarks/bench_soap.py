@@ -181,8 +181,8 @@ def per_iteration_table():
         for rounds in (0, s.final_spacing_rounds):
             started = time.perf_counter()
             for _ in range(reps):
-                remesh_pass(X, T, kind, cid, eng.geometry, sim.ideal_length, s.split_threshold, s.collapse_threshold,
-                            s.relax_iterations, None, rounds, s.spacing_band, mask)
+                remesh_pass(X, T, kind, cid, mask, eng.geometry, sim.ideal_length, s.split_threshold,
+                            s.collapse_threshold, s.relax_iterations, None, rounds, s.spacing_band)
             timings.append(1e3 * (time.perf_counter() - started) / reps)
         print(f"| {sim.state.particle_count} | {1e3 * t_ref / reps:.1f} | {1e3 * t_re / reps:.1f} | "
               f"{timings[0]:.1f} | {timings[1]:.1f} |")

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .cells import FACE, FIXED, FREE, SEGMENT, Cell
-from .state import NetState, constraint_groups
+from .state import NetState
 
 
 def closest_on_segment(points: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
@@ -78,16 +78,8 @@ class CellConstraints:
 
     def project(self, state: NetState, proposed: np.ndarray) -> np.ndarray:
         """Proposed positions made to satisfy every particle's constraint exactly."""
-        return self._project_groups(state.constraint_groups(), proposed, state.positions)
-
-    def project_arrays(self, kind: np.ndarray, constraint: np.ndarray, proposed: np.ndarray,
-                       current: np.ndarray) -> np.ndarray:
-        """The same for plain arrays (fixed particles keep their ``current`` position)."""
-        return self._project_groups(constraint_groups(kind, constraint), proposed, current)
-
-    def _project_groups(self, groups: dict, proposed: np.ndarray, current: np.ndarray) -> np.ndarray:
         out = proposed.copy()
-        for (kind, cid), idx in groups.items():
+        for (kind, cid), idx in state.constraint_groups().items():
             if len(idx) == 0:
                 continue
             if kind == FACE:
@@ -97,7 +89,7 @@ class CellConstraints:
             elif kind == FREE:
                 out[idx] = self.clamp_into_cell(proposed[idx])
             elif kind == FIXED:
-                out[idx] = current[idx]
+                out[idx] = state.positions[idx]
         return out
 
     def residuals(self, state: NetState) -> np.ndarray:

@@ -114,36 +114,25 @@ def shape_metrics(cell: Cell, constraints: CellConstraints, state: NetState) -> 
 
 
 def patch_metrics(cell: Cell, constraints: CellConstraints, state: NetState, ideal_length: float) -> dict:
+    """The figures of :func:`history_metrics` and those a history row does not keep."""
     size = constraints.size
-    lengths = spring_lengths(state)
-    deviation = np.abs(lengths - state.rest_lengths) / state.rest_lengths
-    area = float(triangle_areas(state.positions, state.triangles).sum())
-    per_cell = cell.copies_per_unit_cell * area / size**2
-    boundary = boundary_spring_mask(state)
-    return {
-        "particles": state.particle_count,
-        "springs": state.spring_count,
-        "triangles": len(state.triangles),
-        "boundary_springs": int(boundary.sum()),
+    out = history_metrics(cell, constraints, state, ideal_length)
+    area = out["patch_area"]
+    out.update({
+        "boundary_springs": int(boundary_spring_mask(state).sum()),
         "module_triangles": cell.group_order * len(state.triangles),
-        "ideal_length": float(ideal_length),
         "valence_histogram": valence_histogram(state),
-        "mean_length_deviation": float(deviation.mean()),
-        "length_deviation_spread": float(deviation.std()),
-        "mean_length": float(lengths.mean()),
-        "length_cv": float(lengths.std() / lengths.mean()),
-        "patch_area": area,
+        "mean_length": float(spring_lengths(state).mean()),
         "module_area": cell.group_order * area,
-        "area_per_unit_cell": per_cell,
-        "area_error": per_cell / cell.reference_area - 1.0,
-        "thesis_radius_deviation": thesis_radius_deviation(cell, state, size),
+        "area_per_unit_cell": cell.copies_per_unit_cell * area / size**2,
         "constraint_residual_max_a": float(constraints.residuals(state).max() / size),
-    }
+    })
+    return out
 
 
 def history_metrics(cell: Cell, constraints: CellConstraints, state: NetState, ideal_length: float) -> dict:
-    """The figures of a history row (simulation.HISTORY_COLUMNS): the same values as
-    :func:`patch_metrics`, without the ones a row does not keep (it is logged at every level)."""
+    """The figures of a history row (simulation.HISTORY_COLUMNS), which :func:`patch_metrics`
+    completes (it is logged at every level, so it leaves out what a row does not keep)."""
     size = constraints.size
     lengths = spring_lengths(state)
     deviation = np.abs(lengths - state.rest_lengths) / state.rest_lengths

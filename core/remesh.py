@@ -1,12 +1,13 @@
 """Adaptive remeshing of a patch (Botsch & Kobbelt 2004), batched: every step acts on an independent set.
 
-A pass at target edge length ``L``: split every edge longer than 4/3 L (red/green refinement, all at
-once), collapse edges shorter than ``collapse_factor * L`` as an independent set, give every
-boundary side and line the edge count ``round(length / mean interior edge)``, flip interior edges
-towards the valence their angle sum asks for (6 inside a flat star), and relax the particles
-tangentially; then, where asked, rounds of :func:`even_out_spacing` cut the tails of the
-edge-length distribution (the spacing goal: CV <= 0.08), followed by two rounds of valence flips
-(the length flips can leave a needle triangle at a sharp corner).  Edges on a boundary element or a line of the surface are never flipped, and only
+A pass at target edge length ``L``: split every edge longer than ``split_factor * L`` (the
+settings' ``split_threshold``; red/green refinement, all at once), collapse edges shorter than
+``collapse_factor * L`` as an independent set, give every boundary side and line the edge count
+``round(length / mean interior edge)``, flip interior edges towards the valence their angle sum
+asks for (6 inside a flat star), and relax the particles tangentially; then, where asked, rounds of
+:func:`even_out_spacing` cut the tails of the edge-length distribution (the spacing goal: CV <=
+0.08), followed by two rounds of valence flips (the length flips can leave a needle triangle at a
+sharp corner).  Edges on a boundary element or a line of the surface are never flipped, and only
 collapsed along that element, so the boundary stays covered and the feature line stays a line of
 springs.  After every pass the net is a valid triangulated disk (the engine checks it).
 
@@ -19,28 +20,19 @@ from __future__ import annotations
 import numpy as np
 
 from .cells import FIXED, FREE
-from .shape import cross3, triangle_cross, vertex_normals
+from .shape import cross3, sorted_order, triangle_cross, unique_runs, vertex_normals
 
 
-def _directions(X, T, kind, cidx, geo):
-    N = vertex_normals(X, T)
-    d, t = geo.directions(N, kind, cidx)
-    return d, t, N
+def has_edge(sorted_keys: np.ndarray, n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Whether each a-b is an edge, given the sorted keys ``min * n + max`` of the edges."""
+    k = np.minimum(a, b).astype(np.int64) * n + np.maximum(a, b)
+    i = np.minimum(np.searchsorted(sorted_keys, k), len(sorted_keys) - 1)
+    return sorted_keys[i] == k
 
 
-def sorted_order(key: np.ndarray, bound: int) -> tuple[np.ndarray, np.ndarray]:
-    """(sorted keys, the stable order that sorts them) for non-negative int64 keys below ``bound``.
-
-    The keys and their indices are packed into one int64 and sorted with numpy's (vectorized)
-    quicksort, about 8x faster than a stable argsort; ties keep the index order, as a stable sort.
-    """
-    k = len(key)
-    if bound * max(k, 1) < 2**62:
-        packed = np.sort(key * k + np.arange(k, dtype=np.int64))
-        sk = packed // max(k, 1)
-        return sk, packed - sk * k
-    order = np.argsort(key, kind="stable")
-    return key[order], order
+def edge_lengths(X: np.ndarray, E: np.ndarray) -> np.ndarray:
+    """The lengths of the edges ``E`` (pairs of particle indices)."""
+    return np.linalg.norm(np.take(X, E[:, 1], axis=0) - np.take(X, E[:, 0], axis=0), axis=1)
 
 
 class EdgeTopology:
@@ -54,19 +46,11 @@ class EdgeTopology:
         h1 = T64[:, [1, 2, 0]].ravel()
         key = np.minimum(h0, h1) * n + np.maximum(h0, h1)
         # one sort gives the unique edges, each half-edge's edge and the edges' half-edges
-        sk, order = sorted_order(key, n * n)
-        first = np.empty(len(sk), bool)
-        first[:1] = True
-        np.not_equal(sk[1:], sk[:-1], out=first[1:])
-        start = np.flatnonzero(first)
-        uk = sk[start]
-        inv = np.empty(len(key), np.int64)
-        inv[order] = np.cumsum(first) - 1
-        cnt = np.diff(np.append(start, len(sk)))
+        uk, inv, order, start = unique_runs(key, n * n)
+        cnt = np.diff(np.append(start, len(key)))
         self.key = uk
         self.E = np.stack([uk // n, uk % n], 1)
         self.te = inv.reshape(F, 3)                  # edge of half-edge (v_i, v_i+1)
-        self.cnt = cnt
         self.eh0 = order[start]                       # first half-edge of each edge
         h1 = np.full(len(uk), -1, np.int64)
         two = cnt >= 2
@@ -85,12 +69,6 @@ class EdgeTopology:
         self.val = np.bincount(self.E.ravel(), minlength=n)
         self.nb_ptr = np.concatenate([[0], np.cumsum(self.val)])
         self._vertex_tris = None
-
-    def has_edge(self, a, b):
-        k = np.minimum(a, b) * self.n + np.maximum(a, b)
-        i = np.searchsorted(self.key, k)
-        i = np.minimum(i, len(self.key) - 1)
-        return self.key[i] == k
 
     def vertex_tris(self):
         if self._vertex_tris is None:
@@ -140,28 +118,30 @@ def _relax_operator(tp, kind, mask, geo):
     return B
 
 
-def relax_tangential(X, T, kind, cidx, geo, iters=10, lam=0.4, topo=None, renormal=5, bnd_mode="curve",
-                     max_frac=0.2, check_every=4, mask=None):
+RELAX_STEP = 0.4  # the fraction of the spring force a relaxation iteration moves a particle by
+RELAX_RENORMAL = 5  # iterations between updates of the normals and sliding directions
+RELAX_MAX_FRACTION = 0.2  # the largest move, as a fraction of the shortest incident edge
+RELAX_CHECK_EVERY = 4  # iterations between the checks for turned triangles
+
+
+def relax_tangential(X, T, kind, cidx, mask, geo, iters):
     """Tangential springs (rest length = current mean edge length).  Free particles move
     in their tangent plane, mirror particles along the boundary curve, particles on a line
     of the surface along the line; nothing else moves.  The shape changes only to second
     order (re-solve the shape afterwards)."""
     if iters <= 0:
         return X
-    if bnd_mode != "curve":
-        raise ValueError(f"unknown bnd_mode {bnd_mode!r}")
-    tp = topo or topology_of(T, len(X))
+    tp = topology_of(T, len(X))
     E = tp.E
     n = len(X)
-    mk = geo.masks_of(kind, cidx, X) if mask is None else mask
-    B = _relax_operator(tp, kind, mk, geo)
+    B = _relax_operator(tp, kind, mask, geo)
     free = (kind == FREE)[:, None]
     freef = free.astype(np.float64)
     X = X.copy()
     e0, e1 = np.ascontiguousarray(E[:, 0]), np.ascontiguousarray(E[:, 1])
     rowdot = lambda a, b: np.einsum("ij,ij->i", a, b)
     for it in range(iters):
-        if it % renormal == 0:
+        if it % RELAX_RENORMAL == 0:
             cross = triangle_cross(X, T)
             N = vertex_normals(X, T, cross)
             d, t = geo.directions(N, kind, cidx)
@@ -178,17 +158,17 @@ def relax_tangential(X, T, kind, cidx, geo, iters=10, lam=0.4, topo=None, renorm
         along = sign * rowdot(Fv, U)
         Fv *= freef
         Fv += along[:, None] * U
-        # safeguards: move at most max_frac of the shortest incident edge, and undo the
+        # safeguards: move at most RELAX_MAX_FRACTION of the shortest incident edge, and undo the
         # moves of the particles of any triangle that would turn by more than 60 deg
         if it == 0:
             lmin = np.minimum.reduceat(l[tp.nb_edge], tp.nb_ptr[:-1]) if len(l) else np.full(n, np.inf)
             Xc, u0 = X.copy(), cross
-        mn = lam * np.sqrt(rowdot(Fv, Fv))
-        sc = lam * np.minimum(1.0, max_frac * lmin / np.maximum(mn, 1e-300))
+        mn = RELAX_STEP * np.sqrt(rowdot(Fv, Fv))
+        sc = RELAX_STEP * np.minimum(1.0, RELAX_MAX_FRACTION * lmin / np.maximum(mn, 1e-300))
         Fv *= sc[:, None]
         Fv += X
         X = geo.project(Fv, kind, cidx)
-        if it % check_every == check_every - 1 or it == iters - 1:
+        if it % RELAX_CHECK_EVERY == RELAX_CHECK_EVERY - 1 or it == iters - 1:
             for _ in range(5):
                 u1 = triangle_cross(X, T)
                 bad = rowdot(u0, u1) < 0.5 * np.sqrt(rowdot(u0, u0) * rowdot(u1, u1))
@@ -196,11 +176,13 @@ def relax_tangential(X, T, kind, cidx, geo, iters=10, lam=0.4, topo=None, renorm
                     break
                 bv = np.unique(T[bad].ravel())
                 X[bv] = Xc[bv]
+            else:  # the last undo changed X after u1
+                u1 = triangle_cross(X, T)
             Xc, u0 = X.copy(), u1
     return X
 
 
-def _edge_normals(X, T, kind, cidx, geo, E, common):
+def _edge_normals(X, T, geo, E, common):
     """Unit normals at both edge ends, projected into the common plane of boundary edges."""
     N = vertex_normals(X, T)
     n0, n1 = np.take(N, E[:, 0], axis=0).copy(), np.take(N, E[:, 1], axis=0).copy()
@@ -233,7 +215,7 @@ def boundary_counts(X, tp, mask, geo, L):
     round(length / L); return edge flags to split (longest first) and to collapse
     (shortest first) so that the count moves to k*."""
     E = tp.E
-    l = np.linalg.norm(np.take(X, E[:, 1], axis=0) - np.take(X, E[:, 0], axis=0), axis=1)
+    l = edge_lengths(X, E)
     g = _edge_groups(tp, mask, geo)
     spl = np.zeros(len(E), bool)
     col = np.zeros(len(E), bool)
@@ -249,15 +231,14 @@ def boundary_counts(X, tp, mask, geo, L):
     return spl, col
 
 
-def split_long(X, T, kind, cidx, mask, geo, Lmax, curved=True, select=None):
+def split_long(X, T, kind, cidx, mask, geo, Lmax, select=None):
     """Split every edge longer than Lmax (or the flagged edges) in one batch (red/green
     patterns).  Midpoints get the common constraint of a constrained edge."""
     n = len(X)
     tp = topology_of(T, n)
     E = tp.E
     e = np.take(X, E[:, 1], axis=0) - np.take(X, E[:, 0], axis=0)
-    l = np.sqrt((e * e).sum(1))
-    s = (l > Lmax) if select is None else select(X, tp)
+    s = (np.linalg.norm(e, axis=1) > Lmax) if select is None else select(X, tp)
     ns = int(s.sum())
     if ns == 0:
         return X, T, kind, cidx, mask, 0
@@ -266,13 +247,12 @@ def split_long(X, T, kind, cidx, mask, geo, Lmax, curved=True, select=None):
     constrained = tp.bnd[s] | ((common & geo.segment_bits) != 0)
     common = np.where(constrained, common, 0)
     mid = 0.5 * (np.take(X, Es[:, 0], axis=0) + np.take(X, Es[:, 1], axis=0))
-    if curved:
-        n0, n1 = _edge_normals(X, T, kind, cidx, geo, Es, common)
-        nm = n0 + n1
-        nm /= np.linalg.norm(nm, axis=1)[:, None]
-        h = ((n1 - n0) * e[s]).sum(1) / 8.0
-        h[(common & geo.segment_bits) != 0] = 0.0          # straight lines stay straight
-        mid += h[:, None] * nm
+    n0, n1 = _edge_normals(X, T, geo, Es, common)
+    nm = n0 + n1
+    nm /= np.linalg.norm(nm, axis=1)[:, None]
+    h = ((n1 - n0) * e[s]).sum(1) / 8.0
+    h[(common & geo.segment_bits) != 0] = 0.0          # straight lines stay straight
+    mid += h[:, None] * nm
     nk, nc = geo.constraint_of_mask(common)
     newid = np.full(len(E), -1, np.int64)
     newid[s] = n + np.arange(ns)
@@ -349,7 +329,7 @@ def collapse_short(X, T, kind, cidx, mask, geo, Lmin, Lmax, rounds=3, select=Non
         n = len(X)
         tp = topology_of(T, n)
         E = tp.E
-        l = np.linalg.norm(np.take(X, E[:, 1], axis=0) - np.take(X, E[:, 0], axis=0), axis=1)
+        l = edge_lengths(X, E)
         cand = np.nonzero((l < Lmin) if select is None else select(X, tp))[0]
         if len(cand) == 0:
             break
@@ -373,14 +353,14 @@ def collapse_short(X, T, kind, cidx, mask, geo, Lmin, Lmax, rounds=3, select=Non
         w = tp.nb[tp.nb_ptr[a][rep] + off]
         bb = b[rep]
         isb = w == bb
-        shared = tp.has_edge(w, bb) & ~isb
+        shared = has_edge(tp.key, n, w, bb) & ~isb
         nshared = np.bincount(rep, shared, minlength=len(a))
         link_ok = nshared == np.where(tp.bnd[ce], 1, 2)
         # new edges b-w (w in ring(a), not b, not already neighbour of b)
         newe = ~isb & ~shared
         bad_bits = ((mask[bb] & mask[w]) & ~(mask[a[rep]] & mask[w])) != 0
         # target position: the midpoint when both ends may go there, else b
-        mid = (mask[a] == mask[b])
+        mid = (mask[a] == mask[b]) & (kind[b] != FIXED)
         pos = np.where(mid[:, None], 0.5 * (np.take(X, a, axis=0) + np.take(X, b, axis=0)), np.take(X, b, axis=0))
         # edges from the merged particle (at pos, not at b) to a's ring must not become too long
         long_ = np.linalg.norm(np.take(X, w, axis=0) - pos[rep], axis=1) > Lmax
@@ -472,8 +452,6 @@ class _Flips:
         E = tp.E
         # boundary and line edges are never flipped, and a flip never makes one
         self.inner = np.flatnonzero(~tp.bnd & ((mask[E[:, 0]] & mask[E[:, 1]]) == 0))
-        self.boundary_vertices = np.zeros(n, bool)
-        self.boundary_vertices[E[tp.bnd].ravel()] = True
 
     def quads(self, edges):
         """(a, b, c, d, f1, i1, f2, i2): edge a-b, a->b in triangle f1 (corner i1) with c opposite, b->a in
@@ -483,11 +461,6 @@ class _Flips:
         f2, i2 = h1 // 3, h1 % 3
         T = self.T
         return (T[f1, i1], T[f1, (i1 + 1) % 3], T[f1, (i1 + 2) % 3], T[f2, (i2 + 2) % 3], f1, i1, f2, i2)
-
-    def has_edge(self, u, v):
-        k = np.minimum(u, v).astype(np.int64) * self.n + np.maximum(u, v)
-        i = np.minimum(np.searchsorted(self.sorted_keys, k), len(self.sorted_keys) - 1)
-        return self.sorted_keys[i] == k
 
     def flip(self, edges, a, b, c, d, f1, i1, f2, i2):
         te = self.te
@@ -525,63 +498,63 @@ def _not_folding(X, a, b, c, d, cos_min):
     return (dot(n1, n2) > cos_min) & (dot(n1, no) > cos_min) & (dot(n2, no) > cos_min)
 
 
-def flip_valence(X, T, mask, geo, rounds=6, cos_min=0.3):
-    """Independent-set edge flips that reduce sum (valence - target)^2; target from the
-    angle sum (round(sum/60deg) (+1 on the boundary)).  Never flips boundary or line
-    edges, never creates an edge whose particles share a cell element."""
-    n = len(X)
-    total = 0
-    fl = _Flips(T, n, mask)
-    tgt = np.rint(_angle_sums(X, T, n) / (np.pi / 3)) + fl.boundary_vertices
-    tgt = np.maximum(tgt, 2).astype(np.int64)
-    inner = fl.inner
-    for _ in range(rounds):
-        a, b, c, d, f1, i1, f2, i2 = fl.quads(inner)
-        r = fl.val - tgt
-        # sum (v - t)^2 before minus after: a and b lose an edge, c and d gain one
-        gain = 2 * (r[a] + r[b] - r[c] - r[d]) - 4
-        ok = (gain > 0) & ((mask[c] & mask[d]) == 0) & (fl.val[a] > 3) & (fl.val[b] > 3)
-        sel = np.flatnonzero(ok)
-        if len(sel) == 0:
-            break
-        sel = sel[~fl.has_edge(c[sel], d[sel])]
-        sel = sel[_not_folding(X, a[sel], b[sel], c[sel], d[sel], cos_min)]
-        if len(sel) == 0:
-            break
-        win = sel[_winners(np.stack([a[sel], b[sel], c[sel], d[sel]], 1), -gain[sel] + 1e-9 * np.arange(len(sel)),
-                           n)]
-        fl.flip(inner[win], a[win], b[win], c[win], d[win], f1[win], i1[win], f2[win], i2[win])
-        total += len(win)
-    return (fl.T if total else T), total
-
-
-def flip_length(X, T, mask, geo, rounds=6, margin=0.05, cos_min=0.5):
-    """Flip unconstrained edges whose flipped diagonal is closer to the mean edge length
-    (relative improvement > margin); the new triangles must not fold."""
+def _flip_rounds(X, T, mask, rounds, cos_min, score):
+    """Rounds of independent-set flips of the interior edges.  ``score(fl, a, b, c, d)`` gives per
+    quadrilateral of ``fl`` (edge a-b, c and d opposite) the gain of its flip and whether it may
+    flip; an edge flips when it may, its gain is positive, c and d share no cell element and are
+    not joined yet, and the new triangles do not fold (``cos_min``).  The highest gains win."""
     n = len(X)
     total = 0
     fl = _Flips(T, n, mask)
     inner = fl.inner
     for _ in range(rounds):
-        u, v = fl.ekey // n, fl.ekey % n
-        e = np.take(X, v, axis=0) - np.take(X, u, axis=0)
-        lall = np.sqrt(np.einsum("ij,ij->i", e, e))
-        Lm = lall.mean()
         a, b, c, d, f1, i1, f2, i2 = fl.quads(inner)
-        ecd = np.take(X, d, axis=0) - np.take(X, c, axis=0)
-        lcd = np.sqrt(np.einsum("ij,ij->i", ecd, ecd))
-        gain = np.abs(lall[inner] / Lm - 1) - np.abs(lcd / Lm - 1)
-        sel = np.flatnonzero((gain > margin) & ((mask[c] & mask[d]) == 0))
+        gain, ok = score(fl, a, b, c, d)
+        sel = np.flatnonzero(ok & (gain > 0) & ((mask[c] & mask[d]) == 0))
+        if len(sel):
+            sel = sel[~has_edge(fl.sorted_keys, n, c[sel], d[sel])]
         if len(sel):
             sel = sel[_not_folding(X, a[sel], b[sel], c[sel], d[sel], cos_min)]
-        if len(sel):
-            sel = sel[~fl.has_edge(c[sel], d[sel])]
         if len(sel) == 0:
             break
         win = sel[_winners(np.stack([a[sel], b[sel], c[sel], d[sel]], 1), -gain[sel], n)]
         fl.flip(inner[win], a[win], b[win], c[win], d[win], f1[win], i1[win], f2[win], i2[win])
         total += len(win)
     return (fl.T if total else T), total
+
+
+def flip_valence(X, T, mask, rounds=6, cos_min=0.3):
+    """Independent-set edge flips that reduce sum (valence - target)^2; target from the
+    angle sum (round(sum/60deg) (+1 on the boundary)).  Never flips boundary or line
+    edges, never creates an edge whose particles share a cell element."""
+    n = len(X)
+    boundary_vertices = np.zeros(n, bool)
+    tp = topology_of(T, n)
+    boundary_vertices[tp.E[tp.bnd].ravel()] = True
+    tgt = np.rint(_angle_sums(X, T, n) / (np.pi / 3)) + boundary_vertices
+    tgt = np.maximum(tgt, 2).astype(np.int64)
+
+    def score(fl, a, b, c, d):
+        r = fl.val - tgt
+        # sum (v - t)^2 before minus after: a and b lose an edge, c and d gain one
+        return 2 * (r[a] + r[b] - r[c] - r[d]) - 4, (fl.val[a] > 3) & (fl.val[b] > 3)
+
+    return _flip_rounds(X, T, mask, rounds, cos_min, score)
+
+
+def flip_length(X, T, mask, rounds, margin, cos_min):
+    """Flip unconstrained edges whose flipped diagonal is closer to the mean edge length
+    (relative improvement > margin); the new triangles must not fold."""
+    n = len(X)
+
+    def score(fl, a, b, c, d):
+        lall = edge_lengths(X, np.stack([fl.ekey // n, fl.ekey % n], 1))
+        Lm = lall.mean()
+        lcd = edge_lengths(X, np.stack([c, d], 1))
+        gain = np.abs(lall[fl.inner] / Lm - 1) - np.abs(lcd / Lm - 1)
+        return gain, gain > margin
+
+    return _flip_rounds(X, T, mask, rounds, cos_min, score)
 
 
 def _max_edge(X, T):
@@ -591,8 +564,7 @@ def _max_edge(X, T):
 
 
 def mean_edge_length(X, T) -> float:
-    tp = topology_of(T, len(X))
-    return float(np.linalg.norm(np.take(X, tp.E[:, 1], axis=0) - np.take(X, tp.E[:, 0], axis=0), axis=1).mean())
+    return float(edge_lengths(X, topology_of(T, len(X)).E).mean())
 
 
 def even_out_spacing(X, T, kind, cidx, mask, geo, rounds, band=1.25, relax_iterations=3):
@@ -610,22 +582,20 @@ def even_out_spacing(X, T, kind, cidx, mask, geo, rounds, band=1.25, relax_itera
     for _ in range(rounds):
         mean = mean_edge_length(X, T)
         X, T, kind, cidx, mask, splits = split_long(X, T, kind, cidx, mask, geo, band * mean)
-        X = relax_tangential(X, T, kind, cidx, geo, iters=relax_iterations, mask=mask)
+        X = relax_tangential(X, T, kind, cidx, mask, geo, relax_iterations)
         mean = mean_edge_length(X, T)
         X, T, kind, cidx, mask, collapses = collapse_short(X, T, kind, cidx, mask, geo, (2 - band) * mean,
                                                            band * mean, rounds=2)
-        X = relax_tangential(X, T, kind, cidx, geo, iters=relax_iterations, mask=mask)
-        T, flips = flip_length(X, T, mask, geo, rounds=2, margin=0.02, cos_min=0.3)
+        X = relax_tangential(X, T, kind, cidx, mask, geo, relax_iterations)
+        T, flips = flip_length(X, T, mask, rounds=2, margin=0.02, cos_min=0.3)
         edits += splits + collapses + flips
     return X, T, kind, cidx, mask, edits
 
 
-def remesh_pass(X, T, kind, cidx, geo, L, split_factor=4.0 / 3.0, collapse_factor=0.65, relax_iterations=8,
-                counts=None, spacing_rounds=0, spacing_band=1.25, mask=None):
+def remesh_pass(X, T, kind, cidx, mask, geo, L, split_factor, collapse_factor, relax_iterations, counts,
+                spacing_rounds, spacing_band):
     """One Botsch-Kobbelt pass at target edge length ``L``, then ``spacing_rounds`` rounds of
-    :func:`even_out_spacing`; ``counts`` (a dict) gets the edit counts."""
-    if mask is None:
-        mask = geo.masks_of(kind, cidx, X)
+    :func:`even_out_spacing`; ``counts`` (a dict, or None) gets the edit counts added to it."""
     splits = 0
     while True:
         X, T, kind, cidx, mask, k = split_long(X, T, kind, cidx, mask, geo, split_factor * L)
@@ -636,8 +606,7 @@ def remesh_pass(X, T, kind, cidx, geo, L, split_factor=4.0 / 3.0, collapse_facto
                                                        split_factor * L, rounds=1)
 
     def interior_mean(X, tp):
-        l = np.linalg.norm(np.take(X, tp.E[:, 1], axis=0) - np.take(X, tp.E[:, 0], axis=0), axis=1)
-        inner = l[_edge_groups(tp, mask, geo) < 0]
+        inner = edge_lengths(X, tp.E)[_edge_groups(tp, mask, geo) < 0]
         return inner.mean() if len(inner) >= 10 else L
 
     # boundary sides and lines: as many edges as the interior spacing asks for
@@ -649,18 +618,20 @@ def remesh_pass(X, T, kind, cidx, geo, L, split_factor=4.0 / 3.0, collapse_facto
         X, T, kind, cidx, mask, geo, 0, split_factor * L, rounds=4,  # an independent set per round
         select=lambda X, tp: boundary_counts(X, tp, mask, geo, interior_mean(X, tp))[1])
     collapses += k
-    T, flips = flip_valence(X, T, mask, geo)
-    X = relax_tangential(X, T, kind, cidx, geo, iters=relax_iterations, mask=mask)
+    T, flips = flip_valence(X, T, mask)
+    X = relax_tangential(X, T, kind, cidx, mask, geo, relax_iterations)
     spacing_edits = 0
     if spacing_rounds and len(X) > 30:  # below that, the net is the seed's few triangles: nothing to even out
         X, T, kind, cidx, mask, spacing_edits = even_out_spacing(X, T, kind, cidx, mask, geo, spacing_rounds,
                                                                  spacing_band)
         # the length flips can leave a particle of too low a valence (a needle triangle at a sharp
         # corner) that relaxation cannot open: the valence flips once more
-        T, more = flip_valence(X, T, mask, geo, rounds=2)
+        T, more = flip_valence(X, T, mask, rounds=2)
         if more:
-            X = relax_tangential(X, T, kind, cidx, geo, iters=2, mask=mask)
+            X = relax_tangential(X, T, kind, cidx, mask, geo, 2)
         flips += more
     if counts is not None:
-        counts.update(splits=splits, collapses=collapses, flips=flips, spacing_edits=spacing_edits)
+        for name, k in (("splits", splits), ("collapses", collapses), ("flips", flips),
+                        ("spacing_edits", spacing_edits)):
+            counts[name] = counts.get(name, 0) + k
     return X, T, kind, cidx, mask

@@ -46,7 +46,7 @@ class Settings:
     refactor_every: int = 2  # Newton iterations per factorization of the area Hessian
     remesh_passes: int = 1  # remeshing passes at the start of each level
     relax_iterations: int = 8  # tangential spring relaxations in each remeshing pass
-    final_relax_iterations: int = 20  # extra relaxations before the last level's Newton iterations
+    final_relax_iterations: int = 0  # extra relaxations before the last level's Newton iterations
     area_window: int = 2  # iterations over which the relative area change must be <= 1e-10
     spacing_rounds: int = 0  # rounds per remeshing pass before the last level that split/collapse the
     # edge-length outliers (the defects they make are inherited by every finer level)

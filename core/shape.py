@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .cells import FACE, FIXED, FREE, SEGMENT, Cell
+from .cells import FACE, FREE, SEGMENT, Cell
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -49,13 +49,6 @@ def total_area(positions: np.ndarray, triangles: np.ndarray) -> float:
     return 0.5 * float(np.sqrt(np.einsum("ij,ij->i", c, c)).sum())
 
 
-def scatter3(index: np.ndarray, vectors: np.ndarray, n: int) -> np.ndarray:
-    out = np.empty((n, 3))
-    for k in range(3):
-        out[:, k] = np.bincount(index, vectors[:, k], minlength=n)
-    return out
-
-
 def vertex_normals(positions: np.ndarray, triangles: np.ndarray, cross: np.ndarray | None = None) -> np.ndarray:
     """Area-weighted unit vertex normals (the direction of the area gradient of a flat star)."""
     if cross is None:
@@ -78,9 +71,7 @@ class ElementGeometry:
     """
 
     def __init__(self, cell: Cell, constraints):
-        self.cell = cell
         self.constraints = constraints
-        self.size = constraints.size
         self.face_count = cell.face_count
         self.segment_count = len(cell.segment_names)
         self.face_normals = cell.face_normals
@@ -110,12 +101,6 @@ class ElementGeometry:
             sel = (mask >> (self.face_count + s)) & 1 == 1
             kind[sel], cid[sel] = SEGMENT, s
         return kind, cid
-
-    def masks_of(self, kind: np.ndarray, cid: np.ndarray, positions: np.ndarray) -> np.ndarray:
-        from .state import element_masks
-
-        on_faces, on_segments = element_masks(self.cell, kind, cid, positions / self.size)
-        return self.combined_mask(on_faces, on_segments)
 
     def project(self, positions: np.ndarray, kind: np.ndarray, cid: np.ndarray) -> np.ndarray:
         """Every particle exactly on its constraint (fixed ones stay where they are).
@@ -190,7 +175,7 @@ class ElementGeometry:
             inside = self.surface_line[cid[seg]][:, None]
             d[seg] = np.where(inside, 0.0, u)
             t[seg] = np.where(inside, u, 0.0)
-        d[kind == FIXED] = 0.0
+        d[~self.has_shape_dof(kind, cid)] = 0.0
         return d, t
 
     def has_shape_dof(self, kind: np.ndarray, cid: np.ndarray) -> np.ndarray:
@@ -213,34 +198,52 @@ def _triangle_terms(positions, triangles, d):
     return n, twice, w, nw, dd
 
 
-def shape_gradient(geometry: ElementGeometry, positions, triangles, kind, cid):
-    """Area, the area's derivative along each particle's shape direction (0 where none), the
-    directions, and the per-particle barycentric area."""
+def area_gradient(geometry: ElementGeometry, positions, triangles, kind, cid):
+    """(area, the area's derivative along each particle's shape direction (0 where none), the
+    directions, the vertex normals, the triangle terms of :func:`_triangle_terms`)."""
     normals = vertex_normals(positions, triangles)
     d, _ = geometry.directions(normals, kind, cid)
-    has = geometry.has_shape_dof(kind, cid)
-    d[~has] = 0.0
-    n, twice, w, nw, _ = _triangle_terms(positions, triangles, d)
+    terms = _triangle_terms(positions, triangles, d)
+    _, twice, _, nw, _ = terms
     g = np.bincount(triangles.ravel(), 0.5 * nw.ravel(), minlength=len(positions))
+    return 0.5 * float(twice.sum()), g, d, normals, terms
+
+
+def shape_gradient(geometry: ElementGeometry, positions, triangles, kind, cid):
+    """:func:`area_gradient`'s area, derivatives, directions and normals, the per-particle
+    barycentric area, and which particles have a shape direction."""
+    area, g, d, normals, (_, twice, _, _, _) = area_gradient(geometry, positions, triangles, kind, cid)
     bary = np.bincount(triangles.ravel(), np.repeat(twice / 6.0, 3), minlength=len(positions))
-    return 0.5 * float(twice.sum()), g, d, normals, bary, has
+    return area, g, d, normals, bary, geometry.has_shape_dof(kind, cid)
 
 
-def _unique_inverse(key: np.ndarray, bound: int) -> tuple[np.ndarray, np.ndarray]:
-    """np.unique(key, return_inverse=True) for non-negative int64 keys below ``bound``, with one
-    vectorized sort of the keys packed with their indices (several times faster)."""
+def sorted_order(key: np.ndarray, bound: int) -> tuple[np.ndarray, np.ndarray]:
+    """(sorted keys, the stable order that sorts them) for non-negative integer keys below ``bound``.
+
+    The keys and their indices are packed into one int64 and sorted with numpy's (vectorized)
+    quicksort, about 8x faster than a stable argsort; ties keep the index order, as a stable sort.
+    """
+    key = key.astype(np.int64, copy=False)
     k = len(key)
-    if k == 0 or bound * k >= 2**62:
-        return np.unique(key, return_inverse=True)
-    packed = np.sort(key.astype(np.int64) * k + np.arange(k, dtype=np.int64))
-    sk = packed // k
-    order = packed - sk * k
-    first = np.empty(k, bool)
-    first[0] = True
+    if bound * max(k, 1) < 2**62:
+        packed = np.sort(key * k + np.arange(k, dtype=np.int64))
+        sk = packed // max(k, 1)
+        return sk, packed - sk * k
+    order = np.argsort(key, kind="stable")
+    return key[order], order
+
+
+def unique_runs(key: np.ndarray, bound: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """np.unique(key, return_inverse=True) from one :func:`sorted_order`, with that order and where
+    each unique key's run starts in it: (unique keys, inverse, order, starts)."""
+    sk, order = sorted_order(key, bound)
+    first = np.empty(len(sk), bool)
+    first[:1] = True
     np.not_equal(sk[1:], sk[:-1], out=first[1:])
-    inverse = np.empty(k, np.int64)
+    start = np.flatnonzero(first)
+    inverse = np.empty(len(sk), np.int64)
     inverse[order] = np.cumsum(first) - 1
-    return sk[first], inverse
+    return sk[start], inverse, order, start
 
 
 class AreaNewton:
@@ -259,25 +262,21 @@ class AreaNewton:
         rows = np.repeat(D, 3, axis=1).ravel()
         cols = np.tile(D, (1, 3)).ravel()
         self.valid = (rows >= 0) & (cols >= 0)
-        keys, self.inverse = _unique_inverse(rows[self.valid] * max(self.m, 1) + cols[self.valid], max(self.m, 1) ** 2)
-        r, c = keys // max(self.m, 1), keys % max(self.m, 1)
+        width = max(self.m, 1)
+        keys, self.inverse, _, _ = unique_runs(rows[self.valid] * width + cols[self.valid], width**2)
+        r, c = keys // width, keys % width
         # sorted by (row, col): as CSR of a symmetric matrix it is also its CSC
         self.indices = c.astype(np.int32)
         self.indptr = np.concatenate([[0], np.cumsum(np.bincount(r, minlength=self.m))]).astype(np.int32)
         self.nnz = len(keys)
-        self.gidx = D.ravel()
-        self.gvalid = self.gidx >= 0
         self.mean_edge = float(mean_edge)
         self.lu = None
 
     def evaluate(self, positions: np.ndarray, hessian: bool):
         """(area, gradient per dof, directions, Hessian values or None)."""
-        normals = vertex_normals(positions, self.triangles)
-        d, _ = self.geometry.directions(normals, self.kind, self.cid)
-        d[self.dof < 0] = 0.0
-        n, twice, w, nw, dd = _triangle_terms(positions, self.triangles, d)
-        g = np.bincount(self.gidx[self.gvalid], 0.5 * nw.ravel()[self.gvalid], minlength=self.m)
-        area = 0.5 * float(twice.sum())
+        area, g, d, _, (n, twice, w, nw, dd) = area_gradient(self.geometry, positions, self.triangles, self.kind,
+                                                              self.cid)
+        g = g[self.moving]
         if not hessian:
             return area, g, d, None
         # second derivative of |u|/2 with u linear in each displacement: (W W^T - (nW)(nW)^T)/(2|u|)
@@ -313,7 +312,7 @@ class AreaNewton:
 
 def newton_step(newton: AreaNewton, positions: np.ndarray, area: float, g: np.ndarray, d: np.ndarray,
                 values: np.ndarray | None, max_step: float = 1.0 / 3.0):
-    """One Newton step from ``newton.evaluate`` at ``positions``; returns (new positions, largest move, area).
+    """One Newton step from ``newton.evaluate`` at ``positions``; returns (new positions, largest move).
 
     ``values`` (the Hessian) refactors; None reuses the last factorization.  The step is capped at
     ``max_step`` times the mean edge (a trust region) and halved while it raises the area.  A step
@@ -321,7 +320,7 @@ def newton_step(newton: AreaNewton, positions: np.ndarray, area: float, g: np.nd
     diagonal shift.
     """
     if newton.m == 0:
-        return positions, 0.0, area
+        return positions, 0.0
     if values is not None:
         newton.factor(values)
     delta = newton.solve(g)
@@ -343,7 +342,7 @@ def newton_step(newton: AreaNewton, positions: np.ndarray, area: float, g: np.nd
         step *= 0.5
         new = newton.moved(positions, d, step * delta)
         new_area = total_area(new, newton.triangles)
-    return new, step * float(np.abs(delta).max()), new_area
+    return new, step * float(np.abs(delta).max())
 
 
 def mirror_angles_deg(geometry: ElementGeometry, positions, triangles, boundary_edges, boundary_triangle,

@@ -4,14 +4,16 @@ Each level starts with an adaptive remeshing pass at its target length L (remesh
 flip, tangential relaxation: the springs' job, evening out the spacing without changing the shape),
 then Newton steps on the area (shape.py) move the particles along their shape directions only.
 Coarse levels take ``newton_per_level`` steps; the last level first relaxes the spacing for
-``final_relax_iterations`` and then iterates until the run's own criterion holds:
+``final_relax_iterations`` more iterations (by default and in the presets: none) and then
+iterates until the run's own criterion holds:
 
 - the relative change of the patch area over the last ``area_window`` iterations <= 1e-10,
 - the area's derivative along every particle's shape direction <= 1e-8 A/a (A the patch area),
 - the largest particle move of the last iteration <= 1e-9 a,
 
 or until ``level_step_cap`` iterations, after which ``converged`` is false.  The reference area is
-never looked at.  One iteration is one Newton step (the first of a level also remeshes).
+never looked at.  One iteration is one Newton step, or the final check (the first of a level also
+remeshes).
 
 The area window is a few Newton iterations (the presets: 2), not the issue's 100: that figure fits an
 explicit solver, whose area creeps; a Newton step from a gradient of at most 1e-8 A/a changes the area
@@ -121,7 +123,6 @@ class SoapEngine:
         self.unfold = HalfTurnUnfold(sim.cell, self.geometry, sim.size) if sim.cell.half_turn_line >= 0 else None
         self.mesh = None  # (X, T, kind, cid, mask) of the part that is solved
         self.published = None
-        self.newton = None
         self._reset_solver()
         self.converged = False
         self.last_counts = {}
@@ -150,13 +151,19 @@ class SoapEngine:
         self._topology_changed()
         return self.publish(sim, rest_length=sim.lengths[0])
 
-    def _topology_changed(self):
+    def _topology_changed(self, keep_progress: bool = False):
+        """Rebuild what depends on the topology; ``keep_progress`` keeps the solver's figures (the
+        mean edge, the factorization's age and positions, the last move and areas): the net is the
+        one they were recorded on (a resumed snapshot)."""
         X, T, kind, cid, mask = self.mesh
         if self.unfold is not None:
             self.whole = self.unfold.build(T, kind, cid, mask)
         else:
             self.whole = dict(kind=kind, cid=cid, mask=mask, triangles=T, springs=edges_of(T))
-        self._reset_solver()
+        if keep_progress:
+            self.newton = None
+        else:
+            self._reset_solver()
         self.published = None
 
     def publish(self, sim, rest_length: float | None = None) -> NetState:
@@ -190,9 +197,7 @@ class SoapEngine:
         n = int(T.max()) + 1
         self.mesh = (state.positions[:n].copy(), T.copy(), state.kind[:n].copy(), state.constraint[:n].copy(),
                      mask[:n].copy())
-        saved = (self.mean_edge, self.since_factor, self.factor_positions, self.last_move, list(self.areas))
-        self._topology_changed()
-        self.mean_edge, self.since_factor, self.factor_positions, self.last_move, self.areas = saved
+        self._topology_changed(keep_progress=True)
         self.published = state
 
     def check(self) -> None:
@@ -214,12 +219,12 @@ class SoapEngine:
             X, T, kind, cid, mask = self.mesh
             counts = {}
             for _ in range(s.remesh_passes):
-                X, T, kind, cid, mask = remesh_pass(X, T, kind, cid, self.geometry, sim.ideal_length,
+                X, T, kind, cid, mask = remesh_pass(X, T, kind, cid, mask, self.geometry, sim.ideal_length,
                                                     s.split_threshold, s.collapse_threshold, s.relax_iterations,
                                                     counts, s.final_spacing_rounds if final else s.spacing_rounds,
-                                                    s.spacing_band, mask)
+                                                    s.spacing_band)
             if final and s.final_relax_iterations:
-                X = relax_tangential(X, T, kind, cid, self.geometry, iters=s.final_relax_iterations, mask=mask)
+                X = relax_tangential(X, T, kind, cid, mask, self.geometry, s.final_relax_iterations)
             before = (self.mesh, self.whole, self.published, sim.state)
             self.mesh = (X, T, kind, cid, mask)
             self.last_counts = counts
@@ -260,7 +265,7 @@ class SoapEngine:
                     if sim.level <= last:
                         sim.next_level()
                     return
-            new, move, _ = newton_step(self.newton, X, area, g, d, values)
+            new, move = newton_step(self.newton, X, area, g, d, values)
         if not (np.isfinite(new).all() and np.isfinite(move)) or move > sim.size:
             self.newton.lu = None
             raise SolverDiverged(f"the solver diverged at iteration {sim.iteration}; the last good state is kept")

@@ -42,23 +42,19 @@ class NetState:
     def constraint_groups(self) -> dict:
         """Particle indices per (kind, constraint), cached until the topology changes."""
         if self._groups is None:
-            self._groups = constraint_groups(self.kind, self.constraint)
+            kind, constraint = self.kind, self.constraint
+            groups = {}
+            for k in (FACE, SEGMENT):
+                sel = np.flatnonzero(kind == k)
+                for cid in np.unique(constraint[sel]):
+                    groups[(k, int(cid))] = sel[constraint[sel] == cid]
+            groups[(FREE, -1)] = np.flatnonzero(kind == FREE)
+            groups[(FIXED, -1)] = np.flatnonzero(kind == FIXED)
+            self._groups = groups
         return self._groups
 
     def topology_changed(self) -> None:
         self._groups = None
-
-
-def constraint_groups(kind: np.ndarray, constraint: np.ndarray) -> dict:
-    """Particle indices per (kind, constraint)."""
-    groups = {}
-    for k in (FACE, SEGMENT):
-        sel = np.flatnonzero(kind == k)
-        for cid in np.unique(constraint[sel]):
-            groups[(k, int(cid))] = sel[constraint[sel] == cid]
-    groups[(FREE, -1)] = np.flatnonzero(kind == FREE)
-    groups[(FIXED, -1)] = np.flatnonzero(kind == FIXED)
-    return groups
 
 
 def element_masks(cell: Cell, kind: np.ndarray, constraint: np.ndarray, positions_in_a: np.ndarray):

@@ -121,13 +121,11 @@ def improve_thin_triangles(cell: Cell, positions: np.ndarray, triangles: np.ndar
     return tris
 
 
-def check_disk(cell: Cell, state: NetState, size: float, chart: bool = True, boundary_lines: int = 0) -> None:
+def check_disk(cell: Cell, state: NetState, size: float, chart: bool = True) -> None:
     """Raise :class:`TopologyError` unless the net is a triangulated disk with its boundary on the cell's faces.
 
     With ``chart``, also no triangle may be folded in the chart (true right after a topology pass;
-    particles may fold triangles while they move between passes).  ``boundary_lines`` (a segment bit
-    mask) lets boundary springs lie on those segments too: the half patch the soap mode solves ends
-    on the line b-c, which lies on no face.
+    particles may fold triangles while they move between passes).
     """
     tris = state.triangles
     n = state.particle_count
@@ -147,8 +145,6 @@ def check_disk(cell: Cell, state: NetState, size: float, chart: bool = True, bou
         raise TopologyError(f"V - E + F = {chi}, not 1")
     boundary = edges[counts == 1]
     common = state.on_faces[boundary[:, 0]] & state.on_faces[boundary[:, 1]]
-    if boundary_lines:
-        common = common | (state.on_segments[boundary[:, 0]] & state.on_segments[boundary[:, 1]] & boundary_lines)
     if (common == 0).any():
         raise TopologyError(f"{int((common == 0).sum())} boundary springs lie on no cell face")
     degree = np.bincount(boundary.ravel(), minlength=n)
