@@ -64,6 +64,16 @@ def evaluated_faces(obj) -> int:
     return faces
 
 
+def evaluated_positions(obj) -> np.ndarray:
+    """(n, 3) float32 vertex positions of the object's evaluated (realized) mesh."""
+    ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    mesh = ev.to_mesh()
+    co = np.empty(3 * len(mesh.vertices), np.float32)
+    mesh.vertices.foreach_get("co", co)
+    ev.to_mesh_clear()
+    return co.reshape(-1, 3)
+
+
 def realized_faces(obj):
     dg = bpy.context.evaluated_depsgraph_get()
     ev = obj.evaluated_get(dg)

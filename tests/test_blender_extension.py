@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import bpy  # noqa: I001
-from blender_helpers import (add_surface, evaluated_faces, ext, extension, mesh_positions,  # noqa: F401
+from blender_helpers import (add_surface, evaluated_faces, evaluated_positions, ext, extension, mesh_positions,  # noqa: F401
                              realized_faces, scene)
 
 
@@ -120,13 +120,7 @@ def test_grow_keeps_every_constraint_and_the_stack_has_exact_face_counts(scene, 
         st = sim.state
         module = ext("core.symmetry").reflect(sim.cell, glue.group_for(cell), st.positions, st.triangles,
                                               st.on_faces, st.on_segments, a)
-        dg = bpy.context.evaluated_depsgraph_get()
-        ev = obj.evaluated_get(dg)
-        mesh = ev.to_mesh()
-        co = np.empty(3 * len(mesh.vertices), np.float32)
-        mesh.vertices.foreach_get("co", co)
-        ev.to_mesh_clear()
-        assert np.abs(co.reshape(-1, 3) - module.vertices).max() < 1e-6 * a
+        assert np.abs(evaluated_positions(obj) - module.vertices).max() < 1e-6 * a
 
 
 def test_welded_module_is_consistently_oriented_and_live_normals_match_across_seams(scene):
@@ -171,13 +165,7 @@ def test_the_stack_works_in_the_objects_own_space(scene):
     expected = sorted(tuple(np.round(m[:3, 3] * a + (5.0, -3.0, 2.0), 5)) for m in group.matrices)
     assert sorted(tuple(np.round(m[:3, 3], 5)) for m in placed) == expected
     obj.tpms.weld = True
-    dg = bpy.context.evaluated_depsgraph_get()
-    ev = obj.evaluated_get(dg)
-    mesh = ev.to_mesh()
-    co = np.empty(3 * len(mesh.vertices), np.float32)
-    mesh.vertices.foreach_get("co", co)
-    ev.to_mesh_clear()
-    co = co.reshape(-1, 3)
+    co = evaluated_positions(obj)
     assert len(co) and np.abs(co).max() <= a / 2 * (1 + 1e-6) and co.min(axis=0)[0] < -a / 4
 
 
