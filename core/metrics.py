@@ -8,7 +8,7 @@ import numpy as np
 
 from .cells import Cell
 from .constraints import CellConstraints
-from .state import NetState, edge_counts, has_repeated_directed_edge
+from .state import NetState, edge_counts, edge_incidence
 from .topology import boundary_spring_mask, spring_lengths
 
 
@@ -161,9 +161,9 @@ class MeshTopology:
 
 def mesh_topology(vertex_count: int, faces: np.ndarray) -> MeshTopology:
     """Euler characteristic, boundary loops and manifoldness, from one pass over the edges."""
-    edges, counts = edge_counts(faces)
+    edges, counts, repeated = edge_incidence(faces)
     return MeshTopology(int(vertex_count - len(edges) + len(faces)), _loops(edges[counts == 1]),
-                        _manifold(vertex_count, faces, edges, counts))
+                        _manifold(vertex_count, faces, edges, counts, repeated))
 
 
 def euler_characteristic(vertex_count: int, faces: np.ndarray) -> int:
@@ -179,8 +179,7 @@ def boundary_loops(faces: np.ndarray) -> list[np.ndarray]:
 
 def is_manifold(vertex_count: int, faces: np.ndarray) -> bool:
     """Every edge in one or two faces, consistently oriented, every vertex a single fan."""
-    edges, counts = edge_counts(faces)
-    return _manifold(vertex_count, faces, edges, counts)
+    return _manifold(vertex_count, faces, *edge_incidence(faces))
 
 
 def _loops(boundary: np.ndarray) -> list[np.ndarray]:
@@ -207,8 +206,8 @@ def _loops(boundary: np.ndarray) -> list[np.ndarray]:
     return loops
 
 
-def _manifold(vertex_count: int, faces: np.ndarray, edges: np.ndarray, counts: np.ndarray) -> bool:
-    if has_repeated_directed_edge(faces) or (counts > 2).any():
+def _manifold(vertex_count: int, faces: np.ndarray, edges: np.ndarray, counts: np.ndarray, repeated: bool) -> bool:
+    if repeated or (counts > 2).any():
         return False
     incident = np.bincount(faces.ravel(), minlength=vertex_count)
     inner_edges = np.bincount(edges[counts == 2].ravel(), minlength=vertex_count)

@@ -73,20 +73,32 @@ def element_masks(cell: Cell, kind: np.ndarray, constraint: np.ndarray, position
     return on_faces, on_segments
 
 
+def edge_incidence(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Unique undirected edges (i < j, sorted), how many triangles use each, and whether some
+    directed edge is used twice (non-manifold, or orientations disagree) -- from one sort."""
+    t = np.asarray(triangles, np.int64)
+    a, b = t.ravel(), t[:, [1, 2, 0]].ravel()
+    n = int(t.max(initial=0)) + 1
+    # the undirected key with the direction as its lowest bit: equal neighbours after the sort are
+    # a repeated directed edge, equal keys without that bit are the runs of one edge
+    key = (np.minimum(a, b) * n + np.maximum(a, b)) * 2 + (a > b)
+    key.sort()
+    undirected = key >> 1
+    start = np.flatnonzero(np.concatenate([[True], undirected[1:] != undirected[:-1]])) if len(key) else \
+        np.empty(0, np.int64)
+    keys = undirected[start]
+    counts = np.diff(np.append(start, len(key)))
+    return np.stack([keys // n, keys % n], axis=1), counts, bool((key[1:] == key[:-1]).any())
+
+
 def edge_counts(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unique undirected edges (i < j, sorted) of a triangle array and how many triangles use each."""
-    e = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]).astype(np.int64)
-    e.sort(axis=1)
-    n = int(e.max(initial=0)) + 1
-    keys, counts = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)  # 1D keys: much faster than axis=0
-    return np.stack([keys // n, keys % n], axis=1), counts
+    return edge_incidence(triangles)[:2]
 
 
 def has_repeated_directed_edge(triangles: np.ndarray) -> bool:
     """True when some directed edge is used twice (non-manifold, or orientations disagree)."""
-    e = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]).astype(np.int64)
-    n = int(e.max(initial=0)) + 1
-    return len(np.unique(e[:, 0] * n + e[:, 1])) != len(e)
+    return edge_incidence(triangles)[2]
 
 
 def edges_of(triangles: np.ndarray) -> np.ndarray:

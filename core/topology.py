@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from .cells import FACE, FIXED, FREE, SEGMENT, Cell
-from .state import NetState, edge_counts, edges_of, has_repeated_directed_edge
+from .state import NetState, edge_counts, edge_incidence, edges_of
 
 MIN_ANGLE_DEG = 15.0
 
@@ -133,9 +133,9 @@ def check_disk(cell: Cell, state: NetState, size: float, chart: bool = True) -> 
     used[tris.ravel()] = True
     if not used.all():
         raise TopologyError(f"{int((~used).sum())} particles are in no triangle")
-    if has_repeated_directed_edge(tris):
+    edges, counts, repeated = edge_incidence(tris)
+    if repeated:
         raise TopologyError("a directed edge is used twice (non-manifold or inconsistent orientation)")
-    edges, counts = edge_counts(tris)
     if (counts > 2).any():
         raise TopologyError("a spring is in more than two triangles")
     if len(edges) != len(state.springs) or not np.array_equal(edges, state.springs):
