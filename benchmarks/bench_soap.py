@@ -170,11 +170,11 @@ def per_iteration_table():
         t_ref = t_re = 0.0
         for _ in range(reps):
             started = time.perf_counter()
-            area, g, d, values = newton.evaluate(X, hessian=True)
-            newton_step(newton, X, area, g, d, values)
+            area, g, d, terms = newton.gradient(X)
+            newton_step(newton, X, area, g, d, newton.hessian(terms))
             t_ref += time.perf_counter() - started
             started = time.perf_counter()
-            area, g, d, _ = newton.evaluate(X, hessian=False)
+            area, g, d, _ = newton.gradient(X)
             newton_step(newton, X, area, g, d, None)
             t_re += time.perf_counter() - started
         timings = []

@@ -272,13 +272,14 @@ class AreaNewton:
         self.mean_edge = float(mean_edge)
         self.lu = None
 
-    def evaluate(self, positions: np.ndarray, hessian: bool):
-        """(area, gradient per dof, directions, Hessian values or None)."""
-        area, g, d, _, (n, twice, w, nw, dd) = area_gradient(self.geometry, positions, self.triangles, self.kind,
-                                                              self.cid)
-        g = g[self.moving]
-        if not hessian:
-            return area, g, d, None
+    def gradient(self, positions: np.ndarray):
+        """(area, gradient per dof, directions, the triangle terms the Hessian is made of)."""
+        area, g, d, _, terms = area_gradient(self.geometry, positions, self.triangles, self.kind, self.cid)
+        return area, g[self.moving], d, terms
+
+    def hessian(self, terms) -> np.ndarray:
+        """The Hessian's values (in the structure's order) from :meth:`gradient`'s triangle terms."""
+        n, twice, w, nw, dd = terms
         # second derivative of |u|/2 with u linear in each displacement: (W W^T - (nW)(nW)^T)/(2|u|)
         # plus the bilinear term of u in two displacements (d_k x d_{k+1} . n / 2)
         h = np.matmul(w, w.transpose(0, 2, 1)) - nw[:, :, None] * nw[:, None, :]
@@ -288,8 +289,7 @@ class AreaNewton:
             a, b = k, (k + 1) % 3
             h[:, a, b] += q[:, k]
             h[:, b, a] += q[:, k]
-        values = np.bincount(self.inverse, h.ravel()[self.valid], minlength=self.nnz)
-        return area, g, d, values
+        return np.bincount(self.inverse, h.ravel()[self.valid], minlength=self.nnz)
 
     def factor(self, values: np.ndarray, shift: float = 0.0) -> None:
         import scipy.sparse as sp

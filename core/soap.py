@@ -4,7 +4,7 @@ Each level starts with an adaptive remeshing pass at its target length L (remesh
 flip, tangential relaxation: the springs' job, evening out the spacing without changing the shape),
 then Newton steps on the area (shape.py) move the particles along their shape directions only.
 Coarse levels take ``newton_per_level`` steps; the last level first relaxes the spacing for
-``final_relax_iterations`` more iterations (by default and in the presets: none) and then
+``final_relax_iterations`` more iterations (the P presets: 10, cheaper than a spacing round there) and then
 iterates until the run's own criterion holds:
 
 - the relative change of the patch area over the last ``area_window`` iterations <= 1e-10,
@@ -24,7 +24,8 @@ repeat it (tests: ten times the iterations after convergence change nothing).  `
 
 The spacing rounds (remesh.even_out_spacing) run at every level with more than a few particles:
 ``spacing_rounds`` before the last level (the defects they make are inherited by every finer level,
-and cost little there) and ``final_spacing_rounds`` in the last level's pass.
+and cost little there) and ``final_spacing_rounds`` in the last level's pass (the P presets: none,
+their last level only relaxes; a round there costs more than the rest of the level's remeshing).
 
 Where the cell says the patch is made of two halves exchanged by the half-turn about a line of the
 surface (P: b-c), only one half is solved, with that line as a boundary of sliding particles, and
@@ -245,10 +246,9 @@ class SoapEngine:
         refactor = self.since_factor % s.refactor_every == 0
         if not refactor and self.newton.lu is None:
             # resumed between refactorizations: rebuild the factorization the straight run reuses
-            _, _, _, values = self.newton.evaluate(self.factor_positions, hessian=True)
-            self.newton.factor(values)
+            self.newton.factor(self.newton.hessian(self.newton.gradient(self.factor_positions)[3]))
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # checked below
-            area, g, d, values = self.newton.evaluate(X, hessian=refactor)
+            area, g, d, terms = self.newton.gradient(X)
             gmax = float(np.abs(g).max()) if self.newton.m else 0.0
             whole_area = 2 * area if self.unfold is not None else area
             areas = self.areas
@@ -265,6 +265,8 @@ class SoapEngine:
                     if sim.level <= last:
                         sim.next_level()
                     return
+            # the Hessian only once the criterion says a step is taken
+            values = self.newton.hessian(terms) if refactor else None
             new, move = newton_step(self.newton, X, area, g, d, values)
         if not (np.isfinite(new).all() and np.isfinite(move)) or move > sim.size:
             self.newton.lu = None

@@ -195,16 +195,20 @@ def test_d_cell_seed_base_plane_and_group():
 
 # --- convergence --------------------------------------------------------------------------------
 @pytest.mark.parametrize("preset", ["P", "D"])
-def test_ten_times_the_iterations_after_convergence_change_nothing(preset):
+def test_ten_times_and_100_iterations_after_convergence_change_nothing(preset):
     sim = grown(preset)
     assert sim.engine.converged
     area = sim.metrics()["patch_area"]
     done = sim.iteration
+    more = max(10 * done, 100)
     since = sim.engine.since_factor
-    sim.engine.polish(sim, 10 * done)
-    assert sim.iteration == 11 * done and sim.engine.since_factor == since + 10 * done  # Newton steps, taken
+    sim.engine.polish(sim, more)
+    assert sim.iteration == done + more and sim.engine.since_factor == since + more  # Newton steps, taken
     m = sim.metrics()
+    # the acceptance bound, and the issue's own window: the area changes by <= 1e-10 over (at least)
+    # 100 iterations after the run stopped on its 2-iteration window
     assert abs(m["patch_area"] / area - 1) <= 1e-6
+    assert abs(m["patch_area"] / area - 1) <= 1e-10
     assert m["converged"] is True
 
 
