@@ -153,12 +153,12 @@ def presets_table():
 
 
 def per_iteration_table():
-    from tpms_grower.core.remesh import remesh_pass
+    from tpms_grower.core.remesh import relax_tangential, remesh_pass
     from tpms_grower.core.shape import AreaNewton, newton_step
 
     print("### Cost per iteration (Schwarz P, the solved half of the patch)\n")
     print("| particles (patch) | Newton iteration, refactor ms | Newton iteration, reused factor ms | "
-          "remeshing pass ms | remeshing pass with the preset's last-level spacing rounds ms |")
+          "remeshing pass ms | the last level's remeshing (its spacing rounds and relaxation) ms |")
     print("|---|---|---|---|---|")
     targets = (0.0088, 0.0028) if QUICK else (0.0088, 0.0028, 0.00088)  # about 1k, 10k, 100k particles
     for target in targets:
@@ -178,11 +178,14 @@ def per_iteration_table():
             newton_step(newton, X, area, g, d, None)
             t_re += time.perf_counter() - started
         timings = []
-        for rounds in (0, s.final_spacing_rounds):
+        for last in (False, True):  # a plain pass, and the last level's (its spacing rounds and relaxation)
             started = time.perf_counter()
             for _ in range(reps):
-                remesh_pass(X, T, kind, cid, mask, eng.geometry, sim.ideal_length, s.split_threshold,
-                            s.collapse_threshold, s.relax_iterations, None, rounds, s.spacing_band)
+                out = remesh_pass(X, T, kind, cid, mask, eng.geometry, sim.ideal_length, s.split_threshold,
+                                  s.collapse_threshold, s.relax_iterations, None,
+                                  s.final_spacing_rounds if last else 0, s.spacing_band)
+                if last and s.final_relax_iterations:
+                    relax_tangential(*out, eng.geometry, s.final_relax_iterations)
             timings.append(1e3 * (time.perf_counter() - started) / reps)
         print(f"| {sim.state.particle_count} | {1e3 * t_ref / reps:.1f} | {1e3 * t_re / reps:.1f} | "
               f"{timings[0]:.1f} | {timings[1]:.1f} |")

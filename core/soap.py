@@ -19,8 +19,8 @@ The area window is a few Newton iterations (the presets: 2), not the issue's 100
 explicit solver, whose area creeps; a Newton step from a gradient of at most 1e-8 A/a changes the area
 by about the square of that, so once the gradient and move criteria hold, the area change over two
 steps (one of them on a reused factorization) is already at rounding level, and 98 more would only
-repeat it (tests: ten times the iterations after convergence change nothing).  ``report.json``'s
-``convergence_criterion`` states the window used.
+repeat it (tests: the larger of 100 and ten times the iterations after convergence change the area by
+<= 1e-10).  ``report.json``'s ``convergence_criterion`` states the window used.
 
 The spacing rounds (remesh.even_out_spacing) run at every level with more than a few particles:
 ``spacing_rounds`` before the last level (the defects they make are inherited by every finer level,
