@@ -84,8 +84,9 @@ def edge_incidence(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]
     key = (np.minimum(a, b) * n + np.maximum(a, b)) * 2 + (a > b)
     key.sort()
     undirected = key >> 1
-    start = np.flatnonzero(np.concatenate([[True], undirected[1:] != undirected[:-1]])) if len(key) else \
-        np.empty(0, np.int64)
+    first = np.ones(len(key), bool)
+    first[1:] = undirected[1:] != undirected[:-1]
+    start = np.flatnonzero(first)
     keys = undirected[start]
     counts = np.diff(np.append(start, len(key)))
     return np.stack([keys // n, keys % n], axis=1), counts, bool((key[1:] == key[:-1]).any())
