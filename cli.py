@@ -90,7 +90,7 @@ def _publish(tmp: Path, out: Path) -> None:
 
 
 def grow(args) -> int:
-    from .core.settings import SettingsError
+    from .core.errors import SettingsError
 
     try:
         name, settings = resolve_settings(args)
@@ -113,7 +113,7 @@ def run_growth(preset_name: str, settings, folder: Path) -> dict:
     from .core import io
     from .core.metrics import mesh_topology
     from .core.simulation import HISTORY_COLUMNS, Simulation
-    from .core.symmetry import group_closure, reflect
+    from .core.symmetry import reflect
 
     sim = Simulation(settings)
     levels = len(sim.lengths)
@@ -128,8 +128,7 @@ def run_growth(preset_name: str, settings, folder: Path) -> dict:
     seconds = time.perf_counter() - started
 
     st = sim.state
-    group = group_closure(sim.cell)
-    module = reflect(sim.cell, group, st.positions, st.triangles, st.on_faces, st.on_segments, sim.size)
+    module = reflect(sim.cell, st, sim.size)
     header = f"TPMS Grower, cell {sim.cell.name}, preset {preset_name}, cube edge {sim.size:g}; Z up"
     io.write_obj(folder / "patch.obj", st.positions, st.triangles, header + "\nfundamental patch")
     io.write_obj(folder / "module.obj", module.vertices, module.faces, header + "\nwelded module")
@@ -157,8 +156,7 @@ def run_growth(preset_name: str, settings, folder: Path) -> dict:
 
 
 def main(argv=None) -> int:
-    from .core.simulation import SolverDiverged
-    from .core.topology import TopologyError
+    from .core.errors import SolverDiverged, TopologyError
 
     try:
         args = build_parser().parse_args(argv)

@@ -10,7 +10,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from tpms_grower.core.growth import grow_pass
+from tpms_grower.core.thesis import grow_pass
 from tpms_grower.core.settings import load_preset
 from tpms_grower.core.simulation import Simulation
 from tpms_grower.core.topology import check_disk

@@ -14,6 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import CellError
+from .mesh import closest_on_segment
+
 CELL_DIR = Path(__file__).with_name("cells")
 
 # Particle kinds (the ``kind`` array of a state).
@@ -21,10 +24,6 @@ FREE, FIXED, FACE, SEGMENT = 0, 1, 2, 3
 
 # A point lies on a plane or line of the cell when it is this close (units of a).
 ON_ELEMENT_TOLERANCE = 1e-9
-
-
-class CellError(ValueError):
-    """A cell name or cell file that cannot be used."""
 
 
 @dataclass(frozen=True)
@@ -73,6 +72,11 @@ class Cell:
     def face_count(self) -> int:
         return len(self.face_names)
 
+    @property
+    def mirror_bits(self) -> int:
+        """Bit f set when face f is a mirror of the surface."""
+        return int(sum(1 << f for f in range(self.face_count) if self.face_is_mirror[f]))
+
     def face_index(self, name: str) -> int:
         return self.face_names.index(name)
 
@@ -93,9 +97,7 @@ class Cell:
         """Bit mask of the segments that contain ``point`` (units of a)."""
         mask = 0
         for s, (p0, p1) in enumerate(self.segment_ends):
-            d = p1 - p0
-            t = np.clip((point - p0) @ d / (d @ d), 0.0, 1.0)
-            if np.linalg.norm(p0 + t * d - point) <= tol:
+            if np.linalg.norm(closest_on_segment(point[None], p0, p1)[0] - point) <= tol:
                 mask |= 1 << s
         return mask
 

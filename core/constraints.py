@@ -11,13 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from .cells import FACE, FIXED, FREE, SEGMENT, Cell
+from .mesh import closest_on_segment
 from .state import NetState
-
-
-def closest_on_segment(points: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
-    d = p1 - p0
-    t = np.clip((points - p0) @ d / (d @ d), 0.0, 1.0)
-    return p0 + t[:, None] * d
 
 
 class FacePolygon:

@@ -8,13 +8,9 @@ import numpy as np
 
 from .cells import Cell
 from .constraints import CellConstraints
-from .state import NetState, edge_counts, edge_incidence
+from .mesh import boundary_edge_triangles, edge_incidence, triangle_areas
+from .state import NetState
 from .topology import boundary_spring_mask, spring_lengths
-
-
-def triangle_areas(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    p = positions[triangles]
-    return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
 
 
 def valence_histogram(state: NetState) -> dict[int, int]:
@@ -39,19 +35,6 @@ def thesis_radius_deviation(cell: Cell, state: NetState, size: float) -> float |
     radius = cell.neck["radius"] * size
     r = np.linalg.norm(state.positions[on_face] - centre, axis=1)
     return float(np.max(np.abs(r - radius)) / radius)
-
-
-def boundary_edge_triangles(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The boundary edges (i < j) of a triangle mesh and the triangle each belongs to."""
-    t = len(triangles)
-    e = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]).astype(np.int64)
-    owner = np.tile(np.arange(t), 3)
-    e.sort(axis=1)
-    n = int(e.max(initial=0)) + 1
-    keys = e[:, 0] * n + e[:, 1]
-    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
-    once = counts[inverse] == 1
-    return e[once], owner[once]
 
 
 def shape_metrics(cell: Cell, constraints: CellConstraints, state: NetState) -> dict:
@@ -164,22 +147,6 @@ def mesh_topology(vertex_count: int, faces: np.ndarray) -> MeshTopology:
     edges, counts, repeated = edge_incidence(faces)
     return MeshTopology(int(vertex_count - len(edges) + len(faces)), _loops(edges[counts == 1]),
                         _manifold(vertex_count, faces, edges, counts, repeated))
-
-
-def euler_characteristic(vertex_count: int, faces: np.ndarray) -> int:
-    edges, _ = edge_counts(faces)
-    return int(vertex_count - len(edges) + len(faces))
-
-
-def boundary_loops(faces: np.ndarray) -> list[np.ndarray]:
-    """The boundary of a manifold triangle mesh as loops of vertex indices."""
-    edges, counts = edge_counts(faces)
-    return _loops(edges[counts == 1])
-
-
-def is_manifold(vertex_count: int, faces: np.ndarray) -> bool:
-    """Every edge in one or two faces, consistently oriented, every vertex a single fan."""
-    return _manifold(vertex_count, faces, *edge_incidence(faces))
 
 
 def _loops(boundary: np.ndarray) -> list[np.ndarray]:

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from .cells import FIXED, FREE
-from .shape import cross3, sorted_order, triangle_cross, unique_runs, vertex_normals
+from .mesh import cross_rows, edge_lengths, sorted_order, triangle_cross, unique_runs, vertex_normals
 
 
 def has_edge(sorted_keys: np.ndarray, n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -28,11 +28,6 @@ def has_edge(sorted_keys: np.ndarray, n: int, a: np.ndarray, b: np.ndarray) -> n
     k = np.minimum(a, b).astype(np.int64) * n + np.maximum(a, b)
     i = np.minimum(np.searchsorted(sorted_keys, k), len(sorted_keys) - 1)
     return sorted_keys[i] == k
-
-
-def edge_lengths(X: np.ndarray, E: np.ndarray) -> np.ndarray:
-    """The lengths of the edges ``E`` (pairs of particle indices)."""
-    return np.linalg.norm(np.take(X, E[:, 1], axis=0) - np.take(X, E[:, 0], axis=0), axis=1)
 
 
 class EdgeTopology:
@@ -374,13 +369,13 @@ def collapse_short(X, T, kind, cidx, mask, geo, Lmin, Lmax, rounds=3, select=Non
         Tf = T[f]
         keepf = ~(Tf == b[rep2][:, None]).any(1)
         P = np.take(X, Tf, axis=0)
-        u_old = cross3(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
+        u_old = cross_rows(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
         Pn = P.copy()
         isa = Tf == a[rep2][:, None]
         Pn[isa] = pos[rep2][np.nonzero(isa)[0]]
         isbm = (Tf == b[rep2][:, None]) & mid[rep2][:, None]
         Pn[isbm] = pos[rep2][np.nonzero(isbm)[0]]
-        u_new = cross3(Pn[:, 1] - Pn[:, 0], Pn[:, 2] - Pn[:, 0])
+        u_new = cross_rows(Pn[:, 1] - Pn[:, 0], Pn[:, 2] - Pn[:, 0])
         cosang = (u_old * u_new).sum(1) / (np.linalg.norm(u_old, axis=1) * np.linalg.norm(u_new, axis=1) + 1e-300)
         # a triangle whose three particles share an element would lie in a mirror
         tri_bits = mask[Tf[:, 0]] & mask[Tf[:, 1]] & mask[Tf[:, 2]]
@@ -428,7 +423,7 @@ def _angle_sums(X, T, n):
     for i in range(3):
         u = P[:, (i + 1) % 3] - P[:, i]
         v = P[:, (i + 2) % 3] - P[:, i]
-        ang[:, i] = np.arctan2(np.linalg.norm(cross3(u, v), axis=1), (u * v).sum(1))
+        ang[:, i] = np.arctan2(np.linalg.norm(cross_rows(u, v), axis=1), (u * v).sum(1))
     return np.bincount(T.ravel(), ang.ravel(), minlength=n)
 
 
@@ -491,9 +486,9 @@ def _not_folding(X, a, b, c, d, cos_min):
     """The flipped triangles (a, d, c) and (d, b, c) keep the orientation of the quadrilateral."""
     Xa, Xb, Xc, Xd = np.take(X, a, axis=0), np.take(X, b, axis=0), np.take(X, c, axis=0), np.take(X, d, axis=0)
     nrm = lambda v: v / (np.sqrt(np.einsum("ij,ij->i", v, v))[:, None] + 1e-300)
-    n1 = nrm(cross3(Xd - Xa, Xc - Xa))
-    n2 = nrm(cross3(Xb - Xd, Xc - Xd))
-    no = nrm(cross3(Xb - Xa, Xc - Xa) + cross3(Xa - Xb, Xd - Xb))
+    n1 = nrm(cross_rows(Xd - Xa, Xc - Xa))
+    n2 = nrm(cross_rows(Xb - Xd, Xc - Xd))
+    no = nrm(cross_rows(Xb - Xa, Xc - Xa) + cross_rows(Xa - Xb, Xd - Xb))
     dot = lambda u, v: np.einsum("ij,ij->i", u, v)
     return (dot(n1, n2) > cos_min) & (dot(n1, no) > cos_min) & (dot(n2, no) > cos_min)
 

@@ -7,7 +7,8 @@ import math
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
-from .cells import CellError, available_cells
+from .cells import available_cells
+from .errors import CellError, SettingsError
 
 PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
 PRESET_SCHEMA_VERSION = 1
@@ -15,10 +16,6 @@ MODES = ("thesis", "soap")
 QUALITIES = ("draft", "default", "fine")
 MIN_LENGTH = 0.002  # L/a; about 15 000 particles in the thesis's P patch
 MIN_LENGTH_BY_MODE = {"thesis": MIN_LENGTH, "soap": 0.0008}  # soap: about 120 000 particles in the P patch
-
-
-class SettingsError(ValueError):
-    """Settings or a preset that cannot be used; the message is one line for the user."""
 
 
 @dataclass(frozen=True)
@@ -219,5 +216,3 @@ def preset_for(cell: str, mode: str, quality: str) -> str:
 
 DEFAULT_PRESET = "P"
 DEFAULT_MODE = "soap"
-__all__ = ["Settings", "SettingsError", "load_preset", "preset_for", "builtin_presets", "DEFAULT_PRESET",
-           "DEFAULT_MODE", "CellError"]

@@ -22,45 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from .cells import FACE, FREE, SEGMENT, Cell
-
-
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (..., 3) arrays (np.cross's axis handling costs more than the product)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
-def _rowdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise dot products of (m, 3) arrays, rounded the same whatever the arrays' memory layout."""
-    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
-
-
-def triangle_cross(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """(t, 3) cross products of the triangles' edges: twice the area times the unit normal."""
-    # np.take gathers rows several times faster than fancy indexing
-    p = np.take(positions, triangles, axis=0)
-    p0 = p[:, 0]
-    return cross3(p[:, 1] - p0, p[:, 2] - p0)
-
-
-def total_area(positions: np.ndarray, triangles: np.ndarray) -> float:
-    c = triangle_cross(positions, triangles)
-    return 0.5 * float(np.sqrt(np.einsum("ij,ij->i", c, c)).sum())
-
-
-def vertex_normals(positions: np.ndarray, triangles: np.ndarray, cross: np.ndarray | None = None) -> np.ndarray:
-    """Area-weighted unit vertex normals (the direction of the area gradient of a flat star)."""
-    if cross is None:
-        cross = triangle_cross(positions, triangles)
-    n = len(positions)
-    corners = triangles.T
-    summed = np.empty((n, 3))
-    for k in range(3):
-        c = cross[:, k]
-        summed[:, k] = (np.bincount(corners[0], c, minlength=n) + np.bincount(corners[1], c, minlength=n)
-                        + np.bincount(corners[2], c, minlength=n))
-    return summed / np.sqrt(np.einsum("ij,ij->i", summed, summed))[:, None]
+from .mesh import cross_rows, dot_rows, lowest_bit, total_area, triangle_cross, unique_runs, vertex_normals
 
 
 class ElementGeometry:
@@ -81,7 +43,7 @@ class ElementGeometry:
         self.surface_line = np.array([(cell.surface_lines >> s) & 1 == 1 for s in range(self.segment_count)], bool)
         self.segment_bits = ((1 << self.segment_count) - 1) << self.face_count
         self.face_bits = (1 << self.face_count) - 1
-        self.mirror_bits = int(sum(1 << f for f in range(self.face_count) if cell.face_is_mirror[f]))
+        self.mirror_bits = cell.mirror_bits
         self._groups_of = None
 
     def combined_mask(self, on_faces: np.ndarray, on_segments: np.ndarray) -> np.ndarray:
@@ -116,9 +78,7 @@ class ElementGeometry:
         out = positions.copy()
         if len(face):
             q = np.take(positions, face, axis=0)
-            # elementwise sums, not einsum: its SIMD loops round differently with the arrays' alignment,
-            # and a resumed run must repeat the straight run bit for bit
-            q -= (_rowdot(q, fn) - fo)[:, None] * fn
+            q -= (dot_rows(q, fn) - fo)[:, None] * fn
             inside = en[:, :, 0] * q[:, 0, None] + en[:, :, 1] * q[:, 1, None] + en[:, :, 2] * q[:, 2, None]
             outside = np.flatnonzero((inside < eo).any(axis=1))
             for f in np.unique(fcid[outside]):  # clamped to the polygon: rare
@@ -126,7 +86,7 @@ class ElementGeometry:
                 q[sel] = self.constraints.faces[f].closest(q[sel])
             out[face] = q
         if len(seg):
-            t = np.clip(_rowdot(np.take(positions, seg, axis=0) - p0, d) * inv, 0.0, 1.0)
+            t = np.clip(dot_rows(np.take(positions, seg, axis=0) - p0, d) * inv, 0.0, 1.0)
             out[seg] = p0 + t[:, None] * d
         if len(free):
             c = self.constraints
@@ -153,7 +113,7 @@ class ElementGeometry:
         ends = c.segments[cid[seg].astype(np.int64)]
         p0 = ends[:, 0]
         d = ends[:, 1] - ends[:, 0]
-        inv = 1.0 / _rowdot(d, d)
+        inv = 1.0 / dot_rows(d, d)
         free = np.flatnonzero(kind == FREE)
         return face, fn, fo, en_face[fcid], eo_face[fcid], fcid, seg, p0, d, inv, free
 
@@ -168,7 +128,7 @@ class ElementGeometry:
             q = normals[face] - np.einsum("ij,ij->i", normals[face], fn)[:, None] * fn
             q /= np.linalg.norm(q, axis=1)[:, None]
             d[face] = q
-            t[face] = cross3(fn, q)  # along the boundary curve in the mirror
+            t[face] = cross_rows(fn, q)  # along the boundary curve in the mirror
         seg = kind == SEGMENT
         if seg.any():
             u = self.segment_dirs[cid[seg]]
@@ -190,10 +150,10 @@ def _triangle_terms(positions, triangles, d):
     p = np.take(positions, triangles, axis=0)
     dd = np.take(d, triangles, axis=0)
     p0, p1, p2 = p[:, 0], p[:, 1], p[:, 2]
-    u = cross3(p1 - p0, p2 - p0)
-    twice = np.sqrt(_rowdot(u, u))
+    u = cross_rows(p1 - p0, p2 - p0)
+    twice = np.sqrt(dot_rows(u, u))
     n = u / twice[:, None]
-    w = cross3(dd, np.stack([p1 - p2, p2 - p0, p0 - p1], axis=1))  # p_{k+1} - p_{k+2}
+    w = cross_rows(dd, np.stack([p1 - p2, p2 - p0, p0 - p1], axis=1))  # p_{k+1} - p_{k+2}
     nw = np.einsum("fkj,fj->fk", w, n)  # twice the area's derivative along d_k
     return n, twice, w, nw, dd
 
@@ -215,35 +175,6 @@ def shape_gradient(geometry: ElementGeometry, positions, triangles, kind, cid):
     area, g, d, normals, (_, twice, _, _, _) = area_gradient(geometry, positions, triangles, kind, cid)
     bary = np.bincount(triangles.ravel(), np.repeat(twice / 6.0, 3), minlength=len(positions))
     return area, g, d, normals, bary, geometry.has_shape_dof(kind, cid)
-
-
-def sorted_order(key: np.ndarray, bound: int) -> tuple[np.ndarray, np.ndarray]:
-    """(sorted keys, the stable order that sorts them) for non-negative integer keys below ``bound``.
-
-    The keys and their indices are packed into one int64 and sorted with numpy's (vectorized)
-    quicksort, about 8x faster than a stable argsort; ties keep the index order, as a stable sort.
-    """
-    key = key.astype(np.int64, copy=False)
-    k = len(key)
-    if bound * max(k, 1) < 2**62:
-        packed = np.sort(key * k + np.arange(k, dtype=np.int64))
-        sk = packed // max(k, 1)
-        return sk, packed - sk * k
-    order = np.argsort(key, kind="stable")
-    return key[order], order
-
-
-def unique_runs(key: np.ndarray, bound: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """np.unique(key, return_inverse=True) from one :func:`sorted_order`, with that order and where
-    each unique key's run starts in it: (unique keys, inverse, order, starts)."""
-    sk, order = sorted_order(key, bound)
-    first = np.empty(len(sk), bool)
-    first[:1] = True
-    np.not_equal(sk[1:], sk[:-1], out=first[1:])
-    start = np.flatnonzero(first)
-    inverse = np.empty(len(sk), np.int64)
-    inverse[order] = np.cumsum(first) - 1
-    return sk[start], inverse, order, start
 
 
 class AreaNewton:
@@ -284,7 +215,7 @@ class AreaNewton:
         # plus the bilinear term of u in two displacements (d_k x d_{k+1} . n / 2)
         h = np.matmul(w, w.transpose(0, 2, 1)) - nw[:, :, None] * nw[:, None, :]
         h *= (0.5 / twice)[:, None, None]
-        q = 0.5 * np.einsum("fkj,fj->fk", cross3(dd, dd[:, [1, 2, 0]]), n)
+        q = 0.5 * np.einsum("fkj,fj->fk", cross_rows(dd, dd[:, [1, 2, 0]]), n)
         for k in range(3):
             a, b = k, (k + 1) % 3
             h[:, a, b] += q[:, k]
@@ -312,7 +243,7 @@ class AreaNewton:
 
 def newton_step(newton: AreaNewton, positions: np.ndarray, area: float, g: np.ndarray, d: np.ndarray,
                 values: np.ndarray | None, max_step: float = 1.0 / 3.0):
-    """One Newton step from ``newton.evaluate`` at ``positions``; returns (new positions, largest move).
+    """One Newton step at ``positions`` from :meth:`AreaNewton.gradient`'s ``area``, ``g`` and ``d``; returns (new positions, largest move).
 
     ``values`` (the Hessian) refactors; None reuses the last factorization.  The step is capped at
     ``max_step`` times the mean edge (a trust region) and halved while it raises the area.  A step
@@ -355,6 +286,6 @@ def mirror_angles_deg(geometry: ElementGeometry, positions, triangles, boundary_
         return np.empty(0)
     u = triangle_cross(positions, triangles[boundary_triangle[sel]])
     u /= np.linalg.norm(u, axis=1)[:, None]
-    face = np.log2(common[sel] & -common[sel]).astype(np.int64)
+    face = lowest_bit(common[sel])
     cos = np.abs(np.einsum("ij,ij->i", u, geometry.face_normals[face]))
     return np.degrees(np.arcsin(np.minimum(1.0, cos)))

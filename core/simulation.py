@@ -2,13 +2,8 @@
 
 The Simulation owns what every mode shares -- the cell, the state, the schedule of ideal lengths,
 the counters, the random numbers and the history -- and delegates one iteration to its mode's
-engine (``ThesisEngine`` in growth.py, ``SoapEngine`` in soap.py).  An engine has:
-
-- ``seed_state(sim)``: the net to start from;
-- ``iterate(sim)``: one iteration; it may replace ``sim.state``, call ``sim.log(level_end)`` and
-  ``sim.next_level()`` (which sets ``sim.finished`` after the last level);
-- ``scalars()`` / ``restore(values)``: its own float64 run state, for snapshots;
-- ``metrics(sim)``: the figures of its mode, added to ``Simulation.metrics()``.
+engine (engine.py says what an engine is).  Only the Simulation moves the counters, logs history
+rows and goes to the next level.
 """
 
 from __future__ import annotations
@@ -17,34 +12,28 @@ import numpy as np
 
 from .cells import load_cell
 from .constraints import CellConstraints
+from .engine import Event
 from .metrics import history_metrics, patch_metrics, shape_metrics
 from .settings import Settings
-from .state import NetState
+from .state import STATE_ARRAYS, NetState
 from .topology import check_disk
 
 HISTORY_COLUMNS = ("iteration", "level", "ideal_length", "particles", "springs", "triangles",
                    "mean_length_deviation", "length_deviation_spread", "length_cv", "patch_area", "area_error",
                    "thesis_radius_deviation", "level_end")
 _INTEGER_COLUMNS = {"iteration", "level", "particles", "springs", "triangles", "level_end"}
-
-_STATE_ARRAYS = ("positions", "velocities", "kind", "constraint", "on_faces", "on_segments",
-                 "triangles", "springs", "rest_lengths")
-
-
-class SolverDiverged(RuntimeError):
-    """The state became non-finite; the last good state is kept."""
+LOG_EVERY = 100  # iterations between history rows inside a level
 
 
 def make_engine(sim: "Simulation"):
+    """The engine of the simulation's mode (the settings are validated: the mode is one of MODES)."""
     if sim.settings.mode == "thesis":
-        from .growth import ThesisEngine
+        from .thesis import ThesisEngine
 
         return ThesisEngine(sim)
-    if sim.settings.mode == "soap":
-        from .soap import SoapEngine
+    from .soap import SoapEngine
 
-        return SoapEngine(sim)
-    raise ValueError(f"no engine for mode {sim.settings.mode!r}")
+    return SoapEngine(sim)
 
 
 class Simulation:
@@ -74,18 +63,31 @@ class Simulation:
         """Run up to ``n`` iterations (fewer when the growth finishes); return how many ran."""
         done = 0
         while done < n and not self.finished:
-            self.engine.iterate(self)
+            self._iterate()
             done += 1
         return done
 
     def run(self, progress=None) -> None:
         """Run until the growth finishes; ``progress(sim)`` after each level."""
-        level = self.level
         while not self.finished:
-            self.engine.iterate(self)
-            if progress and self.level != level:
-                level = self.level
+            if self._iterate() is Event.LEVEL_ENDED and progress:
                 progress(self)
+
+    def polish(self, n: int) -> None:
+        """``n`` more iterations on the final net after the growth finished (soap: Newton steps; its
+        ``converged`` is re-checked before each, so it says whether the run's criterion still holds)."""
+        for _ in range(n):
+            self._iterate()
+
+    def _iterate(self) -> Event:
+        self.state, event = self.engine.iterate(self)
+        self.iteration += 1
+        self.level_iteration += 1
+        if event is Event.LEVEL_ENDED and not self.finished:
+            self.next_level()
+        elif not self.finished and self.level_iteration % LOG_EVERY == 0:
+            self.log(level_end=False)
+        return event
 
     def next_level(self) -> None:
         """Log the level's end and move to the next ideal length (or finish after the last)."""
@@ -118,7 +120,7 @@ class Simulation:
     # --- saving and resuming ---------------------------------------------------------------
     def snapshot(self) -> dict[str, np.ndarray]:
         """The whole run state as plain arrays (float64 positions), enough to resume bit-identically."""
-        out = {name: getattr(self.state, name).copy() for name in _STATE_ARRAYS}
+        out = {name: getattr(self.state, name).copy() for name in STATE_ARRAYS}
         out["counters"] = np.array([self.iteration, self.level, self.level_iteration, int(self.finished)], np.int64)
         out["rng_state"] = _rng_to_array(self.rng)
         out["engine"] = np.asarray(self.engine.scalars(), np.float64)
@@ -128,7 +130,7 @@ class Simulation:
     @classmethod
     def from_snapshot(cls, settings: Settings, arrays: dict[str, np.ndarray]) -> "Simulation":
         sim = cls(settings)
-        sim.state = NetState(**{name: np.array(arrays[name]) for name in _STATE_ARRAYS})
+        sim.state = NetState(**{name: np.array(arrays[name]) for name in STATE_ARRAYS})
         sim.iteration, sim.level, sim.level_iteration, finished = (int(v) for v in arrays["counters"])
         sim.finished = bool(finished)
         sim.rng = _rng_from_array(arrays["rng_state"])

@@ -39,9 +39,12 @@ from __future__ import annotations
 import numpy as np
 
 from .cells import FACE, SEGMENT, half_turn_matrix
+from .engine import Event
+from .errors import SolverDiverged, TopologyError
+from .mesh import edges_of
 from .shape import AreaNewton, ElementGeometry, newton_step
-from .state import NetState, edges_of, seed_state
-from .topology import TopologyError, check_disk
+from .state import NetState, seed_state
+from .topology import check_disk
 
 AREA_TOLERANCE = 1e-10
 GRADIENT_TOLERANCE = 1e-8  # times A/a
@@ -119,7 +122,6 @@ class HalfTurnUnfold:
 
 class SoapEngine:
     def __init__(self, sim):
-        self.sim = sim
         self.geometry = ElementGeometry(sim.cell, sim.constraints)
         self.unfold = HalfTurnUnfold(sim.cell, self.geometry, sim.size) if sim.cell.half_turn_line >= 0 else None
         self.mesh = None  # (X, T, kind, cid, mask) of the part that is solved
@@ -150,7 +152,7 @@ class SoapEngine:
         self.mesh = (seed.positions[keep], new_index[T].astype(np.int32), seed.kind[keep], seed.constraint[keep],
                      mask[keep])
         self._topology_changed()
-        return self.publish(sim, rest_length=sim.lengths[0])
+        return self.publish(sim.lengths[0])
 
     def _topology_changed(self, keep_progress: bool = False):
         """Rebuild what depends on the topology; ``keep_progress`` keeps the solver's figures (the
@@ -167,8 +169,8 @@ class SoapEngine:
             self._reset_solver()
         self.published = None
 
-    def publish(self, sim, rest_length: float | None = None) -> NetState:
-        """The whole patch as the simulation's state."""
+    def publish(self, rest_length: float) -> NetState:
+        """The whole patch as the simulation's state, springs at ``rest_length``."""
         X = self.mesh[0]
         positions = self.unfold.positions(X) if self.unfold is not None else X.copy()
         if self.unfold is not None:
@@ -184,9 +186,8 @@ class SoapEngine:
             velocities=positions - old.positions if same else np.zeros_like(positions),
             kind=w["kind"].copy(), constraint=w["cid"].copy(), on_faces=on_faces, on_segments=on_segments,
             triangles=w["triangles"].copy(), springs=w["springs"].copy(),
-            rest_lengths=np.full(len(w["springs"]), sim.ideal_length if rest_length is None else rest_length))
+            rest_lengths=np.full(len(w["springs"]), rest_length))
         self.published = state
-        sim.state = state
         return state
 
     def adopt(self, state: NetState) -> None:
@@ -201,15 +202,10 @@ class SoapEngine:
         self._topology_changed(keep_progress=True)
         self.published = state
 
-    def check(self) -> None:
-        """The whole patch is a valid disk with its boundary on the cell's faces."""
-        # the whole patch is checked: a fault in the solved half shows in it (its image doubles it)
-        check_disk(self.sim.cell, self.sim.state, self.sim.size, chart=False)
-
     # --- one iteration ---------------------------------------------------------------------
-    def iterate(self, sim) -> None:
+    def iterate(self, sim) -> tuple[NetState, Event]:
+        """A level's first iteration remeshes; each is then a Newton step, or the final check."""
         from .remesh import relax_tangential, remesh_pass
-        from .simulation import SolverDiverged
 
         if sim.state is not self.published:
             self.adopt(sim.state)
@@ -226,15 +222,14 @@ class SoapEngine:
                                                     s.spacing_band)
             if final and s.final_relax_iterations:
                 X = relax_tangential(X, T, kind, cid, mask, self.geometry, s.final_relax_iterations)
-            before = (self.mesh, self.whole, self.published, sim.state)
+            before = (self.mesh, self.whole, self.published)
             self.mesh = (X, T, kind, cid, mask)
             self.last_counts = counts
             self._topology_changed()
-            self.publish(sim)
-            try:
-                self.check()
+            try:  # the whole patch: a fault in the solved half shows in it (its image doubles it)
+                check_disk(sim.cell, self.publish(sim.ideal_length), sim.size, chart=False)
             except TopologyError:  # keep the last good net, as a diverging solver does
-                self.mesh, self.whole, self.published, sim.state = before
+                self.mesh, self.whole, self.published = before
                 self._reset_solver()
                 raise
         X, T, kind, cid, mask = self.mesh
@@ -260,11 +255,7 @@ class SoapEngine:
                 elif met:
                     self.areas = areas
                     self.converged = True
-                    sim.iteration += 1
-                    sim.level_iteration += 1
-                    if sim.level <= last:
-                        sim.next_level()
-                    return
+                    return self.published, Event.LEVEL_ENDED
             # the Hessian only once the criterion says a step is taken
             values = self.newton.hessian(terms) if refactor else None
             new, move = newton_step(self.newton, X, area, g, d, values)
@@ -277,15 +268,15 @@ class SoapEngine:
         self.since_factor += 1
         self.last_move = move
         self.mesh = (new, T, kind, cid, mask)
-        self.publish(sim)
-        sim.iteration += 1
-        sim.level_iteration += 1
-        if sim.level < last and sim.level_iteration >= s.newton_per_level:
-            sim.next_level()
-        elif sim.level == last:
+        state = self.publish(sim.ideal_length)
+        level_iteration = sim.level_iteration + 1  # counting this one
+        if sim.level < last:
+            return state, Event.LEVEL_ENDED if level_iteration >= s.newton_per_level else Event.ITERATED
+        if sim.level == last:
             self.converged = False
-            if sim.level_iteration >= s.level_step_cap:
-                sim.next_level()
+            if level_iteration >= s.level_step_cap:
+                return state, Event.LEVEL_ENDED
+        return state, Event.ITERATED
 
     def _criterion_met(self, areas, whole_area, gmax, size, window) -> bool:
         if len(areas) <= window:
@@ -293,12 +284,6 @@ class SoapEngine:
         change = abs(areas[-1] - areas[-1 - window]) / abs(areas[-1])
         return (change <= AREA_TOLERANCE and gmax <= GRADIENT_TOLERANCE * whole_area / size
                 and self.last_move <= MOVE_TOLERANCE * size)
-
-    def polish(self, sim, iterations: int) -> None:
-        """More Newton steps on the final net after the growth finished; ``converged`` is re-checked
-        before each step, so it says whether the run's criterion still holds."""
-        for _ in range(iterations):
-            self.iterate(sim)
 
     # --- snapshots and figures -------------------------------------------------------------
     def scalars(self) -> np.ndarray:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from .cells import FACE, FIXED, FREE, SEGMENT, Cell
+from .mesh import edges_of
 
 
 @dataclass
@@ -37,7 +38,7 @@ class NetState:
         return len(self.springs)
 
     def copy(self) -> "NetState":
-        return NetState(**{f.name: getattr(self, f.name).copy() for f in fields(self) if f.name != "_groups"})
+        return NetState(**{name: getattr(self, name).copy() for name in STATE_ARRAYS})
 
     def constraint_groups(self) -> dict:
         """Particle indices per (kind, constraint), cached until the topology changes."""
@@ -57,6 +58,9 @@ class NetState:
         self._groups = None
 
 
+STATE_ARRAYS = tuple(f.name for f in fields(NetState) if not f.name.startswith("_"))  # what a snapshot keeps
+
+
 def element_masks(cell: Cell, kind: np.ndarray, constraint: np.ndarray, positions_in_a: np.ndarray):
     """Face and segment bit masks for particles with these constraints (positions in units of a)."""
     n = len(kind)
@@ -71,40 +75,6 @@ def element_masks(cell: Cell, kind: np.ndarray, constraint: np.ndarray, position
         on_faces[i] = cell.faces_containing(positions_in_a[i])
         on_segments[i] = cell.segments_containing(positions_in_a[i])
     return on_faces, on_segments
-
-
-def edge_incidence(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
-    """Unique undirected edges (i < j, sorted), how many triangles use each, and whether some
-    directed edge is used twice (non-manifold, or orientations disagree) -- from one sort."""
-    t = np.asarray(triangles, np.int64)
-    a, b = t.ravel(), t[:, [1, 2, 0]].ravel()
-    n = int(t.max(initial=0)) + 1
-    # the undirected key with the direction as its lowest bit: equal neighbours after the sort are
-    # a repeated directed edge, equal keys without that bit are the runs of one edge
-    key = (np.minimum(a, b) * n + np.maximum(a, b)) * 2 + (a > b)
-    key.sort()
-    undirected = key >> 1
-    first = np.ones(len(key), bool)
-    first[1:] = undirected[1:] != undirected[:-1]
-    start = np.flatnonzero(first)
-    keys = undirected[start]
-    counts = np.diff(np.append(start, len(key)))
-    return np.stack([keys // n, keys % n], axis=1), counts, bool((key[1:] == key[:-1]).any())
-
-
-def edge_counts(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unique undirected edges (i < j, sorted) of a triangle array and how many triangles use each."""
-    return edge_incidence(triangles)[:2]
-
-
-def has_repeated_directed_edge(triangles: np.ndarray) -> bool:
-    """True when some directed edge is used twice (non-manifold, or orientations disagree)."""
-    return edge_incidence(triangles)[2]
-
-
-def edges_of(triangles: np.ndarray) -> np.ndarray:
-    """Unique undirected edges (i < j), sorted, of a triangle array."""
-    return edge_counts(triangles)[0].astype(np.int32)
 
 
 def seed_state(cell: Cell, size: float, hold_feature_line: bool, rest_length: float) -> NetState:

@@ -11,10 +11,12 @@ module's boundary, and the weld joins module ``m`` to module ``m + T`` in a latt
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
-from .cells import Cell
+from .cells import Cell, load_cell
+from .state import NetState
 
 
 @dataclass(frozen=True)
@@ -77,6 +79,16 @@ def group_closure(cell: Cell) -> SymmetryGroup:
     return SymmetryGroup(np.array(elements), _winding_parity(relations, parity), relations, trans)
 
 
+def symmetry_group(cell: Cell) -> SymmetryGroup:
+    """The cell's group (:func:`group_closure`), computed once per cell and process."""
+    return _group_of(cell.name)
+
+
+@lru_cache(maxsize=None)
+def _group_of(cell_name: str) -> SymmetryGroup:
+    return group_closure(load_cell(cell_name))
+
+
 def _winding_parity(relations: np.ndarray, discovery_parity: list[int]) -> np.ndarray:
     """Winding parity that is consistent across every seam inside the module.
 
@@ -112,13 +124,13 @@ class WeldedMesh:
     source: np.ndarray  # (n, 3) int: module index, group element, patch vertex of each vertex
 
 
-def reflect(cell: Cell, group: SymmetryGroup, positions: np.ndarray, triangles: np.ndarray,
-            on_faces: np.ndarray, on_segments: np.ndarray, size: float,
-            counts: tuple[int, int, int] = (1, 1, 1)) -> WeldedMesh:
+def reflect(cell: Cell, state: NetState, size: float, counts: tuple[int, int, int] = (1, 1, 1)) -> WeldedMesh:
     """The patch mapped into ``counts`` modules (a lattice of modules), welded by the seam map."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
+    group = symmetry_group(cell)
+    positions, triangles, on_faces, on_segments = state.positions, state.triangles, state.on_faces, state.on_segments
     V, G = len(positions), group.order
     shape = np.array(counts, np.int64)
     modules = np.stack(np.unravel_index(np.arange(int(shape.prod())), counts), axis=1).astype(np.int64)
@@ -157,6 +169,26 @@ def reflect(cell: Cell, group: SymmetryGroup, positions: np.ndarray, triangles: 
     faces = compact[copy[:, None, None] * V + tris].reshape(-1, 3)
     source = np.stack([m_of, g_of, v_of], axis=1)
     return WeldedMesh(vertices, faces.astype(np.int64), source)
+
+
+def copy_orientation(cell: Cell) -> tuple[np.ndarray, np.ndarray, tuple[bool, bool, bool]]:
+    """How a renderer that keeps each copy's winding through its matrix must orient the copies:
+    (G,) ``turn`` (the copy shows the turned patch: the winding parity disagrees with the
+    determinant's), (G,) ``mirror`` (det < 0: its faces flip when realized) and, per lattice axis,
+    whether a unit step turns the module over (:func:`module_flips` with every seam taken as
+    populated: a seam without vertices joins nothing, so its flip cannot matter); once per cell."""
+    return _orientation_of(cell.name)
+
+
+@lru_cache(maxsize=None)
+def _orientation_of(cell_name: str) -> tuple[np.ndarray, np.ndarray, tuple[bool, bool, bool]]:
+    cell = load_cell(cell_name)
+    group = symmetry_group(cell)
+    mirror = np.linalg.det(group.matrices[:, :3, :3]) < 0
+    turn = group.parity.astype(bool) ^ mirror
+    every = np.full(1, -1, np.int64)
+    axes = module_flips(cell, group, every, every, np.eye(3, dtype=np.int64))
+    return turn, mirror, tuple(bool(v) for v in axes)
 
 
 def module_flips(cell: Cell, group: SymmetryGroup, on_faces, on_segments, modules: np.ndarray) -> np.ndarray:

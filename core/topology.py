@@ -27,13 +27,11 @@ from __future__ import annotations
 import numpy as np
 
 from .cells import FACE, FIXED, FREE, SEGMENT, Cell
-from .state import NetState, edge_counts, edge_incidence, edges_of
+from .errors import TopologyError
+from .mesh import edge_incidence, edges_of, lowest_bit, signed_areas_2d, triangle_angles
+from .state import NetState
 
 MIN_ANGLE_DEG = 15.0
-
-
-class TopologyError(RuntimeError):
-    """The net is not a triangulated disk."""
 
 
 def chart_coordinates(cell: Cell, positions: np.ndarray, size: float) -> np.ndarray:
@@ -42,23 +40,6 @@ def chart_coordinates(cell: Cell, positions: np.ndarray, size: float) -> np.ndar
         return np.stack([positions @ cell.base_u, positions @ cell.base_v], axis=1) / size
     distance = cell.face_offsets - positions @ cell.face_normals.T / size  # >= 0 inside the cell
     return np.stack([distance[:, f0] / (distance[:, f0] + distance[:, f1]) for f0, f1 in cell.chart], axis=1)
-
-
-def signed_areas_2d(p2: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    a, b, c = p2[triangles[:, 0]], p2[triangles[:, 1]], p2[triangles[:, 2]]
-    return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
-
-
-def triangle_angles(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """(t, 3) interior angles in degrees, angle k at corner k."""
-    p = positions[triangles]
-    angles = np.empty(triangles.shape)
-    for k in range(3):
-        e1 = p[:, (k + 1) % 3] - p[:, k]
-        e2 = p[:, (k + 2) % 3] - p[:, k]
-        cos = np.einsum("ij,ij->i", e1, e2) / (np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1))
-        angles[:, k] = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
-    return angles
 
 
 def delaunay_patch(cell: Cell, state: NetState, size: float) -> tuple[np.ndarray, np.ndarray]:
@@ -70,16 +51,12 @@ def delaunay_patch(cell: Cell, state: NetState, size: float) -> tuple[np.ndarray
     reversed_ = signed_areas_2d(p2, tris) < 0
     tris[reversed_] = tris[reversed_][:, [0, 2, 1]]
     f = state.on_faces
-    on_one_mirror = (f[tris[:, 0]] & f[tris[:, 1]] & f[tris[:, 2]] & _mirror_mask(cell)) != 0
+    on_one_mirror = (f[tris[:, 0]] & f[tris[:, 1]] & f[tris[:, 2]] & cell.mirror_bits) != 0
     degenerate = np.abs(signed_areas_2d(p2, tris)) <= 1e-14
     tris = tris[~on_one_mirror & ~degenerate]
     used = np.zeros(state.particle_count, bool)
     used[tris.ravel()] = True
     return tris, used
-
-
-def _mirror_mask(cell: Cell) -> int:
-    return int(sum(1 << f for f in range(cell.face_count) if cell.face_is_mirror[f]))
 
 
 def improve_thin_triangles(cell: Cell, positions: np.ndarray, triangles: np.ndarray, size: float) -> np.ndarray:
@@ -188,13 +165,14 @@ def keep_particles(state: NetState, keep: np.ndarray, triangles: np.ndarray) -> 
 
 
 def spring_lengths(state: NetState) -> np.ndarray:
+    """(e,) the springs' lengths."""
     d = state.positions[state.springs[:, 1]] - state.positions[state.springs[:, 0]]
     return np.sqrt(np.einsum("ij,ij->i", d, d))
 
 
 def boundary_spring_mask(state: NetState) -> np.ndarray:
     """Per spring, True when it is in one triangle (state.springs are the triangles' sorted edges)."""
-    return edge_counts(state.triangles)[1] == 1
+    return edge_incidence(state.triangles)[1] == 1
 
 
 def split_constraints(state: NetState, springs: np.ndarray, boundary: np.ndarray, held_segments: int):
@@ -209,16 +187,12 @@ def split_constraints(state: NetState, springs: np.ndarray, boundary: np.ndarray
     common_face = state.on_faces[i] & state.on_faces[j]
     on_face = boundary & (common_face != 0)
     kind[on_face] = FACE
-    cid[on_face] = _lowest_bit(common_face[on_face])
+    cid[on_face] = lowest_bit(common_face[on_face])
     common_seg = state.on_segments[i] & state.on_segments[j] & held_segments
     on_seg = common_seg != 0
     kind[on_seg] = SEGMENT
-    cid[on_seg] = _lowest_bit(common_seg[on_seg])
+    cid[on_seg] = lowest_bit(common_seg[on_seg])
     return kind, cid
-
-
-def _lowest_bit(mask: np.ndarray) -> np.ndarray:
-    return np.log2(mask & -mask).astype(np.int32)
 
 
 def removable_end(state: NetState, i: int, j: int) -> int:

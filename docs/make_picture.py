@@ -16,15 +16,14 @@ import bpy  # noqa: E402
 from tpms_grower.core.io import read_obj  # noqa: E402
 from tpms_grower.core.settings import load_preset  # noqa: E402
 from tpms_grower.core.simulation import Simulation  # noqa: E402
-from tpms_grower.core.symmetry import group_closure, reflect  # noqa: E402
+from tpms_grower.core.symmetry import reflect  # noqa: E402
 
 
 def d_lattice():
     sim = Simulation(load_preset("D")[1])
     sim.run()
     st = sim.state
-    mesh = reflect(sim.cell, group_closure(sim.cell), st.positions, st.triangles, st.on_faces, st.on_segments,
-                   sim.size, (2, 2, 2))
+    mesh = reflect(sim.cell, st, sim.size, (2, 2, 2))
     return mesh.vertices, mesh.faces
 
 

@@ -6,7 +6,8 @@ import bpy
 from bpy.props import EnumProperty, FloatProperty
 
 from ..core.cells import available_cells
-from ..core.settings import DEFAULT_MODE, MODES, Settings, SettingsError, load_preset, preset_for
+from ..core.errors import SettingsError
+from ..core.settings import DEFAULT_MODE, MODES, Settings, load_preset, preset_for
 from ..properties import CELL_ITEMS, DISPLAY_ITEMS, MODE_ITEMS
 from . import glue, stack
 

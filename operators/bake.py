@@ -12,7 +12,7 @@ import numpy as np
 from bpy.props import EnumProperty
 
 from ..core.cells import load_cell
-from ..core.settings import SettingsError
+from ..core.errors import SettingsError
 from ..core.state import edges_of
 from ..core.symmetry import reflect
 from . import glue, stack
@@ -52,8 +52,7 @@ def bake_objects(obj, sim, what: str, struts: bool) -> list:
         raise SettingsError(f"baking this {what.lower()} would make {faces:,} faces, more than the limit of "
                             f"{BAKE_FACE_LIMIT:,}: bake the module or a smaller lattice")
     st = sim.state
-    welded = reflect(cell, glue.group_for(sim.settings.cell), st.positions, st.triangles, st.on_faces,
-                     st.on_segments, sim.size, counts)
+    welded = reflect(cell, st, sim.size, counts)
     label = "module" if what == 'MODULE' else f"lattice {counts[0]}x{counts[1]}x{counts[2]}"
     made = []
     collection = obj.users_collection[0] if obj.users_collection else bpy.context.scene.collection

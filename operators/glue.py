@@ -17,16 +17,15 @@ from __future__ import annotations
 import json
 import uuid
 from dataclasses import fields
-from functools import lru_cache
 
 import bpy
 import numpy as np
 
 from ..core.cells import FACE, SEGMENT
-from ..core.settings import MODES, Settings, SettingsError
+from ..core.errors import SettingsError
+from ..core.settings import MODES, Settings
 from ..core.simulation import Simulation
 from ..core.state import NetState, edges_of, element_masks
-from ..core.symmetry import group_closure
 
 STATE_KEY = "tpms_state"
 META_KEY = "tpms_state_meta"
@@ -511,14 +510,6 @@ def cached(obj):
 def forget(uid: str) -> None:
     _SIMS.pop(uid, None)
     _WRITTEN.pop(uid, None)
-
-
-@lru_cache(maxsize=None)
-def group_for(cell_name: str):
-    """The cell's symmetry group (computed once per cell and session)."""
-    from ..core.cells import load_cell
-
-    return group_closure(load_cell(cell_name))
 
 
 __all__ = ["settings_from_props", "apply_settings", "load_simulation", "write", "store_state", "FACE", "SEGMENT"]

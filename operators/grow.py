@@ -18,8 +18,8 @@ import time
 import bpy
 from bpy.props import IntProperty
 
-from ..core.settings import SettingsError
-from ..core.simulation import Simulation, SolverDiverged
+from ..core.errors import SettingsError, SolverDiverged
+from ..core.simulation import Simulation
 from . import glue, stack
 
 RUNNING: list["GrowSession"] = []

@@ -19,7 +19,8 @@ from bpy.props import StringProperty
 
 from ..core import estimate
 from ..core.settings import MIN_LENGTH as CORE_MIN_LENGTH
-from ..core.settings import PRESET_DIR, PRESET_SCHEMA_VERSION, SettingsError, settings_from_dict
+from ..core.errors import SettingsError
+from ..core.settings import PRESET_DIR, PRESET_SCHEMA_VERSION, settings_from_dict
 from . import glue
 from .grow import active_surface, refresh
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import bpy
 
-from ..core.settings import SettingsError
+from ..core.errors import SettingsError
 from . import glue
 from .grow import RUNNING, SurfaceOperator, active_surface, figures, refresh
 

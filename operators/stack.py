@@ -39,12 +39,11 @@ their defaults).
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import bpy
 import numpy as np
 
 from ..core.cells import load_cell
+from ..core.symmetry import copy_orientation, symmetry_group
 from .glue import FREE_NORMALS  # custom normals a free attribute, which Flip Faces keeps (4.5+)
 
 GROUP_NAME = "TPMS Reflect"
@@ -206,36 +205,15 @@ def ensure_group() -> bpy.types.NodeTree:
     return _build_group()
 
 
-@lru_cache(maxsize=None)
-def orientation(cell_name: str):
-    """(turn, mirror) per operation and, per lattice axis, whether a unit step turns the module over.
-
-    turn: the copy shows the turned patch (core's winding parity disagrees with the determinant's);
-    mirror: det < 0, its faces are flipped after Realize.  The axis flips are
-    ``core.symmetry.module_flips`` with every seam taken as populated (a seam without vertices joins
-    nothing, so its flip cannot matter).
-    """
-    from ..core.symmetry import module_flips
-    from .glue import group_for
-
-    group = group_for(cell_name)
-    mirror = np.linalg.det(group.matrices[:, :3, :3]) < 0
-    turn = group.parity.astype(bool) ^ mirror
-    every = np.full(1, -1, np.int64)
-    axes = module_flips(load_cell(cell_name), group, every, every, np.eye(3, dtype=np.int64))
-    return turn, mirror, tuple(bool(v) for v in axes)
-
-
 def operations_object(cell_name: str, size: float) -> bpy.types.Object:
     """The mesh of points carrying the cell's operations (matrices in scene units), shared per cell and size."""
     name = f"TPMS Operations {cell_name} {size:.9g}"
     obj = bpy.data.objects.get(name)
     if obj is not None and obj.type == 'MESH' and all(a in obj.data.attributes for a in OPERATION_ATTRIBUTES):
         return obj
-    from .glue import group_for
-
-    group = group_for(cell_name)
-    turn, mirror, _ = orientation(cell_name)
+    cell = load_cell(cell_name)
+    group = symmetry_group(cell)
+    turn, mirror, _ = copy_orientation(cell)
     mats = group.matrices.copy()
     mats[:, :3, 3] *= size
     mesh = bpy.data.meshes.new(name)
@@ -325,7 +303,7 @@ def update_stack(obj, triangles: int | None = None) -> str:
         "Count Y": int(props.lattice_y),
         "Count Z": int(props.lattice_z),
     }
-    values.update(zip(("Flip X", "Flip Y", "Flip Z"), orientation(props.cell)[2]))
+    values.update(zip(("Flip X", "Flip Y", "Flip Z"), copy_orientation(load_cell(props.cell))[2]))
     changed = False
     for name, value in values.items():
         key = ids[name]

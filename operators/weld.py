@@ -37,19 +37,17 @@ def _same(entry, state, counts) -> bool:
 
 def update_welded(uid: str, sim, counts: tuple[int, int, int]) -> bpy.types.Object:
     """The helper object with the welded module/lattice of the simulation's current state."""
-    from ..core.symmetry import reflect
-    from .glue import group_for
+    from ..core.symmetry import reflect, symmetry_group
 
     obj = helper_object(uid)
     mesh = obj.data
     state = sim.state
     entry = _CACHE.get(uid)
-    group = group_for(sim.settings.cell)
+    group = symmetry_group(sim.cell)
     rebuild = not _same(entry, state, counts) or len(mesh.vertices) != len(entry["source"]) \
         or len(mesh.polygons) != len(entry["faces"])
     if rebuild:
-        welded = reflect(sim.cell, group, state.positions, state.triangles, state.on_faces, state.on_segments,
-                         sim.size, counts)
+        welded = reflect(sim.cell, state, sim.size, counts)
         modules = np.stack(np.unravel_index(np.arange(counts[0] * counts[1] * counts[2]), counts), axis=1)
         entry = {"counts": counts, "triangles": state.triangles.copy(), "on_faces": state.on_faces.copy(),
                  "on_segments": state.on_segments.copy(), "faces": welded.faces.astype(np.int32),

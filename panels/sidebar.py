@@ -5,7 +5,7 @@ from __future__ import annotations
 import bpy
 
 from ..core import estimate
-from ..core.settings import SettingsError
+from ..core.errors import SettingsError
 from ..operators import glue
 from ..operators.grow import RUNNING, active_surface
 from . import plots

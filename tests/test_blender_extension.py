@@ -105,21 +105,18 @@ def test_grow_keeps_every_constraint_and_the_stack_has_exact_face_counts(scene, 
     assert evaluated_faces(obj) == 48 * T * 6
     obj.tpms.weld = True  # realized and welded at the seams
     faces, verts = realized_faces(obj)
-    lattice = ext("core.symmetry").reflect(sim.cell, glue.group_for(cell), sim.state.positions, sim.state.triangles,
-                                           sim.state.on_faces, sim.state.on_segments, a, (2, 3, 1))
+    lattice = ext("core.symmetry").reflect(sim.cell, sim.state, a, (2, 3, 1))
     assert faces == 48 * T * 6 and verts == len(lattice.vertices)
     obj.tpms.display = 'MODULE'
     faces, verts = realized_faces(obj)
-    module = ext("core.symmetry").reflect(sim.cell, glue.group_for(cell), sim.state.positions, sim.state.triangles,
-                                          sim.state.on_faces, sim.state.on_segments, a)
+    module = ext("core.symmetry").reflect(sim.cell, sim.state, a)
     assert faces == 48 * T and verts == len(module.vertices)  # every seam closed, nothing else merged
     # the welded view follows the growth tick by tick
     for steps in (1, 40):
         bpy.ops.tpms.grow(steps=steps)
         sim = glue.cached(obj)
         st = sim.state
-        module = ext("core.symmetry").reflect(sim.cell, glue.group_for(cell), st.positions, st.triangles,
-                                              st.on_faces, st.on_segments, a)
+        module = ext("core.symmetry").reflect(sim.cell, st, a)
         assert np.abs(evaluated_positions(obj) - module.vertices).max() < 1e-6 * a
 
 
@@ -131,9 +128,9 @@ def test_welded_module_is_consistently_oriented_and_live_normals_match_across_se
     faces = np.empty(3 * len(mesh.polygons), np.int32)
     mesh.attributes[".corner_vert"].data.foreach_get("value", faces)
     obj.evaluated_get(dg).to_mesh_clear()
-    from tpms_grower.core.state import has_repeated_directed_edge
+    from tpms_grower.core.mesh import edge_incidence
 
-    assert not has_repeated_directed_edge(faces.reshape(-1, 3))
+    assert not edge_incidence(faces.reshape(-1, 3))[2]
     assert "custom_normal" not in obj.data.attributes  # welded: Blender's own normals are smooth
     obj.tpms.weld = False
     # live: the patch's normals are the average of every copy's at the seams, in each mirror plane
@@ -161,7 +158,7 @@ def test_the_stack_works_in_the_objects_own_space(scene):
     placed = [np.array(inst.matrix_world) for inst in dg.object_instances
               if inst.is_instance and inst.parent is not None and inst.parent.original == obj]
     assert len(placed) == 48
-    group = ext("operators.glue").group_for("P")
+    group = ext("core.symmetry").symmetry_group(ext("core.cells").load_cell("P"))
     expected = sorted(tuple(np.round(m[:3, 3] * a + (5.0, -3.0, 2.0), 5)) for m in group.matrices)
     assert sorted(tuple(np.round(m[:3, 3], 5)) for m in placed) == expected
     obj.tpms.weld = True
@@ -245,7 +242,7 @@ def test_a_hand_edited_mesh_is_detected_on_load(scene, tmp_path):
     try:
         _, message = glue.load_simulation(obj, glue.settings_from_props(obj.tpms))
         assert "edited by hand" in message
-    except ext("core.settings").SettingsError as exc:
+    except ext("core.errors").SettingsError as exc:
         assert "Reset" in str(exc)
 
 

@@ -150,8 +150,7 @@ def assert_consistently_oriented(obj, co, tris, normals, counts):
     dots = np.einsum("fk,fck->fc", wind, normals)
     assert dots.min() > 0, f"{int((dots <= 0).any(axis=1).sum())} of {len(tris)} faces wound against their normals"
     # across the seams: merged by distance, every interior edge once each way, every seam closed
-    welded = ext("core.symmetry").reflect(sim.cell, glue.group_for(obj.tpms.cell), st.positions, st.triangles,
-                                          st.on_faces, st.on_segments, a, counts)
+    welded = ext("core.symmetry").reflect(sim.cell, st, a, counts)
     faces, count = merged(co, tris, 1e-6 * a)
     assert count == len(welded.vertices), "the merge did not close exactly the module's seams"
     forward, backward = edge_uses(faces)
@@ -188,10 +187,10 @@ def test_the_viewport_instances_are_drawn_wound_with_their_normals_and_across_th
 
 def test_the_operations_carry_the_winding_of_each_copy(scene):
     stack = ext("operators.stack")
-    glue = ext("operators.glue")
+    symmetry, load_cell = ext("core.symmetry"), ext("core.cells").load_cell
     for cell in ("P", "D"):
-        group = glue.group_for(cell)
-        turn, mirror, axes = stack.orientation(cell)
+        group = symmetry.symmetry_group(load_cell(cell))
+        turn, mirror, axes = symmetry.copy_orientation(load_cell(cell))
         assert np.array_equal(mirror, np.linalg.det(group.matrices[:, :3, :3]) < 0)
         assert np.array_equal(turn ^ mirror, group.parity.astype(bool))  # core's winding parity
         ops = stack.operations_object(cell, 2.0).data
@@ -199,5 +198,7 @@ def test_the_operations_carry_the_winding_of_each_copy(scene):
             values = np.zeros(len(ops.vertices), bool)
             ops.attributes[name].data.foreach_get("value", values)
             assert np.array_equal(values, expected)
-    assert not stack.orientation("P")[0].any() and stack.orientation("P")[2] == (False, False, False)
-    assert stack.orientation("D")[0].any() and stack.orientation("D")[2] == (True, True, True)
+    p_turn, _, p_axes = symmetry.copy_orientation(load_cell("P"))
+    d_turn, _, d_axes = symmetry.copy_orientation(load_cell("D"))
+    assert not p_turn.any() and p_axes == (False, False, False)
+    assert d_turn.any() and d_axes == (True, True, True)

@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from tpms_grower.core.cells import FIXED, FREE, SEGMENT, CellError, load_cell
+from tpms_grower.core.cells import FIXED, FREE, SEGMENT, load_cell
+from tpms_grower.core.errors import CellError
 from tpms_grower.core.state import seed_state
 from tpms_grower.core.symmetry import group_closure
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from tpms_grower.core.settings import Settings
-from tpms_grower.core.simulation import Simulation, SolverDiverged
+from tpms_grower.core.errors import SolverDiverged
+from tpms_grower.core.simulation import Simulation
 
 
 def test_snapshot_resumes_bit_identically(thesis_settings):

@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 
 from tpms_grower.core.cells import FIXED, FREE, FACE, SEGMENT, load_cell
-from tpms_grower.core.metrics import boundary_loops, euler_characteristic, is_manifold
+from tpms_grower.core.mesh import edge_incidence
+from tpms_grower.core.metrics import mesh_topology
 from tpms_grower.core.settings import load_preset
-from tpms_grower.core.simulation import Simulation, SolverDiverged
+from tpms_grower.core.errors import SolverDiverged
+from tpms_grower.core.simulation import Simulation
 from tpms_grower.core.state import seed_state
 from tpms_grower.core.symmetry import group_closure, reflect
 from tpms_grower.core.topology import check_disk, spring_lengths
@@ -47,8 +49,7 @@ def soap_metrics(soap_runs):
 
 def reflected(sim, counts=(1, 1, 1)):
     st = sim.state
-    return reflect(sim.cell, group_closure(sim.cell), st.positions, st.triangles, st.on_faces, st.on_segments,
-                   sim.size, counts)
+    return reflect(sim.cell, st, sim.size, counts)
 
 
 # --- accuracy -----------------------------------------------------------------------------------
@@ -93,9 +94,8 @@ def test_the_state_is_the_whole_quadrilateral_with_b_c_as_interior_feature_line(
     on_line = (st.on_segments >> bc) & 1 == 1
     ends = st.springs[on_line[st.springs[:, 0]] & on_line[st.springs[:, 1]]]
     # the springs along b-c chain b to c and are all interior (two triangles each)
-    from tpms_grower.core.state import edge_counts
 
-    edges, counts = edge_counts(st.triangles)
+    edges, counts, _ = edge_incidence(st.triangles)
     key = {tuple(e): c for e, c in zip(edges.tolist(), counts.tolist())}
     assert len(ends) == int(on_line.sum()) - 1 and all(key[tuple(e)] == 2 for e in ends.tolist())
     p0, p1 = sim.constraints.segments[bc]
@@ -117,15 +117,15 @@ def test_p_module_and_lattice(soap_runs):
     sim = soap_runs["P-coarse"]  # the topology does not depend on the resolution; the coarse run is quick
     a = sim.size
     mesh = reflected(sim)
-    assert is_manifold(len(mesh.vertices), mesh.faces)
-    assert euler_characteristic(len(mesh.vertices), mesh.faces) == -4
-    loops = boundary_loops(mesh.faces)
+    topology = mesh_topology(len(mesh.vertices), mesh.faces)
+    assert topology.manifold and topology.euler_characteristic == -4
+    loops = topology.boundary_loops
     assert len(loops) == 6
     assert all(on_box_faces(mesh.vertices[l], -a / 2, a / 2, a).all() for l in loops)
     lattice = reflected(sim, (2, 2, 2))
-    assert is_manifold(len(lattice.vertices), lattice.faces)
-    assert euler_characteristic(len(lattice.vertices), lattice.faces) == -32
-    loops = boundary_loops(lattice.faces)
+    topology = mesh_topology(len(lattice.vertices), lattice.faces)
+    assert topology.manifold and topology.euler_characteristic == -32
+    loops = topology.boundary_loops
     assert len(loops) == 24
     assert all(on_box_faces(lattice.vertices[l], -a / 2, 1.5 * a, a).all() for l in loops)
 
@@ -137,9 +137,9 @@ def test_d_module_is_one_disk_in_the_cube_centred_at_c(soap_runs, name):
     mesh = reflected(sim)
     assert len(mesh.faces) == 48 * len(sim.state.triangles)
     assert mesh.vertices.min() >= -a / 4 - 1e-9 * a and mesh.vertices.max() <= 3 * a / 4 + 1e-9 * a
-    assert is_manifold(len(mesh.vertices), mesh.faces)
-    assert euler_characteristic(len(mesh.vertices), mesh.faces) == 1
-    loops = boundary_loops(mesh.faces)
+    topology = mesh_topology(len(mesh.vertices), mesh.faces)
+    assert topology.manifold and topology.euler_characteristic == 1
+    loops = topology.boundary_loops
     assert len(loops) == 1
     assert on_box_faces(mesh.vertices[loops[0]], -a / 4, 3 * a / 4, a).all()
     rounded = np.round(mesh.vertices / a, 9)
@@ -150,10 +150,8 @@ def test_d_lattice_has_no_interior_boundary_edge(soap_runs):
     sim = soap_runs["D-coarse"]
     a = sim.size
     lattice = reflected(sim, (2, 2, 2))
-    assert is_manifold(len(lattice.vertices), lattice.faces)
-    from tpms_grower.core.state import edge_counts
-
-    edges, counts = edge_counts(lattice.faces)
+    assert mesh_topology(len(lattice.vertices), lattice.faces).manifold
+    edges, counts, _ = edge_incidence(lattice.faces)
     boundary = edges[counts == 1]
     assert len(boundary)
     assert on_box_faces(lattice.vertices[boundary.ravel()], -a / 4, 7 * a / 4, a).all()
@@ -202,7 +200,7 @@ def test_ten_times_and_100_iterations_after_convergence_change_nothing(preset):
     done = sim.iteration
     more = max(10 * done, 100)
     since = sim.engine.since_factor
-    sim.engine.polish(sim, more)
+    sim.polish(more)
     assert sim.iteration == done + more and sim.engine.since_factor == since + more  # Newton steps, taken
     m = sim.metrics()
     # the acceptance bound, and the issue's own window: the area changes by <= 1e-10 over (at least)

@@ -1,14 +1,13 @@
 import numpy as np
 import pytest
 
-from tpms_grower.core.metrics import boundary_loops, euler_characteristic, is_manifold
-from tpms_grower.core.symmetry import group_closure, reflect
+from tpms_grower.core.metrics import mesh_topology
+from tpms_grower.core.symmetry import reflect
 
 
 def reflected(sim, counts=(1, 1, 1)):
     st = sim.state
-    return reflect(sim.cell, group_closure(sim.cell), st.positions, st.triangles, st.on_faces,
-                   st.on_segments, sim.size, counts)
+    return reflect(sim.cell, st, sim.size, counts)
 
 
 def loop_faces(vertices, loop, a, lo, hi):
@@ -27,9 +26,9 @@ def test_module_is_48_welded_copies_with_genus_3_topology(grown_thesis):
     mesh = reflected(sim)
     assert len(mesh.faces) == 48 * len(sim.state.triangles)
     assert len({tuple(sorted(f)) for f in mesh.faces}) == len(mesh.faces), "no duplicate faces"
-    assert is_manifold(len(mesh.vertices), mesh.faces)
-    assert euler_characteristic(len(mesh.vertices), mesh.faces) == -4
-    loops = boundary_loops(mesh.faces)
+    topology = mesh_topology(len(mesh.vertices), mesh.faces)
+    assert topology.manifold and topology.euler_characteristic == -4
+    loops = topology.boundary_loops
     assert len(loops) == 6
     a = sim.size
     faces = [loop_faces(mesh.vertices, l, a, -a / 2, a / 2) for l in loops]
@@ -47,9 +46,9 @@ def test_lattice_2x2x2_is_welded_with_loops_only_on_the_outer_faces(grown_thesis
     mesh = reflected(sim, (2, 2, 2))
     a = sim.size
     assert len(mesh.faces) == 8 * 48 * len(sim.state.triangles)
-    assert is_manifold(len(mesh.vertices), mesh.faces)
-    assert euler_characteristic(len(mesh.vertices), mesh.faces) == -32
-    loops = boundary_loops(mesh.faces)
+    topology = mesh_topology(len(mesh.vertices), mesh.faces)
+    assert topology.manifold and topology.euler_characteristic == -32
+    loops = topology.boundary_loops
     assert len(loops) == 24
     for loop in loops:
         assert len(loop_faces(mesh.vertices, loop, a, -a / 2, 1.5 * a)) == 1
@@ -58,4 +57,4 @@ def test_lattice_2x2x2_is_welded_with_loops_only_on_the_outer_faces(grown_thesis
 @pytest.mark.parametrize("counts", [(3, 1, 1), (1, 2, 3)])
 def test_lattice_euler_characteristic_scales_with_the_module_count(grown_thesis, counts):
     mesh = reflected(grown_thesis, counts)
-    assert euler_characteristic(len(mesh.vertices), mesh.faces) == -4 * int(np.prod(counts))
+    assert mesh_topology(len(mesh.vertices), mesh.faces).euler_characteristic == -4 * int(np.prod(counts))

@@ -18,7 +18,9 @@ import numpy as np
 
 from .cells import FACE, FREE, Cell
 from .constraints import CellConstraints
-from .forces import SpringForce
+from .engine import Event
+from .errors import SolverDiverged
+from .forces import forces_for
 from .state import NetState, element_masks, seed_state
 from .topology import (
     boundary_spring_mask,
@@ -131,15 +133,11 @@ def grow_pass(cell: Cell, constraints: CellConstraints, state: NetState, ideal_l
     return new_state, len(long_) + attached, int(remove.sum())
 
 
-LOG_EVERY = 100  # iterations between history rows inside a level
-
-
 class ThesisEngine:
     """The thesis's model (section 3.2): springs only, the feature line b-c not held."""
 
     def __init__(self, sim):
-        s = sim.settings
-        self.forces = [SpringForce(s.stiffness, s.k, s.damping)]
+        self.forces = forces_for(sim.settings)
         feature = sim.cell.feature_line
         all_segments = (1 << len(sim.cell.segment_names)) - 1
         self.held_segments = all_segments & ~(1 << feature) if feature >= 0 else all_segments
@@ -150,19 +148,16 @@ class ThesisEngine:
         state.rest_lengths = spring_rest_lengths(state, sim.lengths[0], sim.settings.ring_radii)
         return state
 
-    def iterate(self, sim) -> None:
-        self.move(sim)
-        sim.iteration += 1
-        sim.level_iteration += 1
-        if sim.level_iteration % sim.settings.topology_every == 0:
-            self.topology_pass(sim)
-        elif sim.level_iteration % LOG_EVERY == 0:
-            sim.log(level_end=False)
+    def iterate(self, sim) -> tuple[NetState, Event]:
+        """Move; every ``topology_every`` iterations of a level, the growth pass."""
+        state = self.move(sim)
+        level_iteration = sim.level_iteration + 1  # counting this one
+        if level_iteration % sim.settings.topology_every:
+            return state, Event.ITERATED
+        return self.topology_pass(sim, state, level_iteration)
 
-    def move(self, sim) -> None:
+    def move(self, sim) -> NetState:
         """Sum the forces, move, project the constraints (the solver step, without topology)."""
-        from .simulation import SolverDiverged
-
         state = sim.state
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # checked just below
             force = sum(f(state) for f in self.forces)
@@ -171,23 +166,23 @@ class ThesisEngine:
             raise SolverDiverged(f"the solver diverged at iteration {sim.iteration}; the last good state is kept")
         state.velocities = moved - state.positions
         state.positions = moved
+        return state
 
-    def topology_pass(self, sim) -> None:
+    def topology_pass(self, sim, state: NetState, level_iteration: int) -> tuple[NetState, Event]:
+        """The growth pass; the level ends when it settled, or at the level's step cap."""
         s = sim.settings
         L = sim.ideal_length
-        max_move = float(np.sqrt(np.einsum("ij,ij->i", sim.state.velocities, sim.state.velocities)).max())
-        springs_before = sim.state.springs
-        sim.state, splits, collapses = grow_pass(
-            sim.cell, sim.constraints, sim.state, L, s.ring_radii, s.split_threshold, s.collapse_threshold,
+        max_move = float(np.sqrt(np.einsum("ij,ij->i", state.velocities, state.velocities)).max())
+        new, splits, collapses = grow_pass(
+            sim.cell, sim.constraints, state, L, s.ring_radii, s.split_threshold, s.collapse_threshold,
             self.held_segments, sim.rng)
         # with the same particles, the same springs mean the same triangulation
-        same_net = splits == 0 and collapses == 0 and np.array_equal(springs_before, sim.state.springs)
+        same_net = splits == 0 and collapses == 0 and np.array_equal(state.springs, new.springs)
         settled = same_net and max_move <= s.settle_tolerance * L
-        if settled or sim.level_iteration >= s.level_step_cap:
+        if settled or level_iteration >= s.level_step_cap:
             self.settled = bool(settled)
-            sim.next_level()
-        elif sim.level_iteration % LOG_EVERY == 0:
-            sim.log(level_end=False)
+            return new, Event.LEVEL_ENDED
+        return new, Event.ITERATED
 
     def scalars(self) -> np.ndarray:
         return np.array([float(self.settled)])
