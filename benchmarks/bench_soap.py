@@ -164,8 +164,8 @@ def per_iteration_table():
     for target in targets:
         sim, _ = grow("P", target, repeats=1)
         eng, s = sim.engine, sim.settings
-        X, T, kind, cid, mask = eng.mesh
-        newton = AreaNewton(eng.geometry, T, kind, cid, eng.mean_edge)
+        X = eng.patch.positions
+        newton = AreaNewton(eng.geometry, eng.patch.triangles, eng.patch.kind, eng.patch.constraint, eng.mean_edge)
         reps = 3 if len(X) > 20000 else 10
         t_ref = t_re = 0.0
         for _ in range(reps):
@@ -181,11 +181,9 @@ def per_iteration_table():
         for last in (False, True):  # a plain pass, and the last level's (its spacing rounds and relaxation)
             started = time.perf_counter()
             for _ in range(reps):
-                out = remesh_pass(X, T, kind, cid, mask, eng.geometry, sim.ideal_length, s.split_threshold,
-                                  s.collapse_threshold, s.relax_iterations, None,
-                                  s.final_spacing_rounds if last else 0, s.spacing_band)
-                if last and s.final_relax_iterations:
-                    relax_tangential(*out, eng.geometry, s.final_relax_iterations)
+                out = remesh_pass(eng.patch, eng.geometry, sim.ideal_length, s, s.final_spacing_rounds if last else 0)
+                if last:
+                    relax_tangential(out, eng.geometry, s.final_relax_iterations)
             timings.append(1e3 * (time.perf_counter() - started) / reps)
         print(f"| {sim.state.particle_count} | {1e3 * t_ref / reps:.1f} | {1e3 * t_re / reps:.1f} | "
               f"{timings[0]:.1f} | {timings[1]:.1f} |")

@@ -11,15 +11,19 @@ sharp corner).  Edges on a boundary element or a line of the surface are never f
 collapsed along that element, so the boundary stays covered and the feature line stays a line of
 springs.  After every pass the net is a valid triangulated disk (the engine checks it).
 
-The arrays: ``X`` (n, 3) positions, ``T`` (t, 3) triangles, ``kind``/``cidx`` the particles'
-constraints (cells.py), ``mask`` the combined element bit mask of shape.ElementGeometry.
+Each step takes a :class:`~.state.Patch` and returns a new one; inside, ``X`` (n, 3) are its
+positions, ``T`` (t, 3) its triangles, ``kind``/``cidx`` the particles' constraints (cells.py) and
+``mask`` the combined element bit mask of shape.ElementGeometry.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from .cells import FIXED, FREE
+from .state import Patch
 from .mesh import cross_rows, edge_lengths, sorted_order, triangle_cross, unique_runs, vertex_normals
 
 
@@ -119,13 +123,14 @@ RELAX_MAX_FRACTION = 0.2  # the largest move, as a fraction of the shortest inci
 RELAX_CHECK_EVERY = 4  # iterations between the checks for turned triangles
 
 
-def relax_tangential(X, T, kind, cidx, mask, geo, iters):
+def relax_tangential(patch: Patch, geo, iters: int) -> Patch:
     """Tangential springs (rest length = current mean edge length).  Free particles move
     in their tangent plane, mirror particles along the boundary curve, particles on a line
     of the surface along the line; nothing else moves.  The shape changes only to second
     order (re-solve the shape afterwards)."""
     if iters <= 0:
-        return X
+        return patch
+    X, T, kind, cidx, mask = patch.positions, patch.triangles, patch.kind, patch.constraint, patch.mask
     tp = topology_of(T, len(X))
     E = tp.E
     n = len(X)
@@ -174,7 +179,7 @@ def relax_tangential(X, T, kind, cidx, mask, geo, iters):
             else:  # the last undo changed X after u1
                 u1 = triangle_cross(X, T)
             Xc, u0 = X.copy(), u1
-    return X
+    return patch.with_positions(X)
 
 
 def _edge_normals(X, T, geo, E, common):
@@ -226,17 +231,19 @@ def boundary_counts(X, tp, mask, geo, L):
     return spl, col
 
 
-def split_long(X, T, kind, cidx, mask, geo, Lmax, select=None):
-    """Split every edge longer than Lmax (or the flagged edges) in one batch (red/green
-    patterns).  Midpoints get the common constraint of a constrained edge."""
+def split_long(patch: Patch, geo, Lmax: float, select=None) -> tuple[Patch, int]:
+    """Split every edge longer than Lmax (or the edges ``select(X, topology, mask)`` flags) in one batch
+    (red/green patterns); (new patch, splits).  Midpoints get the common constraint of a
+    constrained edge."""
+    X, T, kind, cidx, mask = patch.positions, patch.triangles, patch.kind, patch.constraint, patch.mask
     n = len(X)
     tp = topology_of(T, n)
     E = tp.E
     e = np.take(X, E[:, 1], axis=0) - np.take(X, E[:, 0], axis=0)
-    s = (np.linalg.norm(e, axis=1) > Lmax) if select is None else select(X, tp)
+    s = (np.linalg.norm(e, axis=1) > Lmax) if select is None else select(X, tp, mask)
     ns = int(s.sum())
     if ns == 0:
-        return X, T, kind, cidx, mask, 0
+        return patch, 0
     Es = E[s]
     common = mask[Es[:, 0]] & mask[Es[:, 1]]
     constrained = tp.bnd[s] | ((common & geo.segment_bits) != 0)
@@ -291,7 +298,7 @@ def split_long(X, T, kind, cidx, mask, geo, Lmax, select=None):
         out += [np.stack([v[:, 0], me[:, 0], me[:, 2]], 1), np.stack([me[:, 0], v[:, 1], me[:, 1]], 1),
                 np.stack([me[:, 2], me[:, 1], v[:, 2]], 1), me[:, [0, 1, 2]]]
     T2 = np.vstack(out).astype(np.int32)
-    return X2, T2, kind2, cidx2, mask2, ns
+    return Patch(X2, T2, kind2, cidx2, mask2), ns
 
 
 def _winners(items, prio, n):
@@ -309,23 +316,19 @@ def _winners(items, prio, n):
     return (bi == rank[:, None]).all(1)
 
 
-def _compact(X, T, kind, cidx, mask, keep):
-    newidx = np.cumsum(keep) - 1
-    return (X[keep], newidx[T].astype(np.int32), kind[keep], cidx[keep], mask[keep])
-
-
-def collapse_short(X, T, kind, cidx, mask, geo, Lmin, Lmax, rounds=3, select=None):
-    """Independent-set collapses of edges shorter than Lmin.  a -> b allowed when a is not
-    fixed, mask(a) is a subset of mask(b), a constrained a only along its constrained edge,
-    link condition, no new edge sharing a cell element it should not, no fold, no edge
-    longer than Lmax.  Equal masks collapse to the midpoint."""
+def collapse_short(patch: Patch, geo, Lmin: float, Lmax: float, rounds: int = 3, select=None) -> tuple[Patch, int]:
+    """Independent-set collapses of edges shorter than Lmin (or flagged by ``select(X, topology, mask)``);
+    (new patch, collapses).  a -> b allowed when a is not fixed, mask(a) is a subset of mask(b), a
+    constrained a only along its constrained edge, link condition, no new edge sharing a cell
+    element it should not, no fold, no edge longer than Lmax.  Equal masks collapse to the midpoint."""
+    X, T, kind, cidx, mask = patch.positions, patch.triangles, patch.kind, patch.constraint, patch.mask
     total = 0
     for _ in range(rounds):
         n = len(X)
         tp = topology_of(T, n)
         E = tp.E
         l = edge_lengths(X, E)
-        cand = np.nonzero((l < Lmin) if select is None else select(X, tp))[0]
+        cand = np.nonzero((l < Lmin) if select is None else select(X, tp, mask))[0]
         if len(cand) == 0:
             break
         # both directions
@@ -411,10 +414,11 @@ def collapse_short(X, T, kind, cidx, mask, geo, Lmin, Lmax, rounds=3, select=Non
         T = T[~degen]
         keep = np.ones(n, bool)
         keep[a] = False
-        X, T, kind, cidx, mask = _compact(X, T, kind, cidx, mask, keep)
+        patch = Patch(X, T, kind, cidx, mask).kept(keep)
+        X, T, kind, cidx, mask = patch.positions, patch.triangles, patch.kind, patch.constraint, patch.mask
         X = geo.project(X, kind, cidx)
         total += len(a)
-    return X, T, kind, cidx, mask, total
+    return Patch(X, T, kind, cidx, mask), total
 
 
 def _angle_sums(X, T, n):
@@ -493,11 +497,12 @@ def _not_folding(X, a, b, c, d, cos_min):
     return (dot(n1, n2) > cos_min) & (dot(n1, no) > cos_min) & (dot(n2, no) > cos_min)
 
 
-def _flip_rounds(X, T, mask, rounds, cos_min, score):
+def _flip_rounds(patch: Patch, rounds, cos_min, score) -> tuple[Patch, int]:
     """Rounds of independent-set flips of the interior edges.  ``score(fl, a, b, c, d)`` gives per
     quadrilateral of ``fl`` (edge a-b, c and d opposite) the gain of its flip and whether it may
     flip; an edge flips when it may, its gain is positive, c and d share no cell element and are
     not joined yet, and the new triangles do not fold (``cos_min``).  The highest gains win."""
+    X, T, mask = patch.positions, patch.triangles, patch.mask
     n = len(X)
     total = 0
     fl = _Flips(T, n, mask)
@@ -515,13 +520,14 @@ def _flip_rounds(X, T, mask, rounds, cos_min, score):
         win = sel[_winners(np.stack([a[sel], b[sel], c[sel], d[sel]], 1), -gain[sel], n)]
         fl.flip(inner[win], a[win], b[win], c[win], d[win], f1[win], i1[win], f2[win], i2[win])
         total += len(win)
-    return (fl.T if total else T), total
+    return (replace(patch, triangles=fl.T) if total else patch), total
 
 
-def flip_valence(X, T, mask, rounds=6, cos_min=0.3):
+def flip_valence(patch: Patch, rounds: int = 6, cos_min: float = 0.3) -> tuple[Patch, int]:
     """Independent-set edge flips that reduce sum (valence - target)^2; target from the
     angle sum (round(sum/60deg) (+1 on the boundary)).  Never flips boundary or line
-    edges, never creates an edge whose particles share a cell element."""
+    edges, never creates an edge whose particles share a cell element.  (new patch, flips)."""
+    X, T, mask = patch.positions, patch.triangles, patch.mask
     n = len(X)
     boundary_vertices = np.zeros(n, bool)
     tp = topology_of(T, n)
@@ -534,12 +540,13 @@ def flip_valence(X, T, mask, rounds=6, cos_min=0.3):
         # sum (v - t)^2 before minus after: a and b lose an edge, c and d gain one
         return 2 * (r[a] + r[b] - r[c] - r[d]) - 4, (fl.val[a] > 3) & (fl.val[b] > 3)
 
-    return _flip_rounds(X, T, mask, rounds, cos_min, score)
+    return _flip_rounds(patch, rounds, cos_min, score)
 
 
-def flip_length(X, T, mask, rounds, margin, cos_min):
+def flip_length(patch: Patch, rounds: int, margin: float, cos_min: float) -> tuple[Patch, int]:
     """Flip unconstrained edges whose flipped diagonal is closer to the mean edge length
-    (relative improvement > margin); the new triangles must not fold."""
+    (relative improvement > margin); the new triangles must not fold.  (new patch, flips)."""
+    X = patch.positions
     n = len(X)
 
     def score(fl, a, b, c, d):
@@ -549,7 +556,7 @@ def flip_length(X, T, mask, rounds, margin, cos_min):
         gain = np.abs(lall[fl.inner] / Lm - 1) - np.abs(lcd / Lm - 1)
         return gain, gain > margin
 
-    return _flip_rounds(X, T, mask, rounds, cos_min, score)
+    return _flip_rounds(patch, rounds, cos_min, score)
 
 
 def _max_edge(X, T):
@@ -558,11 +565,11 @@ def _max_edge(X, T):
                        ((P[:, 0] - P[:, 2]) ** 2).sum(1).max()))
 
 
-def mean_edge_length(X, T) -> float:
-    return float(edge_lengths(X, topology_of(T, len(X)).E).mean())
+def mean_edge_length(patch: Patch) -> float:
+    return float(edge_lengths(patch.positions, topology_of(patch.triangles, len(patch.positions)).E).mean())
 
 
-def even_out_spacing(X, T, kind, cidx, mask, geo, rounds, band=1.25, relax_iterations=3):
+def even_out_spacing(patch: Patch, geo, rounds: int, band: float = 1.25, relax_iterations: int = 3) -> tuple[Patch, int]:
     """Rounds that cut the tails of the edge-length distribution: split edges longer than ``band``
     times the mean, collapse those shorter than ``2 - band`` times it, each followed by tangential
     relaxation, and length flips (an edge flips when its other diagonal is closer to the mean).
@@ -571,62 +578,57 @@ def even_out_spacing(X, T, kind, cidx, mask, geo, rounds, band=1.25, relax_itera
     triangles (the seed's right triangles, sheared), which relaxation and valence flips cannot
     undo: every interior particle already has valence 6.  Splitting and collapsing the outliers
     creates the 5/7 valence defects that let the lattice fit the patch's corners and sides.
-    Returns the arrays and the number of edits.
+    Returns the new patch and the number of edits.
     """
     edits = 0
     for _ in range(rounds):
-        mean = mean_edge_length(X, T)
-        X, T, kind, cidx, mask, splits = split_long(X, T, kind, cidx, mask, geo, band * mean)
-        X = relax_tangential(X, T, kind, cidx, mask, geo, relax_iterations)
-        mean = mean_edge_length(X, T)
-        X, T, kind, cidx, mask, collapses = collapse_short(X, T, kind, cidx, mask, geo, (2 - band) * mean,
-                                                           band * mean, rounds=2)
-        X = relax_tangential(X, T, kind, cidx, mask, geo, relax_iterations)
-        T, flips = flip_length(X, T, mask, rounds=2, margin=0.02, cos_min=0.3)
+        patch, splits = split_long(patch, geo, band * mean_edge_length(patch))
+        patch = relax_tangential(patch, geo, relax_iterations)
+        mean = mean_edge_length(patch)
+        patch, collapses = collapse_short(patch, geo, (2 - band) * mean, band * mean, rounds=2)
+        patch = relax_tangential(patch, geo, relax_iterations)
+        patch, flips = flip_length(patch, rounds=2, margin=0.02, cos_min=0.3)
         edits += splits + collapses + flips
-    return X, T, kind, cidx, mask, edits
+    return patch, edits
 
 
-def remesh_pass(X, T, kind, cidx, mask, geo, L, split_factor, collapse_factor, relax_iterations, counts,
-                spacing_rounds, spacing_band):
-    """One Botsch-Kobbelt pass at target edge length ``L``, then ``spacing_rounds`` rounds of
-    :func:`even_out_spacing`; ``counts`` (a dict, or None) gets the edit counts added to it."""
+def remesh_pass(patch: Patch, geo, L: float, settings, spacing_rounds: int, counts: dict | None = None) -> Patch:
+    """One Botsch-Kobbelt pass at target edge length ``L`` with the settings' ``split_threshold``,
+    ``collapse_threshold`` and ``relax_iterations``, then ``spacing_rounds`` rounds of
+    :func:`even_out_spacing` (band ``spacing_band``); ``counts`` (a dict) gets the edit counts added."""
+    split_factor, collapse_factor = settings.split_threshold, settings.collapse_threshold
     splits = 0
     while True:
-        X, T, kind, cidx, mask, k = split_long(X, T, kind, cidx, mask, geo, split_factor * L)
+        patch, k = split_long(patch, geo, split_factor * L)
         splits += k
-        if k == 0 or _max_edge(X, T) <= split_factor * L:
+        if k == 0 or _max_edge(patch.positions, patch.triangles) <= split_factor * L:
             break
-    X, T, kind, cidx, mask, collapses = collapse_short(X, T, kind, cidx, mask, geo, collapse_factor * L,
-                                                       split_factor * L, rounds=1)
+    patch, collapses = collapse_short(patch, geo, collapse_factor * L, split_factor * L, rounds=1)
 
-    def interior_mean(X, tp):
+    def interior_mean(X, tp, mask):
         inner = edge_lengths(X, tp.E)[_edge_groups(tp, mask, geo) < 0]
         return inner.mean() if len(inner) >= 10 else L
 
     # boundary sides and lines: as many edges as the interior spacing asks for
-    X, T, kind, cidx, mask, k = split_long(
-        X, T, kind, cidx, mask, geo, 0,
-        select=lambda X, tp: boundary_counts(X, tp, mask, geo, interior_mean(X, tp))[0])
+    patch, k = split_long(patch, geo, 0,
+                          select=lambda X, tp, mask: boundary_counts(X, tp, mask, geo, interior_mean(X, tp, mask))[0])
     splits += k
-    X, T, kind, cidx, mask, k = collapse_short(
-        X, T, kind, cidx, mask, geo, 0, split_factor * L, rounds=4,  # an independent set per round
-        select=lambda X, tp: boundary_counts(X, tp, mask, geo, interior_mean(X, tp))[1])
+    patch, k = collapse_short(patch, geo, 0, split_factor * L, rounds=4,  # an independent set per round
+                              select=lambda X, tp, mask: boundary_counts(X, tp, mask, geo, interior_mean(X, tp, mask))[1])
     collapses += k
-    T, flips = flip_valence(X, T, mask)
-    X = relax_tangential(X, T, kind, cidx, mask, geo, relax_iterations)
+    patch, flips = flip_valence(patch)
+    patch = relax_tangential(patch, geo, settings.relax_iterations)
     spacing_edits = 0
-    if spacing_rounds and len(X) > 30:  # below that, the net is the seed's few triangles: nothing to even out
-        X, T, kind, cidx, mask, spacing_edits = even_out_spacing(X, T, kind, cidx, mask, geo, spacing_rounds,
-                                                                 spacing_band)
+    if spacing_rounds and len(patch.positions) > 30:  # below that, the net is the seed's few triangles
+        patch, spacing_edits = even_out_spacing(patch, geo, spacing_rounds, settings.spacing_band)
         # the length flips can leave a particle of too low a valence (a needle triangle at a sharp
         # corner) that relaxation cannot open: the valence flips once more
-        T, more = flip_valence(X, T, mask, rounds=2)
+        patch, more = flip_valence(patch, rounds=2)
         if more:
-            X = relax_tangential(X, T, kind, cidx, mask, geo, 2)
+            patch = relax_tangential(patch, geo, 2)
         flips += more
     if counts is not None:
         for name, k in (("splits", splits), ("collapses", collapses), ("flips", flips),
                         ("spacing_edits", spacing_edits)):
             counts[name] = counts.get(name, 0) + k
-    return X, T, kind, cidx, mask
+    return patch

@@ -43,7 +43,7 @@ from .engine import Event
 from .errors import SolverDiverged, TopologyError
 from .mesh import edges_of
 from .shape import AreaNewton, ElementGeometry, newton_step
-from .state import NetState, seed_state
+from .state import NetState, Patch, seed_state
 from .topology import check_disk
 
 AREA_TOLERANCE = 1e-10
@@ -124,7 +124,7 @@ class SoapEngine:
     def __init__(self, sim):
         self.geometry = ElementGeometry(sim.cell, sim.constraints)
         self.unfold = HalfTurnUnfold(sim.cell, self.geometry, sim.size) if sim.cell.half_turn_line >= 0 else None
-        self.mesh = None  # (X, T, kind, cid, mask) of the part that is solved
+        self.patch: Patch | None = None  # the part that is solved
         self.published = None
         self._reset_solver()
         self.converged = False
@@ -147,10 +147,8 @@ class SoapEngine:
             T = cell.half_seed_triangles
         keep = np.zeros(seed.particle_count, bool)
         keep[T.ravel()] = True
-        new_index = np.cumsum(keep) - 1
         mask = self.geometry.combined_mask(seed.on_faces, seed.on_segments)
-        self.mesh = (seed.positions[keep], new_index[T].astype(np.int32), seed.kind[keep], seed.constraint[keep],
-                     mask[keep])
+        self.patch = Patch(seed.positions, T, seed.kind, seed.constraint, mask).kept(keep)
         self._topology_changed()
         return self.publish(sim.lengths[0])
 
@@ -158,11 +156,12 @@ class SoapEngine:
         """Rebuild what depends on the topology; ``keep_progress`` keeps the solver's figures (the
         mean edge, the factorization's age and positions, the last move and areas): the net is the
         one they were recorded on (a resumed snapshot)."""
-        X, T, kind, cid, mask = self.mesh
+        p = self.patch
         if self.unfold is not None:
-            self.whole = self.unfold.build(T, kind, cid, mask)
+            self.whole = self.unfold.build(p.triangles, p.kind, p.constraint, p.mask)
         else:
-            self.whole = dict(kind=kind, cid=cid, mask=mask, triangles=T, springs=edges_of(T))
+            self.whole = dict(kind=p.kind, cid=p.constraint, mask=p.mask, triangles=p.triangles,
+                              springs=edges_of(p.triangles))
         if keep_progress:
             self.newton = None
         else:
@@ -171,12 +170,12 @@ class SoapEngine:
 
     def publish(self, rest_length: float) -> NetState:
         """The whole patch as the simulation's state, springs at ``rest_length``."""
-        X = self.mesh[0]
+        X = self.patch.positions
         positions = self.unfold.positions(X) if self.unfold is not None else X.copy()
         if self.unfold is not None:
             # the solved half goes on from the published rows (projected once more), as a run
             # resumed from a snapshot of this state does: both repeat each other bit for bit
-            self.mesh = (positions[:len(X)].copy(),) + tuple(self.mesh[1:])
+            self.patch = self.patch.with_positions(positions[:len(X)].copy())
         w = self.whole
         old = self.published
         same = old is not None and len(old.positions) == len(positions)
@@ -197,8 +196,8 @@ class SoapEngine:
         if self.unfold is not None:
             T = T[: len(T) // 2]
         n = int(T.max()) + 1
-        self.mesh = (state.positions[:n].copy(), T.copy(), state.kind[:n].copy(), state.constraint[:n].copy(),
-                     mask[:n].copy())
+        self.patch = Patch(state.positions[:n].copy(), T.copy(), state.kind[:n].copy(), state.constraint[:n].copy(),
+                           mask[:n].copy())
         self._topology_changed(keep_progress=True)
         self.published = state
 
@@ -213,26 +212,24 @@ class SoapEngine:
         last = len(sim.lengths) - 1
         final = sim.level >= last
         if sim.level_iteration == 0 and sim.level <= last:
-            X, T, kind, cid, mask = self.mesh
+            patch = self.patch
             counts = {}
             for _ in range(s.remesh_passes):
-                X, T, kind, cid, mask = remesh_pass(X, T, kind, cid, mask, self.geometry, sim.ideal_length,
-                                                    s.split_threshold, s.collapse_threshold, s.relax_iterations,
-                                                    counts, s.final_spacing_rounds if final else s.spacing_rounds,
-                                                    s.spacing_band)
-            if final and s.final_relax_iterations:
-                X = relax_tangential(X, T, kind, cid, mask, self.geometry, s.final_relax_iterations)
-            before = (self.mesh, self.whole, self.published)
-            self.mesh = (X, T, kind, cid, mask)
+                patch = remesh_pass(patch, self.geometry, sim.ideal_length, s,
+                                    s.final_spacing_rounds if final else s.spacing_rounds, counts)
+            if final:
+                patch = relax_tangential(patch, self.geometry, s.final_relax_iterations)
+            before = (self.patch, self.whole, self.published)
+            self.patch = patch
             self.last_counts = counts
             self._topology_changed()
             try:  # the whole patch: a fault in the solved half shows in it (its image doubles it)
                 check_disk(sim.cell, self.publish(sim.ideal_length), sim.size, chart=False)
             except TopologyError:  # keep the last good net, as a diverging solver does
-                self.mesh, self.whole, self.published = before
+                self.patch, self.whole, self.published = before
                 self._reset_solver()
                 raise
-        X, T, kind, cid, mask = self.mesh
+        X, T, kind, cid = self.patch.positions, self.patch.triangles, self.patch.kind, self.patch.constraint
         if self.newton is None:
             e = X[T[:, [1, 2, 0]]] - X[T]
             if not self.mean_edge:
@@ -267,7 +264,7 @@ class SoapEngine:
         self.areas = areas
         self.since_factor += 1
         self.last_move = move
-        self.mesh = (new, T, kind, cid, mask)
+        self.patch = self.patch.with_positions(new)
         state = self.publish(sim.ideal_length)
         level_iteration = sim.level_iteration + 1  # counting this one
         if sim.level < last:

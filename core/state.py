@@ -8,7 +8,7 @@ seam map of the reflection.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
@@ -56,6 +56,31 @@ class NetState:
 
     def topology_changed(self) -> None:
         self._groups = None
+
+
+@dataclass(frozen=True)
+class Patch:
+    """The net the soap solver works on (the solved part of the patch), as plain arrays.
+
+    Every edit makes new arrays (never changes one in place), so an array's identity is its
+    version: the remeshing and projection caches key on it.
+    """
+
+    positions: np.ndarray  # (n, 3) float64
+    triangles: np.ndarray  # (t, 3) int32, counter-clockwise seen from the surface's front
+    kind: np.ndarray  # (n,) int8: FREE, FIXED, FACE, SEGMENT
+    constraint: np.ndarray  # (n,) int32: face or segment index, -1 for free and fixed
+    mask: np.ndarray  # (n,) int64: the elements each particle lies on, faces then segments
+    # (shape.ElementGeometry.combined_mask)
+
+    def with_positions(self, positions: np.ndarray) -> "Patch":
+        return replace(self, positions=positions)
+
+    def kept(self, keep: np.ndarray) -> "Patch":
+        """The patch of the particles ``keep`` (bool, (n,)); no triangle may use another."""
+        new_index = np.cumsum(keep) - 1
+        return Patch(self.positions[keep], new_index[self.triangles].astype(np.int32), self.kind[keep],
+                     self.constraint[keep], self.mask[keep])
 
 
 STATE_ARRAYS = tuple(f.name for f in fields(NetState) if not f.name.startswith("_"))  # what a snapshot keeps
