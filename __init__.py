@@ -11,13 +11,13 @@ _handlers: list = []
 def _make_handlers():
     import bpy
 
-    from .operators import glue, grow
+    from .operators import cache, grow
 
     @bpy.app.handlers.persistent
     def tpms_load_pre(*_args):
         """A file is about to load: stop every running growth, forget the cached simulations."""
         grow.stop_all("a file was loaded: growth stopped")
-        glue.clear_cache()
+        cache.clear()
 
     @bpy.app.handlers.persistent
     def tpms_save_pre(*_args):
@@ -58,13 +58,13 @@ def unregister():
     import bpy
 
     from . import operators, panels, properties
-    from .operators import glue, grow
+    from .operators import cache, grow
 
     grow.stop_all("TPMS Grower was disabled: growth stopped")
     for session in list(grow.RUNNING):
         session.remove_timer()
     grow.RUNNING.clear()
-    glue.clear_cache()
+    cache.clear()
     for handlers, fn in _handlers:
         if fn in handlers:
             handlers.remove(fn)

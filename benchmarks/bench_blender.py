@@ -78,7 +78,7 @@ def best(fn, repeat=5):
 
 def main():
     ext = enable()
-    glue = sys.modules[MODULE + ".operators.glue"]
+    registry = sys.modules[MODULE + ".operators.registry"]
     stack = sys.modules[MODULE + ".operators.stack"]
     size = 2.0
     rows = []
@@ -90,8 +90,8 @@ def main():
         bpy.context.collection.objects.link(obj)
         obj.tpms.is_surface = True
         obj.tpms.size = size
-        glue._SIMS[glue.ensure_uid(obj)] = sim  # what the operators would have cached
-        glue.write(obj, sim, force_topology=True)
+        registry.remember(registry.ensure_uid(obj), sim)  # what the operators would have cached
+        registry.write(obj, sim, force_topology=True)
         obj.tpms.lattice_x = obj.tpms.lattice_y = obj.tpms.lattice_z = 2
         rng = np.random.default_rng(0)
         base = sim.state.positions.copy()
@@ -105,18 +105,18 @@ def main():
 
                 def move():
                     sim.state.positions = base + rng.normal(0, 1e-6, base.shape)
-                    glue.write(obj, sim)
+                    registry.write(obj, sim)
                     stack.update_stack(obj, len(sim.state.triangles))
                     evaluate(obj)
 
                 def topology():
                     weld.forget(obj.tpms.uid)  # the seam map is rebuilt too (core.symmetry.reflect)
-                    glue.write(obj, sim, force_topology=True)
+                    registry.write(obj, sim, force_topology=True)
                     stack.update_stack(obj, len(sim.state.triangles))
                     evaluate(obj)
 
                 repeat = 3 if n_side > 200 else 5
-                t_write = best(lambda: glue.write(obj, sim), repeat)
+                t_write = best(lambda: registry.write(obj, sim), repeat)
                 rows.append((label, len(base), len(sim.state.triangles), display.lower(),
                              "welded" if welded else "live", shown.lower(), t_write, best(move, repeat),
                              best(topology, repeat)))

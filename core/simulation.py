@@ -15,7 +15,8 @@ from .constraints import CellConstraints
 from .engine import Event
 from .metrics import history_metrics, patch_metrics, shape_metrics
 from .settings import Settings
-from .state import STATE_ARRAYS, NetState
+from .mesh import edges_of
+from .state import STATE_ARRAYS, NetState, element_masks
 from .topology import check_disk
 
 HISTORY_COLUMNS = ("iteration", "level", "ideal_length", "particles", "springs", "triangles",
@@ -116,6 +117,39 @@ class Simulation:
     def level_rows(self) -> list[dict]:
         """The history rows logged at the end of each level."""
         return [dict(zip(HISTORY_COLUMNS, row)) for row in self.history if row[-1]]
+
+    def state_from_net(self, positions: np.ndarray, kind: np.ndarray, constraint: np.ndarray,
+                       triangles: np.ndarray) -> NetState:
+        """A state from a net edited outside the engine ((n, 3) positions, (n,) kinds and constraint
+        ids, (t, 3) triangles): its constraints projected exactly, fixed particles' elements found
+        where they are, springs at the current ideal length."""
+        kind = np.asarray(kind, np.int8)
+        constraint = np.asarray(constraint, np.int32)
+        positions = np.asarray(positions, np.float64)
+        on_faces, on_segments = element_masks(self.cell, kind, constraint, positions / self.size)
+        springs = edges_of(triangles) if len(triangles) else np.empty((0, 2), np.int32)
+        state = NetState(positions=positions, velocities=np.zeros_like(positions), kind=kind,
+                         constraint=constraint, on_faces=on_faces, on_segments=on_segments,
+                         triangles=np.asarray(triangles, np.int32), springs=springs,
+                         rest_lengths=np.full(len(springs), self.ideal_length))
+        state.positions = self.constraints.project(state, positions)
+        state.on_faces, state.on_segments = element_masks(self.cell, kind, constraint, state.positions / self.size)
+        return state
+
+    def with_settings(self, settings: Settings) -> "Simulation":
+        """The same run state under changed settings of the same cell, size and mode: the level is
+        kept (the last one when the new schedule is shorter) and the springs take its length."""
+        arrays = self.snapshot()
+        levels = len(settings.levels())
+        counters = arrays["counters"].copy()
+        if counters[1] >= levels:
+            counters[1] = levels - 1
+            counters[3] = 0
+        arrays["counters"] = counters
+        new = Simulation.from_snapshot(settings, arrays)
+        if not new.finished and not settings.ring_radii:
+            new.state.rest_lengths[:] = new.ideal_length
+        return new
 
     # --- saving and resuming ---------------------------------------------------------------
     def snapshot(self) -> dict[str, np.ndarray]:

@@ -16,6 +16,7 @@ from functools import lru_cache
 import numpy as np
 
 from .cells import Cell, load_cell
+from .mesh import vertex_normals
 from .state import NetState
 
 
@@ -115,6 +116,48 @@ def fixed_vertex_mask(cell: Cell, on_faces: np.ndarray, on_segments: np.ndarray,
     kind, element = cell.generator_fixed[generator]
     bits = on_faces if kind == "face" else on_segments
     return (bits & (1 << element)) != 0
+
+
+def seam_vertex_mask(cell: Cell, state: NetState) -> np.ndarray:
+    """(n,) bool: particles on an element that a generator fixes, the vertices the module's copies share."""
+    mask = np.zeros(state.particle_count, bool)
+    for s in range(len(cell.generators)):
+        mask |= fixed_vertex_mask(cell, state.on_faces, state.on_segments, s)
+    return mask
+
+
+def seam_normals(cell: Cell, state: NetState, positions: np.ndarray | None = None) -> np.ndarray:
+    """(n, 3) area-weighted unit vertex normals made to agree with every copy across the seams.
+
+    ``positions``: the state's, or a float32 view of them (faster, for display).  A copy through a
+    mirror sees the normal mirrored: their average lies in the mirror plane.  A copy through a
+    half-turn about a line of the surface sees it turned and flipped: their average is
+    perpendicular to the line.  So on each seam the normal is projected accordingly (onto the
+    intersection where a vertex lies on several).
+    """
+    n = vertex_normals(state.positions if positions is None else positions, state.triangles)
+    directions = []
+    code = np.zeros(state.particle_count, np.int64)
+    for s, (kind, element) in enumerate(cell.generator_fixed):
+        if kind == "face":
+            u = cell.face_normals[element]
+        else:
+            d = cell.segment_ends[element, 1] - cell.segment_ends[element, 0]
+            u = d / np.linalg.norm(d)
+        directions.append(u)
+        code |= fixed_vertex_mask(cell, state.on_faces, state.on_segments, s).astype(np.int64) << s
+    seam = np.flatnonzero(code)
+    if len(seam):
+        codes, inverse = np.unique(code[seam], return_inverse=True)
+        for i, c in enumerate(codes):  # one projection per combination of seams
+            span = np.array([directions[s] for s in range(len(directions)) if c >> s & 1]).T
+            q, r = np.linalg.qr(span)
+            q = q[:, np.abs(np.diag(r)) > 1e-9]
+            v = seam[inverse == i]
+            n[v] -= (n[v] @ q) @ q.T
+    length = np.linalg.norm(n, axis=1)
+    length[length == 0] = 1.0
+    return n / length[:, None]
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,8 @@ from ..core.cells import available_cells
 from ..core.errors import SettingsError
 from ..core.settings import DEFAULT_MODE, MODES, Settings, load_preset, preset_for
 from ..properties import CELL_ITEMS, DISPLAY_ITEMS, MODE_ITEMS
-from . import glue, stack
+from . import registry, stack
+from .props_settings import apply_settings, remember_exact, settings_from_props
 
 
 def default_settings(cell: str, mode: str) -> Settings:
@@ -36,11 +37,11 @@ def new_surface(context, cell: str, size: float, mode: str | None = None, displa
     obj.location = scene.cursor.location
     props = obj.tpms
     props.is_surface = True
-    glue.apply_settings(props, default_settings(cell, mode))
+    apply_settings(props, default_settings(cell, mode))
     props.cell, props.mode, props.size, props.display = cell, mode.upper(), size, display
-    glue.remember_exact(props, {"size": size})
-    glue.ensure_uid(obj)
-    glue.reset_simulation(obj, glue.settings_from_props(props))
+    remember_exact(props, {"size": size})
+    registry.ensure_uid(obj)
+    registry.reset_simulation(obj, settings_from_props(props))
     stack.ensure_stack(obj)
     stack.update_stack(obj)
     for other in context.view_layer.objects:

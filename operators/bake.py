@@ -13,10 +13,12 @@ from bpy.props import EnumProperty
 
 from ..core.cells import load_cell
 from ..core.errors import SettingsError
-from ..core.state import edges_of
+from ..core.mesh import edges_of
 from ..core.symmetry import reflect
-from . import glue, stack
-from .grow import SurfaceOperator, active_surface
+from . import registry, stack
+from .props_settings import settings_from_props
+from .stored_state import store_state
+from .surface import SurfaceOperator, active_surface
 
 BAKE_FACE_LIMIT = 4_000_000  # faces one bake may create at most (about 1 GB of mesh in Blender)
 
@@ -36,11 +38,6 @@ def plain_mesh(name: str, vertices: np.ndarray, faces: np.ndarray | None, edges:
     mesh.update(calc_edges=True)
     mesh.validate(clean_customdata=False)
     return mesh
-
-
-def bake_counts(obj) -> tuple[int, int, int]:
-    props = obj.tpms
-    return (props.lattice_x, props.lattice_y, props.lattice_z) if props.bake_what == 'LATTICE' else (1, 1, 1)
 
 
 def bake_objects(obj, sim, what: str, struts: bool) -> list:
@@ -88,9 +85,9 @@ def record_stage(obj, sim) -> bpy.types.Object:
     _copy_props(obj.tpms, stage.tpms)
     stage.tpms.record_stages = False
     stage.matrix_world = obj.matrix_world.copy()
-    glue.ensure_uid(stage)
-    glue.write(stage, sim, force_topology=True)
-    glue.store_state(stage, sim)
+    registry.ensure_uid(stage)
+    registry.write(stage, sim, force_topology=True)
+    store_state(stage, sim)
     stack.ensure_stack(stage)
     stack.update_stack(stage, len(sim.state.triangles))
     stage.hide_set(True) if stage.name in bpy.context.view_layer.objects else None
@@ -112,7 +109,7 @@ class TPMS_OT_bake(SurfaceOperator, bpy.types.Operator):
     def execute(self, context):
         obj = active_surface(context)
         try:
-            sim, message = glue.load_simulation(obj, glue.settings_from_props(obj.tpms))
+            sim, message = registry.load_simulation(obj, settings_from_props(obj.tpms))
             if message:
                 self.report({'WARNING'}, message)
             what = obj.tpms.bake_what if self.what == 'SETTING' else self.what

@@ -20,7 +20,11 @@ from bpy.props import IntProperty
 
 from ..core.errors import SettingsError, SolverDiverged
 from ..core.simulation import Simulation
-from . import glue, stack
+from . import registry, stack
+from .bake import record_stage
+from .props_settings import settings_from_props
+from .stored_state import store_state
+from .surface import SurfaceOperator, active_surface, figures, refresh
 
 RUNNING: list["GrowSession"] = []
 UI_INTERVAL = 0.2  # seconds between plot and figure updates of a live run
@@ -29,53 +33,14 @@ PASS_THROUGH_TYPES = {'MIDDLEMOUSE', 'WHEELUPMOUSE', 'WHEELDOWNMOUSE', 'MOUSEMOV
                       'LEFTMOUSE', 'TRACKPADPAN', 'TRACKPADZOOM', 'MOUSEROTATE', 'NDOF_MOTION'}
 
 
-def active_surface(context):
-    obj = getattr(context, "active_object", None) or getattr(context, "object", None)
-    if obj is not None and obj.type == 'MESH' and obj.tpms.is_surface:
-        return obj
-    return None
-
-
-class SurfaceOperator:
-    """What the operators acting on the active surface share: available in Object Mode only."""
-
-    @classmethod
-    def poll(cls, context):
-        obj = active_surface(context)
-        return obj is not None and obj.mode == 'OBJECT'
-
-    def refuse(self, exc: Exception, obj=None) -> set:
-        """Report why the operator cannot run (and show it as the surface's status); it is cancelled."""
-        self.report({'ERROR'}, str(exc))
-        if obj is not None:
-            obj.tpms.status = str(exc)
-        return {'CANCELLED'}
-
-
-def figures(sim: Simulation) -> str:
-    m = sim.metrics()
-    text = (f"TPMS: {m['particles']} particles, {m['springs']} springs, L {sim.ideal_length:.4g}, "
-            f"area error {100 * m['area_error']:+.2f} %, spacing spread {100 * m['length_cv']:.1f} %, "
-            f"iteration {sim.iteration}, level {min(sim.level + 1, len(sim.lengths))}/{len(sim.lengths)}")
-    return text + (" (finished)" if sim.finished else "")
-
-
-def refresh(obj, sim: Simulation) -> None:
-    """After a write: the stack's inputs, the plots, the stored figures."""
-    stack.update_stack(obj, len(sim.state.triangles))
-    from ..panels import plots
-
-    plots.update_plots(obj, sim)
-
-
 class GrowSession:
     """One run of the grower on one surface (modal or executed)."""
 
     def __init__(self, context, obj, timed: bool):
-        self.uid = glue.ensure_uid(obj)
+        self.uid = registry.ensure_uid(obj)
         self.name = obj.name
-        settings = glue.settings_from_props(obj.tpms)
-        self.sim, self.message = glue.load_simulation(obj, settings)
+        settings = settings_from_props(obj.tpms)
+        self.sim, self.message = registry.load_simulation(obj, settings)
         self.before = self.sim.snapshot()
         self.before_settings = self.sim.settings
         self.timed = timed
@@ -89,7 +54,7 @@ class GrowSession:
 
     # --- ticks --------------------------------------------------------------------------------
     def object(self):
-        obj = glue.find_object(self.uid, self.name)
+        obj = registry.find_object(self.uid, self.name)
         if obj is not None:
             self.name = obj.name
         return obj
@@ -108,12 +73,12 @@ class GrowSession:
             return 'PAUSED'
         if self.paused:
             return 'PAUSED'
-        if check and not glue.mesh_matches_written(obj, self.sim):
+        if check and not registry.mesh_matches_written(obj, self.sim):
             self.message = ("the mesh no longer matches the growth (edited by hand, or undo): stopped; "
                             "Grow continues from the mesh, Reset starts again from the seed")
             return 'STOPPED'
         try:
-            settings = glue.settings_from_props(obj.tpms)
+            settings = settings_from_props(obj.tpms)
         except SettingsError as exc:
             self.message = f"settings: {exc}"
             return 'STOPPED'
@@ -122,8 +87,8 @@ class GrowSession:
             self.message = "cell, size or mode changed: press Reset to grow the new surface"
             return 'STOPPED'
         if settings != sim.settings:
-            self.sim = sim = glue.resettle(sim, settings)
-            glue._SIMS[self.uid] = sim
+            self.sim = sim = sim.with_settings(settings)
+            registry.remember(self.uid, sim)
         try:
             if steps is not None:
                 sim.step(steps)
@@ -140,8 +105,6 @@ class GrowSession:
         if steps is None:  # a live tick writes the mesh; an executed run writes once at the end
             self.write(obj, force=False)
         if obj.tpms.record_stages and self.ticks % obj.tpms.record_every == 0:
-            from .bake import record_stage
-
             record_stage(obj, sim)
         if sim.finished:
             self.message = "growth finished: the schedule reached its target"
@@ -150,7 +113,7 @@ class GrowSession:
 
     def write(self, obj, force: bool = True) -> None:
         """The mesh (and the stack) every time; plots and figures at most every UI_INTERVAL seconds live."""
-        glue.write(obj, self.sim)
+        registry.write(obj, self.sim)
         now = time.perf_counter()
         if force or self.sim.finished or now - self.last_ui >= UI_INTERVAL:
             self.last_ui = now
@@ -175,7 +138,7 @@ class GrowSession:
         obj = self.object()
         if obj is not None and result != 'STOPPED':
             self.write(obj)
-            glue.store_state(obj, self.sim)
+            store_state(obj, self.sim)
         return result
 
     # --- ending ---------------------------------------------------------------------------------
@@ -183,8 +146,8 @@ class GrowSession:
         obj = self.object()
         if obj is not None and obj.mode != 'EDIT':
             try:
-                if glue.mesh_matches_written(obj, self.sim):
-                    glue.store_state(obj, self.sim)
+                if registry.mesh_matches_written(obj, self.sim):
+                    store_state(obj, self.sim)
             except ReferenceError:
                 pass
 
@@ -193,10 +156,10 @@ class GrowSession:
         obj = self.object()
         sim = Simulation.from_snapshot(self.before_settings, self.before)
         self.sim = sim
-        glue._SIMS[self.uid] = sim
+        registry.remember(self.uid, sim)
         if obj is not None and obj.mode != 'EDIT':
-            glue.write(obj, sim, force_topology=True)
-            glue.store_state(obj, sim)
+            registry.write(obj, sim, force_topology=True)
+            store_state(obj, sim)
             refresh(obj, sim)
             obj.tpms.status = "growth cancelled: restored the state from before the run"
 

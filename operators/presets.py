@@ -21,8 +21,9 @@ from ..core import estimate
 from ..core.settings import MIN_LENGTH as CORE_MIN_LENGTH
 from ..core.errors import SettingsError
 from ..core.settings import PRESET_DIR, PRESET_SCHEMA_VERSION, settings_from_dict
-from . import glue
-from .grow import active_surface, refresh
+from . import registry
+from .props_settings import apply_settings, exact_float, remember_exact, settings_from_props
+from .surface import active_surface, refresh
 
 MIN_LENGTH = CORE_MIN_LENGTH  # L/a; the core's bound (the shipped P-fine goes to 0.0028, below the 0.003 once proposed)
 MAX_LATTICE = 10  # cells per axis
@@ -110,10 +111,10 @@ def apply_preset(obj, path: Path) -> str:
     """Validate, then apply to the surface and reset it to the seed; nothing changes on an error."""
     settings, options = read_preset(path)
     props = obj.tpms
-    size = glue._float(props, "size", glue._exact(props))
-    glue.apply_settings(props, settings)
+    size = exact_float(props, "size")
+    apply_settings(props, settings)
     props.size = size  # the cell size is the scene's, not the preset's
-    glue.remember_exact(props, {"size": size})
+    remember_exact(props, {"size": size})
     if "display" in options:
         props.display = options["display"]
     if "lattice" in options:
@@ -121,7 +122,7 @@ def apply_preset(obj, path: Path) -> str:
     for key in ("weld", "substeps", "time_budget"):
         if key in options:
             setattr(props, key, options[key])
-    sim = glue.reset_simulation(obj, glue.settings_from_props(props))
+    sim = registry.reset_simulation(obj, settings_from_props(props))
     refresh(obj, sim)
     props.status = f"preset {Path(path).stem} applied: {settings.description or 'no description'}"
     return props.status
@@ -129,7 +130,7 @@ def apply_preset(obj, path: Path) -> str:
 
 def preset_dict(obj, name: str) -> dict:
     props = obj.tpms
-    settings = glue.settings_from_props(props)
+    settings = settings_from_props(props)
     data = {"schema_version": PRESET_SCHEMA_VERSION, "name": name}
     data.update(settings.to_json_dict())
     data["blender"] = {"display": props.display, "lattice": [props.lattice_x, props.lattice_y, props.lattice_z],

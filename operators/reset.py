@@ -5,8 +5,10 @@ from __future__ import annotations
 import bpy
 
 from ..core.errors import SettingsError
-from . import glue
-from .grow import RUNNING, SurfaceOperator, active_surface, figures, refresh
+from . import registry
+from .grow import RUNNING
+from .props_settings import settings_from_props
+from .surface import SurfaceOperator, active_surface, figures, refresh
 
 
 class TPMS_OT_reset(SurfaceOperator, bpy.types.Operator):
@@ -22,10 +24,10 @@ class TPMS_OT_reset(SurfaceOperator, bpy.types.Operator):
             if session.uid == obj.tpms.uid:
                 session.stop("the surface was reset: growth stopped")
         try:
-            settings = glue.settings_from_props(obj.tpms)
+            settings = settings_from_props(obj.tpms)
         except SettingsError as exc:
             return self.refuse(exc)
-        sim = glue.reset_simulation(obj, settings)
+        sim = registry.reset_simulation(obj, settings)
         refresh(obj, sim)
         obj.tpms.status = "reset to the seed: " + figures(sim)
         self.report({'INFO'}, obj.tpms.status)

@@ -30,7 +30,7 @@ Welding uses the seam map core knows (``core.symmetry.reflect``), never Merge by
 keeps a helper mesh welded live (topology only when the patch's changes, positions each tick) and
 the group shows it through a second Object Info when Weld is on.  The live, unwelded view
 is smooth across seams too: the patch's normals are set so that they agree with every copy's
-(glue.seam_normals).
+(core.symmetry.seam_normals).
 
 Only node settings common to Blender 4.2-5.0 are used (no Mode of Merge by Distance or Transform
 Geometry, which became sockets in 5.0, are needed; Realize Instances' extra 5.0 inputs are left at
@@ -44,14 +44,15 @@ import numpy as np
 
 from ..core.cells import load_cell
 from ..core.symmetry import copy_orientation, symmetry_group
-from .glue import FREE_NORMALS  # custom normals a free attribute, which Flip Faces keeps (4.5+)
+from . import registry, weld
+from .compat import FREE_NORMALS  # custom normals a free attribute, which Flip Faces keeps (4.5+)
+from .display import effective_display
+from .props_settings import settings_from_props
 
 GROUP_NAME = "TPMS Reflect"
-GROUP_VERSION = 4  # 3: an interim tree that picked copies by multi-input order (wrong in 4.2)
+GROUP_VERSION = 4  # a group of another version is rebuilt
 MODIFIER_NAME = "TPMS Reflect"
 SOLIDIFY_NAME = "TPMS Thickness"
-# Faces above which a display level falls back to the next smaller one.
-VIEW_FACE_LIMIT = {False: 8_000_000, True: 2_000_000}  # live instances, welded (realized) geometry
 # Attributes of the operation points that instancing carries onto the copies; removed once used.
 OPERATION_ATTRIBUTES = ("tpms_matrix", "tpms_turn", "tpms_mirror")
 
@@ -252,30 +253,15 @@ def ensure_stack(obj) -> bpy.types.Modifier:
     return mod
 
 
-def effective_display(props, triangles: int) -> str:
-    """The display level shown: the one asked for, or smaller when its face count is too high."""
-    limit = VIEW_FACE_LIMIT[bool(props.weld)]
-    order = ["PATCH", "MODULE", "LATTICE"]
-    level = order.index(props.display)
-    copies = load_cell(props.cell).group_order
-    faces = {"PATCH": triangles, "MODULE": triangles * copies,
-             "LATTICE": triangles * copies * props.lattice_x * props.lattice_y * props.lattice_z}
-    while level > 0 and faces[order[level]] > limit:
-        level -= 1
-    return order[level]
-
-
 def welded_object(obj, shown: str):
     """The welded helper for the shown level, brought up to date (None when nothing welded is shown)."""
-    from . import glue, weld
-
     props = obj.tpms
     if not props.weld or shown == "PATCH" or not props.uid:
         return None
-    sim = glue.cached(obj)
+    sim = registry.cached(obj)
     if sim is None:
         try:
-            sim, _ = glue.load_simulation(obj, glue.settings_from_props(props))
+            sim, _ = registry.load_simulation(obj, settings_from_props(props))
         except Exception:  # settings that cannot be used: show nothing welded
             return None
     counts = (props.lattice_x, props.lattice_y, props.lattice_z) if shown == "LATTICE" else (1, 1, 1)
@@ -322,13 +308,11 @@ def update_stack(obj, triangles: int | None = None) -> str:
         sol.show_viewport = sol.show_render = props.use_solidify
     if abs(sol.thickness - props.thickness) > 1e-12:
         sol.thickness = props.thickness
-    from . import glue
-
     seams = not props.weld and shown != "PATCH"
     if seams != ("custom_normal" in obj.data.attributes):
-        sim = glue.cached(obj)
-        if sim is not None and glue.mesh_matches_written(obj, sim):
-            glue.write(obj, sim)  # sets or clears the seam normals
+        sim = registry.cached(obj)
+        if sim is not None and registry.mesh_matches_written(obj, sim):
+            registry.write(obj, sim)  # sets or clears the seam normals
     if props.display_effective != shown:
         props.display_effective = shown
     if changed:

@@ -12,11 +12,7 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-_CACHE: dict[str, dict] = {}
-
-
-def clear_cache() -> None:
-    _CACHE.clear()
+from . import cache
 
 
 def helper_object(uid: str) -> bpy.types.Object:
@@ -42,7 +38,7 @@ def update_welded(uid: str, sim, counts: tuple[int, int, int]) -> bpy.types.Obje
     obj = helper_object(uid)
     mesh = obj.data
     state = sim.state
-    entry = _CACHE.get(uid)
+    entry = cache.get(uid, "welded")
     group = symmetry_group(sim.cell)
     rebuild = not _same(entry, state, counts) or len(mesh.vertices) != len(entry["source"]) \
         or len(mesh.polygons) != len(entry["faces"])
@@ -55,7 +51,7 @@ def update_welded(uid: str, sim, counts: tuple[int, int, int]) -> bpy.types.Obje
                  "offset": (modules[welded.source[:, 0]] * sim.cell.lattice_period * sim.size
                             + group.matrices[welded.source[:, 1], :3, 3] * sim.size),
                  "flat": welded.source[:, 1] * len(state.positions) + welded.source[:, 2]}
-        _CACHE[uid] = entry
+        cache.put(uid, "welded", entry)
         faces = entry["faces"]
         mesh.clear_geometry()
         mesh.vertices.add(len(welded.vertices))
@@ -73,6 +69,3 @@ def update_welded(uid: str, sim, counts: tuple[int, int, int]) -> bpy.types.Obje
     mesh.update()
     return obj
 
-
-def forget(uid: str) -> None:
-    _CACHE.pop(uid, None)

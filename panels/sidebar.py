@@ -6,9 +6,10 @@ import bpy
 
 from ..core import estimate
 from ..core.errors import SettingsError
-from ..operators import glue
-from ..operators.grow import RUNNING, active_surface
-from . import plots
+from ..operators import plots, registry
+from ..operators.grow import RUNNING
+from ..operators.props_settings import settings_from_props
+from ..operators.surface import active_surface
 
 
 SOAP_PROPS = ("newton_per_level", "refactor_every", "remesh_passes", "relax_iterations", "final_relax_iterations",
@@ -100,7 +101,7 @@ class TPMS_PT_growth(TPMS_PT_sub, bpy.types.Panel):
         col.prop(props, "time_budget")
         col.prop(props, "tick_interval")
         try:
-            settings = glue.settings_from_props(props)
+            settings = settings_from_props(props)
             box = layout.box()
             box.label(text=f"Estimated: {estimate.patch_particles(settings):,} particles in the patch, "
                            f"{estimate.patch_particles(settings) * estimate.module_copies(settings):,} in the module")
@@ -150,7 +151,7 @@ class TPMS_PT_analysis(TPMS_PT_sub, bpy.types.Panel):
     def draw(self, context):
         layout = self.layout
         obj = active_surface(context)
-        sim = glue.cached(obj)
+        sim = registry.cached(obj)
         if sim is None:
             layout.label(text=f"{len(obj.data.vertices)} particles, {len(obj.data.edges)} springs")
         else:

@@ -15,7 +15,7 @@ MODULE = f"bl_ext.{REPO}.tpms_grower"
 
 
 def ext(name=""):
-    """A submodule of the enabled extension (``ext("operators.glue")``)."""
+    """A submodule of the enabled extension (``ext("operators.registry")``)."""
     return sys.modules[MODULE + ("." + name if name else "")]
 
 

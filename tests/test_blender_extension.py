@@ -75,9 +75,9 @@ def test_grow_keeps_every_constraint_and_the_stack_has_exact_face_counts(scene, 
     if cell not in ext("core.cells").available_cells():
         pytest.skip(f"cell {cell} not in the engine yet")
     obj = grown_surface(steps=500, cell=cell)
-    glue = ext("operators.glue")
-    assert obj.tpms.cell == cell and ext("operators.glue").cached(obj).cell.group_order == 48
-    sim = glue.cached(obj)
+    registry = ext("operators.registry")
+    assert obj.tpms.cell == cell and ext("operators.registry").cached(obj).cell.group_order == 48
+    sim = registry.cached(obj)
     a = obj.tpms.size
     T = len(obj.data.polygons)
     assert len(obj.data.vertices) > 5 and T == len(sim.state.triangles)
@@ -114,7 +114,7 @@ def test_grow_keeps_every_constraint_and_the_stack_has_exact_face_counts(scene, 
     # the welded view follows the growth tick by tick
     for steps in (1, 40):
         bpy.ops.tpms.grow(steps=steps)
-        sim = glue.cached(obj)
+        sim = registry.cached(obj)
         st = sim.state
         module = ext("core.symmetry").reflect(sim.cell, st, a)
         assert np.abs(evaluated_positions(obj) - module.vertices).max() < 1e-6 * a
@@ -134,9 +134,8 @@ def test_welded_module_is_consistently_oriented_and_live_normals_match_across_se
     assert "custom_normal" not in obj.data.attributes  # welded: Blender's own normals are smooth
     obj.tpms.weld = False
     # live: the patch's normals are the average of every copy's at the seams, in each mirror plane
-    glue = ext("operators.glue")
-    sim = glue.cached(obj)
-    normals = glue.seam_normals(sim.cell, sim.state)
+    sim = ext("operators.registry").cached(obj)
+    normals = ext("core.symmetry").seam_normals(sim.cell, sim.state)
     corner = np.empty(len(obj.data.loops) * 3, np.float32)
     obj.data.corner_normals.foreach_get("vector", corner)  # what Blender shades the patch with
     corner = corner.reshape(-1, 3)
@@ -181,7 +180,7 @@ def test_thickness_is_an_optional_solidify_at_the_end(scene):
 def test_display_falls_back_when_the_face_count_is_too_high(scene, monkeypatch):
     obj = grown_surface(steps=300)
     stack = ext("operators.stack")
-    monkeypatch.setitem(stack.VIEW_FACE_LIMIT, False, 48 * len(obj.data.polygons) * 2)
+    monkeypatch.setitem(ext("operators.display").VIEW_FACE_LIMIT, False, 48 * len(obj.data.polygons) * 2)
     obj.tpms.lattice_x = obj.tpms.lattice_y = obj.tpms.lattice_z = 3
     obj.tpms.display = 'LATTICE'
     assert obj.tpms.display_effective == 'MODULE'
@@ -196,12 +195,12 @@ def test_save_mid_growth_reopen_and_grow_on_is_bit_identical(scene, tmp_path, mo
     path = str(tmp_path / "mid.blend")
     bpy.ops.wm.save_as_mainfile(filepath=path)
     bpy.ops.wm.read_homefile(use_empty=True)
-    assert ext("operators.glue")._SIMS == {}  # the load_pre handler forgot the cached runs
+    assert ext("operators.cache")._ENTRIES == {}  # the load_pre handler forgot the cached runs
     bpy.ops.wm.open_mainfile(filepath=path)
     obj = bpy.data.objects["TPMS P"]
     bpy.context.view_layer.objects.active = obj
     assert bpy.ops.tpms.grow(steps=then) == {'FINISHED'}
-    resumed = ext("operators.glue").cached(obj)
+    resumed = ext("operators.registry").cached(obj)
 
     bpy.ops.wm.read_homefile(use_empty=True)
     straight = ext("core.simulation").Simulation(resumed.settings)
@@ -221,8 +220,8 @@ def test_a_hand_edited_mesh_is_detected_on_load(scene, tmp_path):
     free = np.flatnonzero(np.array([a.value for a in obj.data.attributes["tpms_kind"].data]) == 0)[0]
     pos[free] += 0.01 * obj.tpms.size
     obj.data.attributes["position"].data.foreach_set("vector", pos.ravel())
-    glue = ext("operators.glue")
-    sim, message = glue.load_simulation(obj, glue.settings_from_props(obj.tpms))
+    registry, props_settings = ext("operators.registry"), ext("operators.props_settings")
+    sim, message = registry.load_simulation(obj, props_settings.settings_from_props(obj.tpms))
     assert "edited by hand" in message
     assert sim.constraints.residuals(sim.state).max() <= 1e-12 * obj.tpms.size  # re-projected
     assert np.allclose(sim.state.positions[free], pos[free], atol=1e-6 * obj.tpms.size)
@@ -240,7 +239,7 @@ def test_a_hand_edited_mesh_is_detected_on_load(scene, tmp_path):
     bm.to_mesh(obj.data)
     bm.free()
     try:
-        _, message = glue.load_simulation(obj, glue.settings_from_props(obj.tpms))
+        _, message = registry.load_simulation(obj, props_settings.settings_from_props(obj.tpms))
         assert "edited by hand" in message
     except ext("core.errors").SettingsError as exc:
         assert "Reset" in str(exc)
@@ -250,15 +249,15 @@ def test_reset_returns_to_the_seed(scene):
     obj = grown_surface(steps=300)
     assert len(obj.data.vertices) > 5
     assert bpy.ops.tpms.reset() == {'FINISHED'}
-    assert len(obj.data.vertices) == 5 and ext("operators.glue").cached(obj).iteration == 0
+    assert len(obj.data.vertices) == 5 and ext("operators.registry").cached(obj).iteration == 0
 
 
 def test_a_setting_change_takes_effect_at_the_next_grow(scene):
     obj = grown_surface(steps=100)
     obj.tpms.k = 50.0
     bpy.ops.tpms.grow(steps=10)
-    assert ext("operators.glue").cached(obj).settings.k == 50.0
-    assert ext("operators.glue").cached(obj).iteration == 110
+    assert ext("operators.registry").cached(obj).settings.k == 50.0
+    assert ext("operators.registry").cached(obj).iteration == 110
 
 
 def test_bake_gives_plain_objects_with_the_expected_face_counts(scene):
@@ -316,7 +315,7 @@ def test_record_stages_keeps_bakeable_snapshots(scene):
 
 def test_the_plots_change_as_growth_proceeds(scene):
     obj = grown_surface(steps=50)
-    plots = ext("panels.plots")
+    plots = ext("operators.plots")
     growth, lengths = plots.plot_images(obj)
     g0, l0 = np.array(growth.pixels[:]), np.array(lengths.pixels[:])
     bpy.ops.tpms.grow(steps=400)
@@ -426,7 +425,7 @@ def test_soap_mode_when_the_engine_has_it(scene, cell):
     bpy.ops.tpms.preset_apply(name=cell)  # the cell's soap preset
     assert obj.tpms.mode == 'SOAP'
     assert bpy.ops.tpms.grow(steps=4) == {'FINISHED'}
-    sim = ext("operators.glue").cached(obj)
+    sim = ext("operators.registry").cached(obj)
     assert len(obj.data.vertices) > 5 and sim.iteration == 4
     assert sim.constraints.residuals(sim.state).max() <= 1e-12 * obj.tpms.size
     assert evaluated_faces(obj) == 48 * len(obj.data.polygons)

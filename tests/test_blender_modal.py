@@ -48,7 +48,7 @@ def test_navigation_and_selection_pass_through(scene):
 def test_esc_and_right_click_restore_the_state_before_the_run(scene, key):
     obj = add_surface()
     bpy.ops.tpms.grow(steps=150)
-    before = ext("operators.glue").cached(obj).snapshot()
+    before = ext("operators.registry").cached(obj).snapshot()
     before_mesh = mesh_positions(obj).copy()
     obj, session, op = start(obj)
     obj.tpms.substeps = 100
@@ -56,11 +56,11 @@ def test_esc_and_right_click_restore_the_state_before_the_run(scene, key):
         modal(op, 'TIMER', 'NOTHING')
     assert session.sim.iteration > 150
     assert modal(op, key) == {'CANCELLED'}
-    sim = ext("operators.glue").cached(obj)
+    sim = ext("operators.registry").cached(obj)
     for name, arr in before.items():
         assert np.array_equal(arr, sim.snapshot()[name]), name
     assert np.array_equal(mesh_positions(obj), before_mesh)
-    stored, _ = ext("operators.glue").stored_snapshot(obj)
+    stored, _ = ext("operators.stored_state").stored_snapshot(obj)
     assert np.array_equal(stored["positions"], before["positions"])
     assert session not in ext("operators.grow").RUNNING
 
@@ -70,7 +70,7 @@ def test_enter_finishes_and_keeps_the_state(scene):
     for _ in range(3):
         modal(op, 'TIMER', 'NOTHING')
     assert modal(op, 'RET') == {'FINISHED'}
-    stored, _ = ext("operators.glue").stored_snapshot(obj)
+    stored, _ = ext("operators.stored_state").stored_snapshot(obj)
     assert np.array_equal(stored["positions"], session.sim.state.positions)
     assert ext("operators.grow").TPMS_OT_grow.bl_options >= {'REGISTER', 'UNDO'}
 
@@ -157,4 +157,4 @@ def test_the_add_on_disabled_mid_run_stops_it(scene):
 def test_invoke_in_background_runs_execute(scene):
     obj = add_surface()
     assert bpy.ops.tpms.grow('INVOKE_DEFAULT', steps=120) == {'FINISHED'}
-    assert ext("operators.glue").cached(obj).iteration == 120
+    assert ext("operators.registry").cached(obj).iteration == 120

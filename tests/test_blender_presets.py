@@ -125,7 +125,7 @@ def test_a_preset_applied_in_blender_gives_exactly_the_engines_settings(scene, n
     if settings.mode not in ext("core.settings").MODES:
         pytest.skip("mode not in the engine yet")
     bpy.ops.tpms.preset_apply(name=name)
-    glue = ext("operators.glue")
-    assert glue.settings_from_props(obj.tpms) == replace(settings, size=2.0)
+    settings_from_props = ext("operators.props_settings").settings_from_props
+    assert settings_from_props(obj.tpms) == replace(settings, size=2.0)
     obj.tpms.dt = 0.0015  # a user's own value is taken as it is shown
-    assert glue.settings_from_props(obj.tpms).dt == float(obj.tpms.dt)
+    assert settings_from_props(obj.tpms).dt == float(obj.tpms.dt)

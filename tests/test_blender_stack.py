@@ -140,8 +140,7 @@ SEAM_DEGREES = 0.1 if bpy.app.version >= (4, 5, 0) else 2.0
 
 def assert_consistently_oriented(obj, co, tris, normals, counts):
     a = obj.tpms.size
-    glue = ext("operators.glue")
-    sim = glue.cached(obj)
+    sim = ext("operators.registry").cached(obj)
     st = sim.state
     T = len(st.triangles)
     assert len(tris) == 48 * T * int(np.prod(counts))

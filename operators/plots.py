@@ -15,6 +15,7 @@ import numpy as np
 
 from ..core.simulation import HISTORY_COLUMNS
 from ..core.topology import spring_lengths
+from .registry import ensure_uid
 
 WIDTH, HEIGHT = 192, 96
 BACKGROUND = (0.12, 0.12, 0.12, 1.0)
@@ -93,9 +94,7 @@ def _image(name: str) -> bpy.types.Image:
 
 def update_plots(obj, sim) -> tuple:
     """Redraw the surface's two plot images from the simulation; returns (growth, lengths) images."""
-    from ..operators import glue
-
-    uid = glue.ensure_uid(obj)
+    uid = ensure_uid(obj)
     growth_name, lengths_name = image_names(uid)
     growth = _image(growth_name)
     growth.pixels.foreach_set(growth_pixels(sim.history, sim.cell, sim.size).ravel())

@@ -1,0 +1,113 @@
+"""An object's ``tpms`` properties <-> the engine's Settings.
+
+Every Settings field with a same-named property is read from it; fields without one come from
+``extra_settings`` (JSON, written when a preset names them), else keep the engine's default.  Float
+properties are float32 in Blender: the exact float64 value applied last is kept in
+``exact_values`` and used while the property still shows it.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import fields
+
+import numpy as np
+
+from ..core.errors import SettingsError
+from ..core.settings import MODES, Settings
+
+
+def _floats(text: str, what: str) -> tuple[float, ...]:
+    text = text.strip()
+    if not text:
+        return ()
+    try:
+        return tuple(float(v) for v in text.replace(";", ",").split(",") if v.strip())
+    except ValueError:
+        raise SettingsError(f"{what}: {text!r} is not a comma-separated list of numbers") from None
+
+
+SPECIAL = {"cell", "mode", "size", "length_levels", "ring_radii", "description"}
+
+
+def _plain_fields(props) -> list:
+    """Settings fields that a same-named property of ``props`` holds directly (numbers)."""
+    names = props.bl_rna.properties.keys()
+    return [f for f in fields(Settings) if f.name not in SPECIAL and f.name in names]
+
+
+def _exact(props) -> dict:
+    try:
+        return json.loads(props.exact_values) if props.exact_values else {}
+    except json.JSONDecodeError:
+        return {}
+
+
+def exact_float(props, name: str, exact: dict | None = None) -> float:
+    """A float property as float64: the exact value applied last, while the property still shows it."""
+    value = getattr(props, name)
+    known = (_exact(props) if exact is None else exact).get(name)
+    if isinstance(known, float) and np.float32(known) == np.float32(value):
+        return known
+    return float(value)
+
+
+def remember_exact(props, values: dict) -> None:
+    exact = _exact(props)
+    exact.update({k: float(v) for k, v in values.items()})
+    props.exact_values = json.dumps(exact)
+
+
+def settings_from_props(props) -> Settings:
+    """The core Settings of an object's ``tpms`` properties (validated)."""
+    names = {f.name for f in fields(Settings)}
+    values = {}
+    if props.extra_settings.strip():
+        try:
+            extra = json.loads(props.extra_settings)
+        except json.JSONDecodeError as exc:
+            raise SettingsError(f"extra settings are not JSON ({exc})") from None
+        for key, value in extra.items():
+            if key in names:
+                values[key] = tuple(value) if isinstance(value, list) else value
+    mode = props.mode.lower()
+    if mode not in MODES:
+        raise SettingsError(f"mode {props.mode} is not available in this version of the engine "
+                            f"(available: {', '.join(m.upper() for m in MODES)})")
+    exact = _exact(props)
+    values.update(cell=props.cell, mode=mode, size=exact_float(props, "size", exact))
+    for f in _plain_fields(props):
+        values[f.name] = exact_float(props, f.name, exact) if f.type == "float" else int(getattr(props, f.name))
+    values["length_levels"] = _floats(props.length_levels, "levels")
+    values["ring_radii"] = _floats(props.ring_radii, "ring radii") if props.lengths == 'MULTIPLE' else ()
+    if props.lengths == 'MULTIPLE' and not values["ring_radii"]:
+        raise SettingsError("multiple lengths need ring radii (fractions of L, comma-separated)")
+    values["description"] = props.description
+    try:
+        return Settings(**{k: v for k, v in values.items() if k in names}).validated()
+    except TypeError as exc:
+        raise SettingsError(str(exc)) from None
+
+
+def apply_settings(props, settings: Settings) -> None:
+    """Write core Settings into an object's ``tpms`` properties (size kept as it is in the scene)."""
+    props.cell = settings.cell.upper()
+    props.mode = settings.mode.upper()
+    plain = _plain_fields(props)
+    for f in plain:
+        setattr(props, f.name, getattr(settings, f.name))
+    remember_exact(props, {f.name: getattr(settings, f.name) for f in plain if f.type == "float"})
+    props.length_levels = ", ".join(repr(float(v)) for v in settings.length_levels)
+    rings = settings.ring_radii
+    props.lengths = 'MULTIPLE' if rings else 'SINGLE'
+    props.ring_radii = ", ".join(repr(float(v)) for v in rings)
+    props.description = settings.description
+    shown = SPECIAL | {f.name for f in plain}
+    extra = {}
+    for f in fields(Settings):
+        if f.name not in shown:
+            value = getattr(settings, f.name)
+            extra[f.name] = list(value) if isinstance(value, tuple) else value
+    props.extra_settings = json.dumps(extra) if extra else ""
+
+

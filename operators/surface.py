@@ -1,0 +1,44 @@
+"""What the operators acting on the active surface share: finding it, refusing, its figures, refreshing."""
+
+from __future__ import annotations
+
+from ..core.simulation import Simulation
+from . import plots, stack
+
+
+def active_surface(context):
+    obj = getattr(context, "active_object", None) or getattr(context, "object", None)
+    if obj is not None and obj.type == 'MESH' and obj.tpms.is_surface:
+        return obj
+    return None
+
+
+class SurfaceOperator:
+    """A mixin for operators on the active surface: available in Object Mode only."""
+
+    @classmethod
+    def poll(cls, context):
+        obj = active_surface(context)
+        return obj is not None and obj.mode == 'OBJECT'
+
+    def refuse(self, exc: Exception, obj=None) -> set:
+        """Report why the operator cannot run (and show it as the surface's status); it is cancelled."""
+        self.report({'ERROR'}, str(exc))
+        if obj is not None:
+            obj.tpms.status = str(exc)
+        return {'CANCELLED'}
+
+
+def figures(sim: Simulation) -> str:
+    """The status line of a growth."""
+    m = sim.metrics()
+    text = (f"TPMS: {m['particles']} particles, {m['springs']} springs, L {sim.ideal_length:.4g}, "
+            f"area error {100 * m['area_error']:+.2f} %, spacing spread {100 * m['length_cv']:.1f} %, "
+            f"iteration {sim.iteration}, level {min(sim.level + 1, len(sim.lengths))}/{len(sim.lengths)}")
+    return text + (" (finished)" if sim.finished else "")
+
+
+def refresh(obj, sim: Simulation) -> None:
+    """After a write: the stack's inputs and the plots."""
+    stack.update_stack(obj, len(sim.state.triangles))
+    plots.update_plots(obj, sim)
