@@ -8,10 +8,12 @@ fractions of the cell size ``a`` (L/a); the cell size itself is a scene distance
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
-CELL_ITEMS = [
-    ("P", "P (Schwarz)", "Schwarz P surface: the 1/48 orthoscheme of the cube, 4 mirrors"),
-    ("D", "D (Schwarz)", "Schwarz D surface: a patch bounded by mirrors and half-turn lines"),
-]
+from .core.cells import available_cells, load_cell
+from .core.settings import DEFAULT_MODE
+
+# every cell the engine has, from its data (core/cells/ and TPMS_DATA)
+CELL_ITEMS = [(name, load_cell(name).title, f"{load_cell(name).title}: grown in its kaleidoscopic cell, "
+               f"{load_cell(name).group_order} copies per module") for name in available_cells()]
 MODE_ITEMS = [
     ("SOAP", "Soap film", "Soap-film solver: the net relaxes towards a true minimal surface (area and spacing)"),
     ("THESIS", "Thesis", "The thesis's particle-spring model: springs only, one ideal length per level"),
@@ -56,7 +58,7 @@ class TPMS_ObjectSettings(bpy.types.PropertyGroup):
     size: FloatProperty(
         name="Cell Size", default=2.0, min=1e-4, soft_max=100.0, subtype='DISTANCE', unit='LENGTH',
         description="Edge a of the cubic cell, in scene length units (changing it resets the growth)")
-    mode: EnumProperty(name="Mode", items=MODE_ITEMS, default="THESIS",
+    mode: EnumProperty(name="Mode", items=MODE_ITEMS, default=DEFAULT_MODE.upper(),
                        description="Which model moves the particles (changing it resets the growth)")
 
     # --- growth (ideal-length schedule) --------------------------------------------------------

@@ -1,5 +1,10 @@
 """Kaleidoscopic cells as data: loaded from ``core/cells/<name>.json``, read-only.
 
+A cell is added by data alone: its JSON in ``core/cells/`` (or in the ``cells/`` folder of a folder
+named by the environment variable ``TPMS_DATA``, several separated by the path separator) and its
+presets; every list of cells (the CLI's ``--cell``, the Blender cell menu) comes from
+:func:`available_cells`.  docs/cells.md describes the keys.
+
 A cell is described in units of the cube edge ``a`` (``a = 1``); :func:`load_cell` scales nothing,
 callers multiply by their size.  Faces are convex polygons with outward normals (pointing away
 from the cell's interior); segments are straight cell edges or lines of the surface.
@@ -8,6 +13,7 @@ from the cell's interior); segments are straight cell edges or lines of the surf
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -129,17 +135,41 @@ def half_turn_matrix(point: np.ndarray, direction: np.ndarray) -> np.ndarray:
     return m
 
 
+def data_files(builtin: Path, kind: str) -> dict[str, Path]:
+    """Name -> file of the JSON files in ``builtin`` and in the folder ``kind`` ("cells", "presets")
+    of each folder named by ``TPMS_DATA``; the built-in ones win over a data folder's of the same name."""
+    roots = [Path(p) for p in os.environ.get("TPMS_DATA", "").split(os.pathsep) if p]
+    files = {}
+    for folder in [builtin] + [root / kind for root in roots]:
+        for path in sorted(folder.glob("*.json")):
+            files.setdefault(path.stem, path)
+    return files
+
+
+def _cell_files() -> dict[str, Path]:
+    return data_files(CELL_DIR, "cells")
+
+
 def available_cells() -> list[str]:
-    return sorted(p.stem for p in CELL_DIR.glob("*.json"))
+    return sorted(_cell_files())
 
 
-@lru_cache(maxsize=None)
-def load_cell(name: str) -> Cell:
-    """The cell called ``name`` (case-insensitive), e.g. ``"P"``."""
+def cell_name(name: str) -> str:
+    """The cell's own spelling of ``name`` (case-insensitive); CellError when there is no such cell."""
     by_lower = {n.lower(): n for n in available_cells()}
     if not isinstance(name, str) or name.lower() not in by_lower:
         raise CellError(f"unknown cell {name!r}; available: {', '.join(available_cells())}")
-    path = CELL_DIR / f"{by_lower[name.lower()]}.json"
+    return by_lower[name.lower()]
+
+
+def load_cell(name: str) -> Cell:
+    """The cell called ``name`` (case-insensitive), e.g. ``"P"``."""
+    return _load(cell_name(name))
+
+
+@lru_cache(maxsize=None)
+def _load(name: str) -> Cell:
+    path = _cell_files()[name]
     try:
         return _build_cell(json.loads(path.read_text()))
     except (KeyError, TypeError, ValueError) as exc:

@@ -10,7 +10,7 @@ import numpy as np
 
 
 def write_obj(path: Path, vertices: np.ndarray, faces: np.ndarray, comment: str = "") -> None:
-    """Triangles as a Wavefront OBJ in the cells.md frame (Z up), coordinates with %.17g."""
+    """Triangles as a Wavefront OBJ in the frame of docs/cells.md (Z up), coordinates with %.17g."""
     header = "".join(f"# {line}\n" for line in comment.splitlines())
     # one % over all numbers at once: three times faster than a format per line
     vertex_lines = ("v %.17g %.17g %.17g\n" * len(vertices)) % tuple(np.asarray(vertices, float).ravel().tolist())

@@ -7,12 +7,14 @@ import math
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
-from .cells import available_cells
+from .cells import cell_name, data_files
 from .errors import CellError, SettingsError
 
 PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
 PRESET_SCHEMA_VERSION = 1
 MODES = ("thesis", "soap")
+DEFAULT_MODE = "soap"  # the true minimal surface
+DEFAULT_PRESET = "P"
 QUALITIES = ("draft", "default", "fine")
 MIN_LENGTH = 0.002  # L/a; about 15 000 particles in the thesis's P patch
 MIN_LENGTH_BY_MODE = {"thesis": MIN_LENGTH, "soap": 0.0008}  # soap: about 120 000 particles in the P patch
@@ -21,7 +23,7 @@ MIN_LENGTH_BY_MODE = {"thesis": MIN_LENGTH, "soap": 0.0008}  # soap: about 120 0
 @dataclass(frozen=True)
 class Settings:
     cell: str = "P"
-    mode: str = "thesis"
+    mode: str = DEFAULT_MODE
     size: float = 650.0  # cube edge a, scene units
     length_levels: tuple[float, ...] = ()  # ideal lengths L/a, level by level; empty: start/target/rate
     length_start: float = 0.23
@@ -77,10 +79,7 @@ class Settings:
         return replace(self, length_target=target)
 
     def validated(self) -> "Settings":
-        if self.cell.lower() not in {c.lower() for c in available_cells()}:
-            raise SettingsError(f"unknown cell {self.cell!r}; available: {', '.join(available_cells())}")
-        if self.mode not in MODES:
-            raise SettingsError(f"unknown mode {self.mode!r}; available: {', '.join(MODES)}")
+        check_cell_and_mode(self.cell, self.mode)
         positive = ["size", "length_start", "length_target", "stiffness", "k", "dt",
                     "split_threshold", "collapse_threshold", "settle_tolerance"]
         for name in positive:
@@ -179,8 +178,22 @@ def _coerce(key: str, value, source: str):
     raise bad
 
 
+def check_cell_and_mode(cell: str, mode: str) -> None:
+    """SettingsError unless ``cell`` names a cell (any case) and ``mode`` is one of MODES."""
+    try:
+        cell_name(cell)
+    except CellError as exc:
+        raise SettingsError(str(exc)) from None
+    if mode not in MODES:
+        raise SettingsError(f"unknown mode {mode!r}; available: {', '.join(MODES)}")
+
+
+def _preset_files() -> dict[str, Path]:
+    return data_files(PRESET_DIR, "presets")
+
+
 def builtin_presets() -> list[str]:
-    return sorted(p.stem for p in PRESET_DIR.glob("*.json"))
+    return sorted(_preset_files())
 
 
 def load_preset(name_or_path: str) -> tuple[str, Settings]:
@@ -188,7 +201,7 @@ def load_preset(name_or_path: str) -> tuple[str, Settings]:
     path = Path(name_or_path)
     by_lower = {n.lower(): n for n in builtin_presets()}
     if name_or_path.lower() in by_lower:
-        path = PRESET_DIR / f"{by_lower[name_or_path.lower()]}.json"
+        path = _preset_files()[by_lower[name_or_path.lower()]]
     elif not path.suffix == ".json" or not path.is_file():
         raise SettingsError(
             f"unknown preset {name_or_path!r}; built-in: {', '.join(builtin_presets())}, or a path to a .json file")
@@ -201,10 +214,7 @@ def load_preset(name_or_path: str) -> tuple[str, Settings]:
 
 def preset_for(cell: str, mode: str, quality: str) -> str:
     """The built-in preset for a cell, mode and quality."""
-    if cell.lower() not in {c.lower() for c in available_cells()}:
-        raise SettingsError(f"unknown cell {cell!r}; available: {', '.join(available_cells())}")
-    if mode not in MODES:
-        raise SettingsError(f"unknown mode {mode!r}; available: {', '.join(MODES)}")
+    check_cell_and_mode(cell, mode)
     if quality not in QUALITIES:
         raise SettingsError(f"unknown quality {quality!r}; available: {', '.join(QUALITIES)}")
     # soap presets are named after the cell ("P", "P-fine"), the thesis's after cell and mode ("P-thesis")
@@ -213,6 +223,3 @@ def preset_for(cell: str, mode: str, quality: str) -> str:
         raise SettingsError(f"no built-in preset for cell {cell}, mode {mode}, quality {quality}")
     return name
 
-
-DEFAULT_PRESET = "P"
-DEFAULT_MODE = "soap"

@@ -15,8 +15,8 @@ or until ``level_step_cap`` iterations, after which ``converged`` is false.  The
 never looked at.  One iteration is one Newton step, or the final check (the first of a level also
 remeshes).
 
-The area window is a few Newton iterations (the presets: 2), not the issue's 100: that figure fits an
-explicit solver, whose area creeps; a Newton step from a gradient of at most 1e-8 A/a changes the area
+The area window is a few Newton iterations (the presets: 2), not 100: that figure fits an explicit
+solver, whose area creeps; a Newton step from a gradient of at most 1e-8 A/a changes the area
 by about the square of that, so once the gradient and move criteria hold, the area change over two
 steps (one of them on a reused factorization) is already at rounding level, and 98 more would only
 repeat it (tests: the larger of 100 and ten times the iterations after convergence change the area by
@@ -31,7 +31,7 @@ Where the cell says the patch is made of two halves exchanged by the half-turn a
 surface (P: b-c), only one half is solved, with that line as a boundary of sliding particles, and
 the state is the unfolded whole patch: the half-turn symmetry is then exact, and the whole patch's
 b-c is an interior feature line whose springs stay on it.  The line holds the patch away from the
-unstable "swelling" mode of an all-mirror patch (cells.md, "Stability").
+unstable "swelling" mode of an all-mirror patch (docs/cells.md).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Which particles are joined: the thesis's projected Delaunay, made a valid patch, and growth edits.
 
 The thesis (section 3.5, appendix II) joins particles by a 2D Delaunay triangulation of their
-projection on the cell's base plane.  P's projection along x is not convex (cells.md): its sides
+projection on the cell's base plane.  P's projection along x is not convex (docs/cells.md): its sides
 on the mirrors x = y and x = z are concave, and the particles sliding on those mirrors zigzag in
 it, so a plain Delaunay adds triangles outside the patch and pinches its boundary.  The product
 therefore triangulates in the cell's *chart*: the base plane straightened so that the mirrors the

@@ -5,9 +5,8 @@ from __future__ import annotations
 import bpy
 from bpy.props import EnumProperty, FloatProperty
 
-from ..core.cells import available_cells
 from ..core.errors import SettingsError
-from ..core.settings import DEFAULT_MODE, MODES, Settings, load_preset, preset_for
+from ..core.settings import DEFAULT_MODE, Settings, check_cell_and_mode, load_preset, preset_for
 from ..properties import CELL_ITEMS, DISPLAY_ITEMS, MODE_ITEMS
 from . import registry, stack
 from .props_settings import apply_settings, remember_exact, settings_from_props
@@ -23,13 +22,8 @@ def default_settings(cell: str, mode: str) -> Settings:
 
 def new_surface(context, cell: str, size: float, mode: str | None = None, display: str = "MODULE"):
     """A surface object (linked to the active collection, made active), seeded; raises SettingsError."""
-    if cell.lower() not in {c.lower() for c in available_cells()}:
-        raise SettingsError(f"cell {cell} is not available in this version of the engine "
-                            f"(available: {', '.join(available_cells())})")
-    mode = (mode or DEFAULT_MODE.upper()).lower()
-    if mode not in MODES:
-        raise SettingsError(f"mode {mode.upper()} is not available in this version of the engine "
-                            f"(available: {', '.join(m.upper() for m in MODES)})")
+    mode = (mode or DEFAULT_MODE).lower()
+    check_cell_and_mode(cell, mode)
     mesh = bpy.data.meshes.new(f"TPMS {cell}")
     obj = bpy.data.objects.new(f"TPMS {cell}", mesh)
     context.collection.objects.link(obj)

@@ -14,7 +14,7 @@ from dataclasses import fields
 import numpy as np
 
 from ..core.errors import SettingsError
-from ..core.settings import MODES, Settings
+from ..core.settings import Settings, check_cell_and_mode
 
 
 def _floats(text: str, what: str) -> tuple[float, ...]:
@@ -71,9 +71,7 @@ def settings_from_props(props) -> Settings:
             if key in names:
                 values[key] = tuple(value) if isinstance(value, list) else value
     mode = props.mode.lower()
-    if mode not in MODES:
-        raise SettingsError(f"mode {props.mode} is not available in this version of the engine "
-                            f"(available: {', '.join(m.upper() for m in MODES)})")
+    check_cell_and_mode(props.cell, mode)
     exact = _exact(props)
     values.update(cell=props.cell, mode=mode, size=exact_float(props, "size", exact))
     for f in _plain_fields(props):

@@ -72,8 +72,6 @@ def test_add_surface_seeds_the_cell_at_the_cursor(scene):
 
 @pytest.mark.parametrize("cell", ["P", "D"])
 def test_grow_keeps_every_constraint_and_the_stack_has_exact_face_counts(scene, cell):
-    if cell not in ext("core.cells").available_cells():
-        pytest.skip(f"cell {cell} not in the engine yet")
     obj = grown_surface(steps=500, cell=cell)
     registry = ext("operators.registry")
     assert obj.tpms.cell == cell and ext("operators.registry").cached(obj).cell.group_order == 48
@@ -189,8 +187,6 @@ def test_display_falls_back_when_the_face_count_is_too_high(scene, monkeypatch):
 
 @pytest.mark.parametrize("mode, first, then", [("THESIS", 230, 270), ("SOAP", 3, 4)])
 def test_save_mid_growth_reopen_and_grow_on_is_bit_identical(scene, tmp_path, mode, first, then):
-    if mode.lower() not in ext("core.settings").MODES:
-        pytest.skip("mode not in the engine yet")
     obj = grown_surface(steps=first, mode=mode)
     path = str(tmp_path / "mid.blend")
     bpy.ops.wm.save_as_mainfile(filepath=path)
@@ -398,30 +394,19 @@ def test_every_property_has_a_tooltip_with_what_it_does():
     assert "L/a" in props["length_start"].description and "milliseconds" in props["time_budget"].description
 
 
-def test_add_menu_and_cells_not_yet_in_the_engine(scene):
-    available = ext("core.cells").available_cells()
-    if "D" not in available:
-        with pytest.raises(RuntimeError, match="not available"):
-            bpy.ops.tpms.add_surface(cell='D')
-    else:
-        obj = add_surface(cell="D")
-        assert bpy.ops.tpms.grow(steps=200) == {'FINISHED'}
-        assert len(obj.data.vertices) > 5
-        obj.tpms.weld = True
-        assert realized_faces(obj)[0] == 48 * len(obj.data.polygons)
+def test_add_menu_adds_every_cell_of_the_engine(scene):
+    assert ext("core.cells").available_cells() == ["D", "P"]
+    obj = add_surface(cell="D")
+    assert bpy.ops.tpms.grow(steps=200) == {'FINISHED'}
+    assert len(obj.data.vertices) > 5
+    obj.tpms.weld = True
+    assert realized_faces(obj)[0] == 48 * len(obj.data.polygons)
 
 
 @pytest.mark.parametrize("cell", ["P", "D"])
 def test_soap_mode_when_the_engine_has_it(scene, cell):
-    modes = ext("core.settings").MODES
-    if cell not in ext("core.cells").available_cells():
-        pytest.skip(f"cell {cell} not in the engine yet")
     obj = add_surface(cell=cell)
     obj.tpms.mode = 'SOAP'
-    if "soap" not in modes:
-        with pytest.raises(RuntimeError, match="not available"):
-            bpy.ops.tpms.grow(steps=10)
-        return
     bpy.ops.tpms.preset_apply(name=cell)  # the cell's soap preset
     assert obj.tpms.mode == 'SOAP'
     assert bpy.ops.tpms.grow(steps=4) == {'FINISHED'}
