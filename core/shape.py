@@ -44,7 +44,6 @@ class ElementGeometry:
         self.segment_bits = ((1 << self.segment_count) - 1) << self.face_count
         self.face_bits = (1 << self.face_count) - 1
         self.mirror_bits = cell.mirror_bits
-        self._groups_of = None
 
     def combined_mask(self, on_faces: np.ndarray, on_segments: np.ndarray) -> np.ndarray:
         return on_faces | (on_segments << self.face_count)
@@ -65,57 +64,8 @@ class ElementGeometry:
         return kind, cid
 
     def project(self, positions: np.ndarray, kind: np.ndarray, cid: np.ndarray) -> np.ndarray:
-        """Every particle exactly on its constraint (fixed ones stay where they are).
-
-        The same as CellConstraints' projection, vectorized over all particles of a kind: the
-        plane and segment projections at once, the polygon and cell clamps only for the few
-        particles outside them.
-        """
-        # the same constraint arrays come back many times between topology edits (which replace them)
-        if self._groups_of is None or self._groups_of[0] is not kind or self._groups_of[1] is not cid:
-            self._groups_of = (kind, cid, self._projection_plan(kind, cid))
-        face, fn, fo, en, eo, fcid, seg, p0, d, inv, free = self._groups_of[2]
-        out = positions.copy()
-        if len(face):
-            q = np.take(positions, face, axis=0)
-            q -= (dot_rows(q, fn) - fo)[:, None] * fn
-            inside = en[:, :, 0] * q[:, 0, None] + en[:, :, 1] * q[:, 1, None] + en[:, :, 2] * q[:, 2, None]
-            outside = np.flatnonzero((inside < eo).any(axis=1))
-            for f in np.unique(fcid[outside]):  # clamped to the polygon: rare
-                sel = outside[fcid[outside] == f]
-                q[sel] = self.constraints.faces[f].closest(q[sel])
-            out[face] = q
-        if len(seg):
-            t = np.clip(dot_rows(np.take(positions, seg, axis=0) - p0, d) * inv, 0.0, 1.0)
-            out[seg] = p0 + t[:, None] * d
-        if len(free):
-            c = self.constraints
-            pf = np.take(positions, free, axis=0)
-            outside = np.flatnonzero((pf @ c.normals.T > c.offsets).any(axis=1))
-            if len(outside):
-                out[free[outside]] = c.clamp_into_cell(pf[outside])
-        return out
-
-    def _projection_plan(self, kind: np.ndarray, cid: np.ndarray):
-        c = self.constraints
-        face = np.flatnonzero(kind == FACE)
-        fcid = cid[face].astype(np.int64)
-        fn = c.normals[fcid]
-        fo = c.offsets[fcid]
-        k = max(len(poly.polygon) for poly in c.faces)
-        # per face its polygon's inward edge normals, padded with never-violated rows
-        en_face = np.zeros((len(c.faces), k, 3))
-        eo_face = np.full((len(c.faces), k), -np.inf)
-        for f, poly in enumerate(c.faces):
-            en_face[f, :len(poly.polygon)] = poly.edge_normals
-            eo_face[f, :len(poly.polygon)] = poly.edge_offsets
-        seg = np.flatnonzero(kind == SEGMENT)
-        ends = c.segments[cid[seg].astype(np.int64)]
-        p0 = ends[:, 0]
-        d = ends[:, 1] - ends[:, 0]
-        inv = 1.0 / dot_rows(d, d)
-        free = np.flatnonzero(kind == FREE)
-        return face, fn, fo, en_face[fcid], eo_face[fcid], fcid, seg, p0, d, inv, free
+        """Every particle exactly on its constraint (:meth:`CellConstraints.project_arrays`)."""
+        return self.constraints.project_arrays(positions, kind, cid)
 
     def directions(self, normals: np.ndarray, kind: np.ndarray, cid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per particle the unit shape direction ``d`` (0 where none) and, for particles that move in

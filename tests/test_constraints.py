@@ -1,6 +1,6 @@
 import numpy as np
 
-from tpms_grower.core.cells import load_cell
+from tpms_grower.core.cells import FACE, FIXED, SEGMENT, load_cell
 from tpms_grower.core.constraints import CellConstraints
 from tpms_grower.core.mesh import closest_on_segment
 
@@ -45,3 +45,18 @@ def test_free_points_are_clamped_into_the_cell():
     x, y, z = points.T
     was_inside = (0 <= y) & (y <= x) & (x <= z) & (z <= A / 2)
     np.testing.assert_array_equal(q[was_inside], points[was_inside])
+
+
+def test_the_grouped_and_the_vectorized_projections_agree(grown_thesis):
+    """The thesis mode's grouped projection and the soap mode's vectorized one put every particle at
+    the same place (to rounding) on its face polygon, segment, in the cell, or where it is (fixed)."""
+    sim = grown_thesis
+    st = sim.state
+    rng = np.random.default_rng(3)
+    proposed = st.positions + rng.normal(scale=0.05 * sim.size, size=st.positions.shape)
+    grouped = sim.constraints.project(st, proposed)
+    vectorized = sim.constraints.project_arrays(proposed, st.kind, st.constraint)
+    movable = st.kind != FIXED
+    assert movable.sum() > 50 and (st.kind == FACE).sum() > 10 and (st.kind == SEGMENT).sum() >= 2
+    assert np.abs(grouped[movable] - vectorized[movable]).max() <= 1e-12 * sim.size
+    assert np.array_equal(grouped[~movable], st.positions[~movable])
