@@ -1,25 +1,39 @@
 """The command line: ``python -m tpms_grower grow [options]`` grows a patch and writes its files.
 
-Bad input gets one line on stderr and exit code 2; the output folder appears only when the run
-succeeded (it is written beside its final place and renamed).
+Every expected failure is one line on stderr: bad input exit 2 (before anything is written), a
+growth that stops (divergence, a cap) exit 1 with its last good state written, an I/O failure exit
+1, an interrupt 128 + the signal (130 for Ctrl-C).  An unexpected error prints one line and the path
+of a log file holding its traceback.  The output folder is the product's alone (outputs.py).
 """
 
 from __future__ import annotations
 
 import argparse
 import shutil
+import signal
 import sys
 import tempfile
 import time
+import traceback
 from dataclasses import replace
 from pathlib import Path
 
 EXIT_BAD_INPUT = 2
 EXIT_GROWTH_FAILED = 1
+VALUE_OPTIONS = ("--size", "--length", "--k", "--seed", "--max-particles")
 
 
 class InputError(Exception):
     """One line for the user; exit code 2."""
+
+
+class Interrupted(BaseException):
+    """A signal asked the process to stop (a BaseException, as KeyboardInterrupt: nothing catches it
+    on the way out but the clean-up)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
 
 
 class _Parser(argparse.ArgumentParser):
@@ -44,22 +58,41 @@ def build_parser() -> argparse.ArgumentParser:
     grow.add_argument("--length", type=float, help="target ideal spring length, as a fraction of a")
     grow.add_argument("--k", type=float, help="tension factor k (stretched springs pull k times harder)")
     grow.add_argument("--seed", type=int, help="random seed")
+    grow.add_argument("--max-particles", type=int, help="the largest patch allowed (default 1 000 000)")
     grow.add_argument("--out", type=Path, help="output folder (default ./tpms_out/<preset>/)")
     return parser
+
+
+def _joined_values(argv: list[str]) -> list[str]:
+    """``--size -inf`` as ``--size=-inf``: argparse takes a value starting with '-' that is not a plain
+    negative number for an option."""
+    out = []
+    for arg in argv:
+        if out and out[-1] in VALUE_OPTIONS and arg.startswith("-") and arg[1:2].isalpha():
+            out[-1] = f"{out[-1]}={arg}"
+        else:
+            out.append(arg)
+    return out
 
 
 def resolve_settings(args):
     from .core.settings import DEFAULT_MODE, DEFAULT_PRESET, load_preset, preset_for
 
-    if args.preset and (args.cell or args.mode or args.quality):
+    for option in ("preset", "cell", "mode", "quality"):
+        value = getattr(args, option)
+        if value is not None and not value.strip():
+            raise InputError(f"--{option} must not be empty")
+    chosen = [args.cell, args.mode, args.quality]
+    if args.preset is not None and any(v is not None for v in chosen):
         raise InputError("--preset cannot be combined with --cell, --mode or --quality")
-    if args.preset:
+    if args.preset is not None:
         name, settings = load_preset(args.preset)
-    elif args.cell or args.mode or args.quality:
+    elif any(v is not None for v in chosen):
         name, settings = load_preset(preset_for(args.cell or "p", args.mode or DEFAULT_MODE, args.quality or "default"))
     else:
         name, settings = load_preset(DEFAULT_PRESET)
-    overrides = {k: v for k, v in (("size", args.size), ("k", args.k), ("seed", args.seed)) if v is not None}
+    overrides = {k: v for k, v in (("size", args.size), ("k", args.k), ("seed", args.seed),
+                                   ("max_particles", args.max_particles)) if v is not None}
     settings = replace(settings, **overrides)
     if args.length is not None:
         if not args.length > 0:  # also catches NaN, before it reaches the schedule
@@ -68,42 +101,28 @@ def resolve_settings(args):
     return name, settings.validated()
 
 
-def _prepare_output(out: Path) -> Path:
-    """A fresh temporary folder beside ``out``, proving the place is writable before the run."""
-    if out.exists() and not out.is_dir():
-        raise InputError(f"output path {out} exists and is not a folder")
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        return Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    except OSError as exc:
-        raise InputError(f"cannot write to {out.parent}: {exc.strerror or exc}") from None
-
-
-def _publish(tmp: Path, out: Path) -> None:
-    old = None
-    if out.exists():
-        old = out.with_name(f".{out.name}.old-{time.time_ns()}")
-        out.rename(old)
-    tmp.rename(out)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-
-
 def grow(args) -> int:
+    from . import outputs
     from .core.errors import SettingsError
 
     try:
         name, settings = resolve_settings(args)
-    except SettingsError as exc:
+        out = outputs.target_folder(args.out if args.out is not None else outputs.default_folder(name))
+        partial = outputs.partial_folder(out)
+    except (SettingsError, outputs.OutputError) as exc:
         raise InputError(str(exc)) from None
-    out = args.out if args.out is not None else Path("tpms_out") / name
-    tmp = _prepare_output(out)
     try:
-        run_growth(name, settings, tmp)
-        _publish(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        report = run_growth(name, settings, partial)
+        outputs.publish(partial, out)
+    except outputs.OutputError as exc:
+        raise InputError(str(exc)) from None
+    finally:
+        if partial.exists():
+            shutil.rmtree(partial, ignore_errors=True)
+    if report["stopped"]:
+        print(f"tpms_grower: the growth stopped: {report['stopped']}; written to {out}/ (converged: false)",
+              file=sys.stderr)
+        return EXIT_GROWTH_FAILED
     print(f"wrote {out}/", file=sys.stderr)
     return 0
 
@@ -113,6 +132,7 @@ def run_growth(preset_name: str, settings, folder: Path) -> dict:
     from .core import io
     from .core.metrics import mesh_topology
     from .core.simulation import HISTORY_COLUMNS, Simulation
+    from .core.errors import LimitExceeded, SolverDiverged, TopologyError
     from .core.symmetry import reflect
 
     sim = Simulation(settings)
@@ -124,7 +144,11 @@ def run_growth(preset_name: str, settings, folder: Path) -> dict:
               f"springs {r['springs']}  iteration {r['iteration']}", file=sys.stderr)
 
     started = time.perf_counter()
-    sim.run(progress=progress)
+    stopped = None
+    try:
+        sim.run(progress=progress)
+    except (SolverDiverged, LimitExceeded, TopologyError) as exc:  # the simulation kept its last good state
+        stopped = str(exc)
     seconds = time.perf_counter() - started
 
     st = sim.state
@@ -137,7 +161,12 @@ def run_growth(preset_name: str, settings, folder: Path) -> dict:
     m = sim.metrics()
     topology = mesh_topology(len(module.vertices), module.faces)
     report = {"cell": sim.cell.name, "mode": settings.mode, "preset": preset_name, "size": sim.size, **m}
+    if stopped:
+        report["converged"] = False
     report.update(
+        written_by="tpms_grower",
+        files=sorted(p.name for p in folder.iterdir()) + ["report.json"],
+        stopped=stopped,
         module_triangles=len(module.faces),
         seconds=seconds,
         valence_histogram={str(k): v for k, v in m["valence_histogram"].items()},
@@ -156,14 +185,33 @@ def run_growth(preset_name: str, settings, folder: Path) -> dict:
 
 
 def main(argv=None) -> int:
-    from .core.errors import SolverDiverged, TopologyError
-
+    for signum in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(signum, _raise_interrupted)
+    if hasattr(signal, "SIGXFSZ"):  # a file-size limit: a write fails with EFBIG instead of killing us
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     try:
-        args = build_parser().parse_args(argv)
+        args = build_parser().parse_args(_joined_values(list(sys.argv[1:] if argv is None else argv)))
         return grow(args)
     except InputError as exc:
-        print(f"tpms_grower: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except (SolverDiverged, TopologyError) as exc:
-        print(f"tpms_grower: the growth stopped: {exc}", file=sys.stderr)
-        return EXIT_GROWTH_FAILED
+        return _fail(f"error: {exc}", EXIT_BAD_INPUT)
+    except KeyboardInterrupt:
+        return _fail("interrupted (SIGINT): nothing written", 128 + signal.SIGINT)
+    except Interrupted as exc:
+        return _fail(f"interrupted ({exc}): nothing written", 128 + exc.signum)
+    except OSError as exc:
+        return _fail(f"cannot write the output: {exc.strerror or exc}"
+                     f"{f' ({exc.filename})' if exc.filename else ''}: nothing written", EXIT_GROWTH_FAILED)
+    except Exception as exc:  # a defect: one line, the traceback in a log file
+        with tempfile.NamedTemporaryFile("w", prefix="tpms_grower-error-", suffix=".log", delete=False) as log:
+            traceback.print_exc(file=log)
+        return _fail(f"internal error ({type(exc).__name__}: {str(exc)[:200]}); the traceback is in {log.name}",
+                     EXIT_GROWTH_FAILED)
+
+
+def _raise_interrupted(signum, _frame):
+    raise Interrupted(signum)
+
+
+def _fail(message: str, code: int) -> int:
+    print(f"tpms_grower: {message}", file=sys.stderr)
+    return code

@@ -15,3 +15,11 @@ class TopologyError(RuntimeError):
 
 class SolverDiverged(RuntimeError):
     """The state became non-finite; the last good state is kept."""
+
+
+class LimitExceeded(RuntimeError):
+    """The growth passed a cap of its settings (``max_particles``); the last good state is kept."""
+
+
+# What a growth raises for its user (each message one line): the CLI and the operators report these.
+GROWTH_ERRORS = (SettingsError, CellError, TopologyError, SolverDiverged, LimitExceeded)

@@ -13,29 +13,34 @@ from __future__ import annotations
 import math
 
 from .cells import load_cell
-from .settings import Settings
 
 PARTICLE_AREA = math.sqrt(3.0) / 2.0
 MEAN_EDGE = {"thesis": 1.0, "soap": 0.8}  # mean edge / L of grown nets (see above)
 
 
-def patch_particles(settings: Settings) -> int:
-    """Estimated particles of the grown patch (the solver's state) at the schedule's last length."""
+def patch_particles(settings) -> int:
+    """Estimated particles of the grown patch (the solver's state) at the schedule's last length.
+
+    With ring radii (the thesis's multiple lengths) the shortest spring, twice the smallest radius,
+    sets the spacing: an upper bound, so that no setting slips past the particle cap.
+    """
     cell = load_cell(settings.cell)
     edge = min(settings.levels()) * MEAN_EDGE[settings.mode]
+    if settings.ring_radii:
+        edge *= min(1.0, 2 * min(settings.ring_radii))
     patch_area = cell.reference_area / cell.copies_per_unit_cell
     return max(len(cell.seed), int(round(patch_area / (PARTICLE_AREA * edge * edge))))
 
 
-def module_copies(settings: Settings) -> int:
+def module_copies(settings) -> int:
     return load_cell(settings.cell).group_order
 
 
-def strut_length(settings: Settings) -> float:
+def strut_length(settings) -> float:
     """The final ideal length L in scene units (the strut length of the grown net)."""
     return float(min(settings.levels()) * settings.size)
 
 
-def lattice_particles(settings: Settings, counts: tuple[int, int, int]) -> int:
+def lattice_particles(settings, counts: tuple[int, int, int]) -> int:
     """Estimated vertices of the lattice of ``counts`` modules (before welding, an upper bound)."""
     return patch_particles(settings) * module_copies(settings) * counts[0] * counts[1] * counts[2]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
@@ -12,12 +13,46 @@ from .errors import CellError, SettingsError
 
 PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
 PRESET_SCHEMA_VERSION = 1
+PRESET_SIZE_LIMIT = 1_000_000  # bytes
+PRESET_DEPTH_LIMIT = 8  # nesting of lists and objects
 MODES = ("thesis", "soap")
 DEFAULT_MODE = "soap"  # the true minimal surface
 DEFAULT_PRESET = "P"
 QUALITIES = ("draft", "default", "fine")
 MIN_LENGTH = 0.002  # L/a; about 15 000 particles in the thesis's P patch
 MIN_LENGTH_BY_MODE = {"thesis": MIN_LENGTH, "soap": 0.0008}  # soap: about 120 000 particles in the P patch
+MAX_LENGTH = 0.5  # L/a; longer springs do not fit the cell (the thesis's solver diverges at 0.7)
+MAX_LEVELS = 64
+MAX_DESCRIPTION = 2000  # characters
+
+# Every number a setting may take: (smallest, largest), both included; every value is also finite.
+# The Blender properties take their hard limits from here, so no value is clamped without a word.
+BOUNDS = {
+    "size": (1e-6, 1e6),
+    "length_start": (1e-6, 1.0),
+    "length_target": (1e-6, 1.0),
+    "length_rate": (1e-3, 0.999),
+    "stiffness": (1e-9, 1e6),
+    "k": (1e-9, 1e6),
+    "dt": (1e-9, 10.0),
+    "damping": (0.0, 0.999),
+    "split_threshold": (1.01, 10.0),
+    "collapse_threshold": (1e-3, 0.99),
+    "topology_every": (1, 100_000),
+    "settle_tolerance": (1e-12, 1.0),
+    "level_step_cap": (1, 100_000),
+    "seed": (0, 2**31 - 1),
+    "newton_per_level": (1, 1000),
+    "refactor_every": (1, 1000),
+    "remesh_passes": (1, 10),
+    "relax_iterations": (0, 10_000),
+    "final_relax_iterations": (0, 100_000),
+    "area_window": (1, 1000),
+    "spacing_rounds": (0, 100),
+    "final_spacing_rounds": (0, 100),
+    "spacing_band": (1.01, 1.99),
+    "max_particles": (1, 100_000_000),
+}
 
 
 @dataclass(frozen=True)
@@ -51,6 +86,7 @@ class Settings:
     # edge-length outliers (the defects they make are inherited by every finer level)
     final_spacing_rounds: int = 0  # the same in the last level's remeshing pass
     spacing_band: float = 1.25  # ... longer than this times the mean edge, or shorter than 2 minus it
+    max_particles: int = 1_000_000  # the patch may not grow larger (estimated before, checked every iteration)
     description: str = ""
 
     def levels(self) -> tuple[float, ...]:
@@ -78,55 +114,61 @@ class Settings:
             return replace(self, length_levels=kept + (target,))
         return replace(self, length_target=target)
 
+    def level_count(self) -> int:
+        """How many levels :meth:`levels` has, computed without building them."""
+        if self.length_levels:
+            return len(self.length_levels)
+        if self.length_target >= self.length_start:
+            return 1
+        return 1 + math.ceil(math.log(self.length_target / self.length_start) / math.log(self.length_rate) - 1e-9)
+
     def validated(self) -> "Settings":
+        """These settings, when every value is of its type and within BOUNDS, the schedule has at most
+        MAX_LEVELS levels within the mode's lengths and the estimated patch stays within
+        ``max_particles``; else SettingsError with one line saying which value and why."""
         check_cell_and_mode(self.cell, self.mode)
-        positive = ["size", "length_start", "length_target", "stiffness", "k", "dt",
-                    "split_threshold", "collapse_threshold", "settle_tolerance"]
-        for name in positive:
+        for name, (low, high) in BOUNDS.items():
+            _check_number(name, getattr(self, name), low, high, _FIELD_TYPES[name] == "int")
+        for name in ("length_levels", "ring_radii"):
             value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-                raise SettingsError(f"{name} must be a positive finite number, got {value!r}")
-        for value in self.length_levels:
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-                raise SettingsError(f"length_levels must be positive finite numbers, got {value!r}")
+            if not isinstance(value, tuple) or len(value) > MAX_LEVELS:
+                raise SettingsError(f"{name} must be a list of at most {MAX_LEVELS} numbers")
+            for v in value:
+                _check_number(name, v, 0.0, 1.0, False, open_low=True)
         if any(b >= a for a, b in zip(self.length_levels, self.length_levels[1:])):
             raise SettingsError("length_levels must decrease")
         if not 0 < self.length_rate < 1:
             raise SettingsError(f"length_rate must be between 0 and 1, got {self.length_rate!r}")
         if self.length_target > self.length_start and not self.length_levels:
             raise SettingsError("length_target must not exceed length_start")
+        if self.level_count() > MAX_LEVELS:
+            raise SettingsError(f"the schedule has {self.level_count():,} levels, more than {MAX_LEVELS}: "
+                                f"raise length_rate's distance from 1 or give length_levels")
         smallest = MIN_LENGTH_BY_MODE[self.mode]
         if min(self.levels()) < smallest:
             raise SettingsError(f"ideal length L/a = {min(self.levels()):g} is below the smallest supported {smallest:g}")
-        if max(self.levels()) > 1:
-            raise SettingsError(f"ideal length L/a = {max(self.levels()):g} is larger than the cell")
-        if not 0 <= self.damping < 1:
-            raise SettingsError(f"damping must be in [0, 1), got {self.damping!r}")
-        if self.collapse_threshold >= self.split_threshold:
-            raise SettingsError(
-                f"collapse_threshold {self.collapse_threshold:g} must be below split_threshold {self.split_threshold:g}")
+        if max(self.levels()) > MAX_LENGTH:
+            raise SettingsError(f"ideal length L/a = {max(self.levels()):g} is larger than {MAX_LENGTH:g}: "
+                                f"longer springs do not fit the cell")
         # The thesis's collapse has no long-edge check (the soap remeshing refuses a collapse that would
         # make an edge longer than split_threshold * L), so there the halves of a split must stay.
         if self.mode == "thesis" and 2 * self.collapse_threshold >= self.split_threshold:
             raise SettingsError(
                 f"collapse_threshold {self.collapse_threshold:g} must be below half the split_threshold "
                 f"{self.split_threshold:g}, or the halves of a split spring would be collapsed again")
-        for name in ("topology_every", "level_step_cap", "newton_per_level", "refactor_every", "remesh_passes",
-                     "area_window"):
-            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
-                raise SettingsError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
-        if not 1 < self.spacing_band < 2:
-            raise SettingsError(f"spacing_band must be between 1 and 2, got {self.spacing_band!r}")
-        for name in ("relax_iterations", "final_relax_iterations", "spacing_rounds", "final_spacing_rounds"):
-            if not isinstance(getattr(self, name), int) or getattr(self, name) < 0:
-                raise SettingsError(f"{name} must be a non-negative integer, got {getattr(self, name)!r}")
-        if not isinstance(self.seed, int) or self.seed < 0:
-            raise SettingsError(f"seed must be a non-negative integer, got {self.seed!r}")
-        for value in self.ring_radii:
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or not 0 < value <= 1:
-                raise SettingsError(f"ring_radii must be fractions of L in (0, 1], got {value!r}")
+        if self.topology_every > self.level_step_cap:
+            raise SettingsError(f"topology_every {self.topology_every} must not exceed level_step_cap "
+                                f"{self.level_step_cap}: a level would end before its first topology pass")
         if any(b > a for a, b in zip(self.ring_radii, self.ring_radii[1:])):
             raise SettingsError("ring_radii must not increase (largest ring first)")
+        if not isinstance(self.description, str) or len(self.description) > MAX_DESCRIPTION:
+            raise SettingsError(f"description must be text of at most {MAX_DESCRIPTION} characters")
+        from .estimate import patch_particles
+
+        expected = patch_particles(self)
+        if expected > self.max_particles:
+            raise SettingsError(f"about {expected:,} particles estimated in the patch, more than max_particles "
+                                f"{self.max_particles:,}: a longer target length, or raise max_particles")
         return self
 
     def to_json_dict(self) -> dict:
@@ -139,16 +181,43 @@ class Settings:
 _FIELD_TYPES = {f.name: f.type for f in fields(Settings)}
 
 
+def _check_number(name: str, value, low, high, integer: bool, open_low: bool = False) -> None:
+    """SettingsError unless ``value`` is an int (``integer``) or a finite number within [low, high]
+    (``open_low``: (low, high])."""
+    ok = not isinstance(value, bool) and isinstance(value, int if integer else (int, float))
+    if ok and not integer:
+        try:
+            ok = math.isfinite(float(value))
+        except OverflowError:  # an integer beyond any float
+            ok = False
+    if ok:
+        ok = (low < value if open_low else low <= value) and value <= high
+    if not ok:
+        kind = "an integer" if integer else "a number"
+        raise SettingsError(f"{name} must be {kind} in {'(' if open_low else '['}{low:g}, {high:g}], got "
+                            f"{_shown(value)}")
+
+
+def _shown(value) -> str:
+    """A value for a message: at most 40 characters (a 5 000-digit integer is not repeated)."""
+    try:
+        text = repr(value)
+    except ValueError:  # an integer with more digits than Python prints
+        return f"an integer of over {sys.get_int_max_str_digits()} digits"
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
 def settings_from_dict(data: dict, source: str) -> Settings:
     """Settings from a preset's JSON object; unknown keys and wrong types are errors."""
     if not isinstance(data, dict):
         raise SettingsError(f"preset {source}: not a JSON object")
-    if data.get("schema_version") != PRESET_SCHEMA_VERSION:
+    version = data.get("schema_version")
+    if type(version) is not int or version != PRESET_SCHEMA_VERSION:  # not True, not 1.0
         raise SettingsError(f"preset {source}: schema_version must be {PRESET_SCHEMA_VERSION}")
     values = {}
     for key, value in data.items():
-        if key in ("schema_version", "name", "expected_particles"):  # about the preset, not settings
-            continue
+        if key in ("schema_version", "name", "expected_particles", "blender"):  # about the preset, or
+            continue  # the Blender extension's display options (operators/presets.py reads them)
         if key not in _FIELD_TYPES:
             raise SettingsError(f"preset {source}: unknown key {key!r}")
         values[key] = _coerce(key, value, source)
@@ -169,12 +238,14 @@ def _coerce(key: str, value, source: str):
         if isinstance(value, bool) or not isinstance(value, int):
             raise bad
         return value
-    if kind == "float":
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise bad
-        return float(value)
-    if isinstance(value, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
-        return tuple(float(v) for v in value)
+    number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)
+    try:
+        if kind == "float" and number(value):
+            return float(value)
+        if kind != "float" and isinstance(value, list) and all(number(v) for v in value):
+            return tuple(float(v) for v in value)
+    except OverflowError:  # an integer beyond any float
+        raise SettingsError(f"preset {source}: {key} is too large ({_shown(value)})") from None
     raise bad
 
 
@@ -205,11 +276,37 @@ def load_preset(name_or_path: str) -> tuple[str, Settings]:
     elif not path.suffix == ".json" or not path.is_file():
         raise SettingsError(
             f"unknown preset {name_or_path!r}; built-in: {', '.join(builtin_presets())}, or a path to a .json file")
+    return path.stem, settings_from_dict(read_preset_json(path), path.name)
+
+
+def read_preset_json(path: Path):
+    """The JSON of a preset file, at most PRESET_SIZE_LIMIT bytes and PRESET_DEPTH_LIMIT deep."""
     try:
-        data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise SettingsError(f"preset {path.name}: cannot be read as JSON ({exc})") from None
-    return path.stem, settings_from_dict(data, path.name)
+        if path.stat().st_size > PRESET_SIZE_LIMIT:
+            raise SettingsError(f"preset {path.name}: {path.stat().st_size:,} bytes, more than a preset can be "
+                                f"({PRESET_SIZE_LIMIT:,})")
+        return parse_preset_text(path.read_text(), path.name)
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SettingsError(f"preset {path.name}: cannot be read ({exc})") from None
+
+
+def parse_preset_text(text: str, source: str):
+    """JSON text of a preset, parsed within the size and depth limits; SettingsError otherwise."""
+    if len(text) > PRESET_SIZE_LIMIT:
+        raise SettingsError(f"preset {source}: more than {PRESET_SIZE_LIMIT:,} characters")
+    depth = deepest = 0
+    for ch in text:  # brackets inside strings count too: a bound, not a parse
+        if ch in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif ch in "]}":
+            depth -= 1
+    if deepest > PRESET_DEPTH_LIMIT:
+        raise SettingsError(f"preset {source}: nested {deepest} deep, more than {PRESET_DEPTH_LIMIT}")
+    try:
+        return json.loads(text)
+    except ValueError as exc:  # JSONDecodeError, or an integer of more digits than Python converts
+        raise SettingsError(f"preset {source}: cannot be read as JSON ({str(exc)[:120]})") from None
 
 
 def preset_for(cell: str, mode: str, quality: str) -> str:

@@ -13,6 +13,7 @@ import numpy as np
 from .cells import load_cell
 from .constraints import CellConstraints
 from .engine import Event
+from .errors import LimitExceeded
 from .metrics import history_metrics, patch_metrics, shape_metrics
 from .settings import Settings
 from .mesh import edges_of
@@ -81,7 +82,11 @@ class Simulation:
             self._iterate()
 
     def _iterate(self) -> Event:
-        self.state, event = self.engine.iterate(self)
+        state, event = self.engine.iterate(self)
+        if state.particle_count > self.settings.max_particles:  # checked at every iteration
+            raise LimitExceeded(f"the patch grew to {state.particle_count:,} particles at iteration {self.iteration}, "
+                                f"more than max_particles {self.settings.max_particles:,}; the last good state is kept")
+        self.state = state
         self.iteration += 1
         self.level_iteration += 1
         if event is Event.LEVEL_ENDED and not self.finished:
@@ -108,8 +113,10 @@ class Simulation:
 
     # --- figures ---------------------------------------------------------------------------
     def metrics(self) -> dict:
-        m = patch_metrics(self.cell, self.constraints, self.state, self.ideal_length)
-        m.update(shape_metrics(self.cell, self.constraints, self.state))  # both modes: their error is visible
+        """Every figure of the current state (those a degenerate net has none of are NaN)."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            m = patch_metrics(self.cell, self.constraints, self.state, self.ideal_length)
+            m.update(shape_metrics(self.cell, self.constraints, self.state))  # both modes: their error is visible
         m.update(iterations=self.iteration, level=self.level, levels=len(self.lengths), finished=self.finished)
         m.update(self.engine.metrics(self))
         return m

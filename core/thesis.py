@@ -152,7 +152,7 @@ class ThesisEngine:
         """Move; every ``topology_every`` iterations of a level, the growth pass."""
         state = self.move(sim)
         level_iteration = sim.level_iteration + 1  # counting this one
-        if level_iteration % sim.settings.topology_every:
+        if level_iteration % sim.settings.topology_every and level_iteration < sim.settings.level_step_cap:
             return state, Event.ITERATED
         return self.topology_pass(sim, state, level_iteration)
 

@@ -83,16 +83,16 @@ def write_preset(path: Path, **changes) -> Path:
 
 
 BAD = [
-    (["--size", "0"], "size must be a positive finite number, got 0.0"),
-    (["--size", "-650"], "size must be a positive finite number, got -650.0"),
-    (["--size", "nan"], "size must be a positive finite number, got nan"),
+    (["--size", "0"], "size must be a number in [1e-06, 1e+06], got 0.0"),
+    (["--size", "-650"], "size must be a number in [1e-06, 1e+06], got -650.0"),
+    (["--size", "nan"], "size must be a number in [1e-06, 1e+06], got nan"),
     (["--length", "0"], "--length must be a positive number, got 0.0"),
     (["--length", "nan"], "--length must be a positive number, got nan"),
     (["--length", "-0.1"], "--length must be a positive number, got -0.1"),
     (["--length", "0.0005"], "ideal length L/a = 0.0005 is below the smallest supported 0.0008"),
     (["--mode", "thesis", "--length", "0.001"], "ideal length L/a = 0.001 is below the smallest supported 0.002"),
-    (["--k", "0"], "k must be a positive finite number, got 0.0"),
-    (["--k", "inf"], "k must be a positive finite number, got inf"),
+    (["--k", "0"], "k must be a number in [1e-09, 1e+06], got 0.0"),
+    (["--k", "inf"], "k must be a number in [1e-09, 1e+06], got inf"),
     (["--cell", "Q"], "unknown cell 'q'; available: D, P"),
     (["--mode", "magic"], "unknown mode 'magic'; available: thesis, soap"),
     (["--quality", "ultra"], "unknown quality 'ultra'; available: draft, default, fine"),
@@ -113,14 +113,14 @@ def test_bad_input_gets_one_line_and_exit_2(tmp_path, args, message):
 
 
 @pytest.mark.parametrize("changes,message", [
-    ({"collapse_threshold": 1.6}, "collapse_threshold 1.6 must be below split_threshold 1.4"),
+    ({"collapse_threshold": 1.6}, "collapse_threshold must be a number in [0.001, 0.99], got 1.6"),
     ({"collapse_threshold": 0.8}, "must be below half the split_threshold"),
     ({"colour": "red"}, "unknown key 'colour'"),
     ({"k": "ten"}, "k has the wrong type (str)"),
     ({"cell": "X"}, "unknown cell 'X'"),
     ({"schema_version": 7}, "schema_version must be 1"),
     ({"length_levels": [0.1, 0.2]}, "length_levels must decrease"),
-    ({"damping": 1.0}, "damping must be in [0, 1)"),
+    ({"damping": 1.0}, "damping must be a number in [0, 0.999], got 1.0"),
 ])
 def test_bad_preset_files_are_rejected(tmp_path, changes, message):
     preset = write_preset(tmp_path / "mine.json", **changes)

@@ -51,7 +51,7 @@ def test_a_different_seed_grows_a_different_net(thesis_settings, grown_thesis):
 def test_divergence_stops_and_keeps_the_last_good_state(thesis_settings):
     from dataclasses import replace
 
-    sim = Simulation(replace(thesis_settings, dt=1e300))  # an exploding step
+    sim = Simulation(replace(thesis_settings, dt=5.0, k=1e6))  # an exploding step
     with pytest.raises(SolverDiverged, match=r"diverged at iteration \d+; the last good state is kept"):
         for _ in range(100):
             before = sim.snapshot()

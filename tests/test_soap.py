@@ -309,8 +309,8 @@ def test_bad_soap_input_gets_one_line_and_exit_2(tmp_path, args, message):
 
 
 @pytest.mark.parametrize("changes,message", [
-    ({"refactor_every": 0}, "refactor_every must be a positive integer, got 0"),
-    ({"relax_iterations": -1}, "relax_iterations must be a non-negative integer, got -1"),
+    ({"refactor_every": 0}, "refactor_every must be an integer in [1, 1000], got 0"),
+    ({"relax_iterations": -1}, "relax_iterations must be an integer in [0, 10000], got -1"),
     ({"area_window": 1.5}, "area_window has the wrong type (float)"),
 ])
 def test_bad_soap_preset_is_rejected(tmp_path, changes, message):
