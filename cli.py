@@ -20,7 +20,7 @@ from pathlib import Path
 
 EXIT_BAD_INPUT = 2
 EXIT_GROWTH_FAILED = 1
-VALUE_OPTIONS = ("--size", "--length", "--k", "--seed", "--max-particles")
+VALUE_OPTIONS = ("--size", "--length", "--k", "--seed", "--max-particles", "--time-limit")
 
 
 class InputError(Exception):
@@ -59,6 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
     grow.add_argument("--k", type=float, help="tension factor k (stretched springs pull k times harder)")
     grow.add_argument("--seed", type=int, help="random seed")
     grow.add_argument("--max-particles", type=int, help="the largest patch allowed (default 1 000 000)")
+    grow.add_argument("--time-limit", type=float, help="stop the growth after this many seconds (its last good "
+                                                        "state is written)")
     grow.add_argument("--out", type=Path, help="output folder (default ./tpms_out/<preset>/)")
     return parser
 
@@ -112,7 +114,9 @@ def grow(args) -> int:
     except (SettingsError, outputs.OutputError) as exc:
         raise InputError(str(exc)) from None
     try:
-        report = run_growth(name, settings, partial)
+        if args.time_limit is not None and not 0 < args.time_limit <= 1e6:  # also NaN
+            raise InputError(f"--time-limit must be a number of seconds in (0, 1e6], got {args.time_limit!r}")
+        report = run_growth(name, settings, partial, args.time_limit)
         outputs.publish(partial, out)
     except outputs.OutputError as exc:
         raise InputError(str(exc)) from None
@@ -127,7 +131,7 @@ def grow(args) -> int:
     return 0
 
 
-def run_growth(preset_name: str, settings, folder: Path) -> dict:
+def run_growth(preset_name: str, settings, folder: Path, time_limit: float | None = None) -> dict:
     """Grow, reflect and write every output file into ``folder``; report.json is written last."""
     from .core import io
     from .core.metrics import mesh_topology
@@ -146,7 +150,7 @@ def run_growth(preset_name: str, settings, folder: Path) -> dict:
     started = time.perf_counter()
     stopped = None
     try:
-        sim.run(progress=progress)
+        sim.run(progress=progress, time_limit=time_limit)
     except (SolverDiverged, LimitExceeded, TopologyError) as exc:  # the simulation kept its last good state
         stopped = str(exc)
     seconds = time.perf_counter() - started

@@ -17,9 +17,13 @@ class SolverDiverged(RuntimeError):
     """The state became non-finite; the last good state is kept."""
 
 
+class SnapshotError(ValueError):
+    """Arrays that cannot be a saved state of this cell and schedule (damaged, or from elsewhere)."""
+
+
 class LimitExceeded(RuntimeError):
     """The growth passed a cap of its settings (``max_particles``); the last good state is kept."""
 
 
 # What a growth raises for its user (each message one line): the CLI and the operators report these.
-GROWTH_ERRORS = (SettingsError, CellError, TopologyError, SolverDiverged, LimitExceeded)
+GROWTH_ERRORS = (SettingsError, CellError, SnapshotError, TopologyError, SolverDiverged, LimitExceeded)

@@ -381,7 +381,6 @@ def collapse_short(patch: Patch, geo, Lmin: float, Lmax: float, rounds: int = 3,
         u_new = cross_rows(Pn[:, 1] - Pn[:, 0], Pn[:, 2] - Pn[:, 0])
         cosang = (u_old * u_new).sum(1) / (np.linalg.norm(u_old, axis=1) * np.linalg.norm(u_new, axis=1) + 1e-300)
         # a triangle whose three particles share an element would lie in a mirror
-        tri_bits = mask[Tf[:, 0]] & mask[Tf[:, 1]] & mask[Tf[:, 2]]
         tri_bits_new = np.where(isa, mask[b[rep2]][:, None], mask[Tf]).T
         tb = tri_bits_new[0] & tri_bits_new[1] & tri_bits_new[2]
         badf = keepf & ((cosang < 0.5) | (tb != 0))
@@ -527,7 +526,7 @@ def flip_valence(patch: Patch, rounds: int = 6, cos_min: float = 0.3) -> tuple[P
     """Independent-set edge flips that reduce sum (valence - target)^2; target from the
     angle sum (round(sum/60deg) (+1 on the boundary)).  Never flips boundary or line
     edges, never creates an edge whose particles share a cell element.  (new patch, flips)."""
-    X, T, mask = patch.positions, patch.triangles, patch.mask
+    X, T = patch.positions, patch.triangles
     n = len(X)
     boundary_vertices = np.zeros(n, bool)
     tp = topology_of(T, n)

@@ -23,6 +23,7 @@ MIN_LENGTH = 0.002  # L/a; about 15 000 particles in the thesis's P patch
 MIN_LENGTH_BY_MODE = {"thesis": MIN_LENGTH, "soap": 0.0008}  # soap: about 120 000 particles in the P patch
 MAX_LENGTH = 0.5  # L/a; longer springs do not fit the cell (the thesis's solver diverges at 0.7)
 MAX_LEVELS = 64
+MAX_ITERATIONS = 1_000_000  # levels times level_step_cap: the most iterations a growth may run
 MAX_DESCRIPTION = 2000  # characters
 
 # Every number a setting may take: (smallest, largest), both included; every value is also finite.
@@ -141,6 +142,10 @@ class Settings:
             raise SettingsError(f"length_rate must be between 0 and 1, got {self.length_rate!r}")
         if self.length_target > self.length_start and not self.length_levels:
             raise SettingsError("length_target must not exceed length_start")
+        if self.level_count() * self.level_step_cap > MAX_ITERATIONS:
+            raise SettingsError(f"{self.level_count()} levels of at most level_step_cap {self.level_step_cap:,} "
+                                f"iterations may run {self.level_count() * self.level_step_cap:,} iterations, more "
+                                f"than {MAX_ITERATIONS:,}")
         if self.level_count() > MAX_LEVELS:
             raise SettingsError(f"the schedule has {self.level_count():,} levels, more than {MAX_LEVELS}: "
                                 f"raise length_rate's distance from 1 or give length_levels")
@@ -249,6 +254,10 @@ def _coerce(key: str, value, source: str):
     raise bad
 
 
+def _not_json(name: str):
+    raise ValueError(f"{name} is not a number JSON allows")
+
+
 def check_cell_and_mode(cell: str, mode: str) -> None:
     """SettingsError unless ``cell`` names a cell (any case) and ``mode`` is one of MODES."""
     try:
@@ -304,8 +313,8 @@ def parse_preset_text(text: str, source: str):
     if deepest > PRESET_DEPTH_LIMIT:
         raise SettingsError(f"preset {source}: nested {deepest} deep, more than {PRESET_DEPTH_LIMIT}")
     try:
-        return json.loads(text)
-    except ValueError as exc:  # JSONDecodeError, or an integer of more digits than Python converts
+        return json.loads(text, parse_constant=_not_json)
+    except ValueError as exc:  # JSONDecodeError, NaN, or an integer of more digits than Python converts
         raise SettingsError(f"preset {source}: cannot be read as JSON ({str(exc)[:120]})") from None
 
 

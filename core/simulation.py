@@ -8,15 +8,18 @@ rows and goes to the next level.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from .cells import load_cell
 from .constraints import CellConstraints
 from .engine import Event
-from .errors import LimitExceeded
+from .cells import FACE, FIXED, FREE, SEGMENT
+from .errors import LimitExceeded, SnapshotError
 from .metrics import history_metrics, patch_metrics, shape_metrics
 from .settings import Settings
-from .mesh import edges_of
+from .mesh import edge_lengths, edges_of
 from .state import STATE_ARRAYS, NetState, element_masks
 from .topology import check_disk
 
@@ -69,9 +72,14 @@ class Simulation:
             done += 1
         return done
 
-    def run(self, progress=None) -> None:
-        """Run until the growth finishes; ``progress(sim)`` after each level."""
+    def run(self, progress=None, time_limit: float | None = None) -> None:
+        """Run until the growth finishes; ``progress(sim)`` after each level.  With ``time_limit``
+        (seconds), LimitExceeded once it has passed (checked at every iteration)."""
+        deadline = None if time_limit is None else time.perf_counter() + time_limit
         while not self.finished:
+            if deadline is not None and time.perf_counter() > deadline:
+                raise LimitExceeded(f"the time limit of {time_limit:g} s passed at iteration {self.iteration}; "
+                                    f"the last good state is kept")
             if self._iterate() is Event.LEVEL_ENDED and progress:
                 progress(self)
 
@@ -143,6 +151,22 @@ class Simulation:
         state.on_faces, state.on_segments = element_masks(self.cell, kind, constraint, state.positions / self.size)
         return state
 
+    @classmethod
+    def from_net(cls, settings: Settings, positions, kind, constraint, triangles) -> "Simulation":
+        """A run going on from a net whose saved state is lost: its constraints re-projected
+        (:meth:`state_from_net`), at the level whose ideal length its springs' spacing matches best."""
+        from .estimate import MEAN_EDGE
+
+        sim = cls(settings)
+        state = sim.state_from_net(positions, kind, constraint, triangles)
+        if state.spring_count:
+            spacing = float(edge_lengths(state.positions, state.springs).mean()) / MEAN_EDGE[settings.mode]
+            sim.level = int(np.argmin(np.abs(np.log(sim.lengths / spacing))))
+        state.rest_lengths[:] = sim.ideal_length
+        check_disk(sim.cell, state, sim.size, chart=False)
+        sim.state = state
+        return sim
+
     def with_settings(self, settings: Settings) -> "Simulation":
         """The same run state under changed settings of the same cell, size and mode: the level is
         kept (the last one when the new schedule is shorter) and the springs take its length."""
@@ -170,7 +194,9 @@ class Simulation:
 
     @classmethod
     def from_snapshot(cls, settings: Settings, arrays: dict[str, np.ndarray]) -> "Simulation":
+        """The run of :meth:`snapshot`'s arrays; SnapshotError when they cannot be a state of the cell."""
         sim = cls(settings)
+        check_snapshot(sim, arrays)
         sim.state = NetState(**{name: np.array(arrays[name]) for name in STATE_ARRAYS})
         sim.iteration, sim.level, sim.level_iteration, finished = (int(v) for v in arrays["counters"])
         sim.finished = bool(finished)
@@ -179,6 +205,41 @@ class Simulation:
         sim.history = [tuple(_history_value(c, v) for c, v in zip(HISTORY_COLUMNS, row)) for row in arrays["history"]]
         check_disk(sim.cell, sim.state, sim.size, chart=False)
         return sim
+
+
+def check_snapshot(sim: Simulation, arrays: dict) -> None:
+    """SnapshotError (one line) unless ``arrays`` hold a state of ``sim``'s cell: every array there, of
+    its shape, finite, constraint ids and triangle indices in range, counters within the schedule."""
+    missing = [k for k in STATE_ARRAYS + ("counters", "rng_state", "engine", "history") if k not in arrays]
+    if missing:
+        raise SnapshotError(f"the saved state lacks {', '.join(missing)}")
+    a = {k: np.asarray(v) for k, v in arrays.items()}
+    n, e = len(a["positions"]), len(a["springs"])
+    shapes = {"positions": (n, 3), "velocities": (n, 3), "kind": (n,), "constraint": (n,), "on_faces": (n,),
+              "on_segments": (n,), "springs": (e, 2), "rest_lengths": (e,), "counters": (4,), "rng_state": (6,)}
+    for key, shape in shapes.items():
+        if a[key].shape != shape:
+            raise SnapshotError(f"the saved {key} has shape {a[key].shape}, not {shape}")
+    if a["triangles"].ndim != 2 or a["triangles"].shape[1] != 3 or a["history"].ndim != 2 \
+            or a["history"].shape[1] != len(HISTORY_COLUMNS):
+        raise SnapshotError("the saved triangles or history have the wrong shape")
+    for key in ("positions", "velocities", "rest_lengths", "engine", "history"):
+        if not np.issubdtype(a[key].dtype, np.floating) or not np.isfinite(a[key]).all():
+            if key != "history":  # history rows keep NaN for figures a net has none of
+                raise SnapshotError(f"the saved {key} are not all finite numbers")
+    kind, cid = a["kind"], a["constraint"]
+    counts = {FACE: sim.cell.face_count, SEGMENT: len(sim.cell.segment_names)}
+    if not np.isin(kind, (FREE, FIXED, FACE, SEGMENT)).all():
+        raise SnapshotError("a saved particle has an unknown kind")
+    for k, limit in counts.items():
+        if ((cid[kind == k] < 0) | (cid[kind == k] >= limit)).any():
+            raise SnapshotError(f"a saved particle's constraint id is out of range (the cell has {limit})")
+    for key in ("triangles", "springs"):
+        if a[key].size and (a[key].min() < 0 or a[key].max() >= n):
+            raise SnapshotError(f"the saved {key} name particles that do not exist")
+    iteration, level, level_iteration, finished = (int(v) for v in a["counters"])
+    if min(iteration, level, level_iteration) < 0 or level > len(sim.lengths) or finished not in (0, 1):
+        raise SnapshotError("the saved counters are outside the schedule")
 
 
 def _history_value(column: str, value):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import EnumProperty, FloatProperty
 
-from ..core.errors import SettingsError
+from ..core.errors import GROWTH_ERRORS
 from ..core.settings import DEFAULT_MODE, Settings, check_cell_and_mode, load_preset, preset_for
 from ..properties import CELL_ITEMS, DISPLAY_ITEMS, MODE_ITEMS
 from . import registry, stack
@@ -16,7 +16,7 @@ def default_settings(cell: str, mode: str) -> Settings:
     """The cell's default built-in preset for the mode, or the engine's defaults."""
     try:
         return load_preset(preset_for(cell, mode, "default"))[1]
-    except SettingsError:
+    except GROWTH_ERRORS:
         return Settings(cell=cell, mode=mode)
 
 
@@ -65,7 +65,7 @@ class TPMS_OT_add_surface(bpy.types.Operator):
             bpy.ops.object.mode_set(mode='OBJECT')
         try:
             obj = new_surface(context, self.cell, self.size, self.mode, self.display)
-        except SettingsError as exc:
+        except GROWTH_ERRORS as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
         self.report({'INFO'}, f"added {obj.name}: {len(obj.data.vertices)} particles; press Grow")

@@ -12,7 +12,7 @@ import numpy as np
 from bpy.props import EnumProperty
 
 from ..core.cells import load_cell
-from ..core.errors import SettingsError
+from ..core.errors import GROWTH_ERRORS, SettingsError
 from ..core.mesh import edges_of
 from ..core.symmetry import reflect
 from . import registry, stack
@@ -114,7 +114,7 @@ class TPMS_OT_bake(SurfaceOperator, bpy.types.Operator):
                 self.report({'WARNING'}, message)
             what = obj.tpms.bake_what if self.what == 'SETTING' else self.what
             made = bake_objects(obj, sim, what, obj.tpms.bake_struts)
-        except SettingsError as exc:
+        except GROWTH_ERRORS as exc:
             return self.refuse(exc, obj)
         context.view_layer.objects.active = obj
         names = ", ".join(o.name for o in made)

@@ -18,7 +18,7 @@ import time
 import bpy
 from bpy.props import IntProperty
 
-from ..core.errors import SettingsError, SolverDiverged
+from ..core.errors import GROWTH_ERRORS
 from ..core.simulation import Simulation
 from . import registry, stack
 from .bake import record_stage
@@ -79,7 +79,7 @@ class GrowSession:
             return 'STOPPED'
         try:
             settings = settings_from_props(obj.tpms)
-        except SettingsError as exc:
+        except GROWTH_ERRORS as exc:
             self.message = f"settings: {exc}"
             return 'STOPPED'
         sim = self.sim
@@ -98,7 +98,7 @@ class GrowSession:
                 done = 0
                 while done < obj.tpms.substeps and not sim.finished and time.perf_counter() - start < budget:
                     done += sim.step(1)
-        except SolverDiverged as exc:
+        except GROWTH_ERRORS as exc:
             self.message = str(exc)
             return 'STOPPED'
         self.ticks += 1
@@ -269,14 +269,17 @@ class TPMS_OT_grow(SurfaceOperator, bpy.types.Operator):
         obj = active_surface(context)
         try:
             session = GrowSession(context, obj, timed=False)
-        except SettingsError as exc:
+        except GROWTH_ERRORS as exc:
             return self.refuse(exc, obj)
-        if session.message:
-            self.report({'WARNING'}, session.message)
+        warning = session.message
+        if warning:
+            self.report({'WARNING'}, warning)
         result = session.run_steps(self.steps)
         if result == 'STOPPED':
             self.report({'ERROR'}, session.message)
             return {'CANCELLED'}
+        if warning:  # the status line keeps saying what happened to the stored state
+            obj.tpms.status = f"{warning}; {obj.tpms.status}"
         self.report({'INFO'}, figures(session.sim))
         return {'FINISHED'}
 
@@ -290,7 +293,7 @@ class TPMS_OT_grow(SurfaceOperator, bpy.types.Operator):
                 return {'CANCELLED'}
         try:
             session = GrowSession(context, obj, timed=True)
-        except SettingsError as exc:
+        except GROWTH_ERRORS as exc:
             return self.refuse(exc)
         if session.message:
             self.report({'WARNING'}, session.message)

@@ -5,7 +5,12 @@ A preset is the core's settings (``core.settings.settings_from_dict`` checks key
 plus an optional ``"blender"`` object with the display: ``display``, ``lattice`` ([x, y, z]),
 ``weld``, ``substeps``, ``time_budget``.  On top of the core's checks, the extension refuses
 ideal lengths below ``MIN_LENGTH`` (L/a), more than ``MAX_LATTICE`` cells per axis and more than
-``MAX_PARTICLES`` estimated particles in the lattice.  A rejected preset changes nothing.
+``MAX_PARTICLES`` estimated particles in the lattice.  A preset is validated as a whole (also against
+the ranges of the Blender properties it sets) before anything changes, and applying it restores the
+surface's properties when anything fails: a rejected preset changes nothing.
+
+Names: surrounding white space is dropped; one case rule for save, apply and delete (a name matches
+whatever its case); shipped names are reserved; saving over a preset of one's own needs Overwrite.
 """
 
 from __future__ import annotations
@@ -15,20 +20,19 @@ import re
 from pathlib import Path
 
 import bpy
-from bpy.props import StringProperty
+from bpy.props import BoolProperty, StringProperty
 
 from ..core import estimate
 from ..core.settings import MIN_LENGTH as CORE_MIN_LENGTH
-from ..core.errors import SettingsError
-from ..core.settings import PRESET_DIR, PRESET_SCHEMA_VERSION, settings_from_dict
+from ..core.errors import GROWTH_ERRORS, SettingsError
+from ..core.settings import PRESET_DIR, PRESET_SCHEMA_VERSION, parse_preset_text, settings_from_dict
 from . import registry
-from .props_settings import apply_settings, exact_float, remember_exact, settings_from_props
+from .props_settings import apply_settings, check_fits, exact_float, remember_exact, settings_from_props
 from .surface import active_surface, refresh
 
 MIN_LENGTH = CORE_MIN_LENGTH  # L/a; the core's bound (the shipped P-fine goes to 0.0028, below the 0.003 once proposed)
 MAX_LATTICE = 10  # cells per axis
 MAX_PARTICLES = 1_000_000  # estimated, in the lattice the preset asks for
-MAX_BYTES = 256 * 1024
 BLENDER_KEYS = {"display": str, "lattice": list, "weld": bool, "substeps": int, "time_budget": (int, float)}
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9 _.-]{0,62}$")
 
@@ -54,18 +58,9 @@ def user_paths() -> list[Path]:
     return sorted(folder.glob("*.json"), key=lambda p: p.stem.lower()) if folder.is_dir() else []
 
 
-def _reject_constant(name):
-    raise ValueError(f"{name} is not a number JSON allows")
-
-
 def parse_preset(text: str, source: str):
     """(settings, blender options) of a preset's text; raises SettingsError with a one-line message."""
-    if len(text.encode("utf-8", "replace")) > MAX_BYTES:
-        raise SettingsError(f"preset {source}: larger than {MAX_BYTES // 1024} KB, not a preset")
-    try:
-        data = json.loads(text, parse_constant=_reject_constant)
-    except ValueError as exc:
-        raise SettingsError(f"preset {source}: not valid JSON ({exc})") from None
+    data = parse_preset_text(text, source)
     if not isinstance(data, dict):
         raise SettingsError(f"preset {source}: not a JSON object")
     data = dict(data)
@@ -88,6 +83,7 @@ def parse_preset(text: str, source: str):
     if not 1 <= options.get("substeps", 1) <= 100000 or not 1 <= options.get("time_budget", 1) <= 2000:
         raise SettingsError(f"preset {source}: substeps must be 1-100000 and time_budget 1-2000 ms")
     settings = settings_from_dict(data, source)
+    check_fits(settings, source)
     smallest = min(settings.levels())
     if smallest < MIN_LENGTH:
         raise SettingsError(f"preset {source}: ideal length L/a = {smallest:g} is below {MIN_LENGTH:g}")
@@ -111,6 +107,22 @@ def apply_preset(obj, path: Path) -> str:
     """Validate, then apply to the surface and reset it to the seed; nothing changes on an error."""
     settings, options = read_preset(path)
     props = obj.tpms
+    before = {name: getattr(props, name) for name in props.bl_rna.properties.keys()
+              if name != "rna_type" and not props.bl_rna.properties[name].is_readonly}
+    try:
+        _apply(obj, settings, options)
+    except Exception:  # restore every property; the surface is untouched until the reset below
+        for name, value in before.items():
+            setattr(props, name, value)
+        raise
+    sim = registry.reset_simulation(obj, settings_from_props(props))
+    refresh(obj, sim)
+    props.status = f"preset {Path(path).stem} applied: {settings.description or 'no description'}"
+    return props.status
+
+
+def _apply(obj, settings, options: dict) -> None:
+    props = obj.tpms
     size = exact_float(props, "size")
     apply_settings(props, settings)
     props.size = size  # the cell size is the scene's, not the preset's
@@ -122,10 +134,7 @@ def apply_preset(obj, path: Path) -> str:
     for key in ("weld", "substeps", "time_budget"):
         if key in options:
             setattr(props, key, options[key])
-    sim = registry.reset_simulation(obj, settings_from_props(props))
-    refresh(obj, sim)
-    props.status = f"preset {Path(path).stem} applied: {settings.description or 'no description'}"
-    return props.status
+    settings_from_props(props)  # what was applied reads back as valid settings
 
 
 def preset_dict(obj, name: str) -> dict:
@@ -139,9 +148,11 @@ def preset_dict(obj, name: str) -> dict:
     return data
 
 
-def find_preset(name: str) -> Path | None:
-    for path in user_paths() + builtin_paths():
-        if path.stem.lower() == name.lower():
+def find_preset(name: str, paths: list[Path] | None = None) -> Path | None:
+    """The preset called ``name`` (any case, white space around it dropped); shipped ones first."""
+    name = name.strip().lower()
+    for path in (builtin_paths() + user_paths()) if paths is None else paths:
+        if path.stem.lower() == name:
             return path
     return None
 
@@ -168,7 +179,7 @@ class TPMS_OT_preset_apply(bpy.types.Operator):
             return {'CANCELLED'}
         try:
             message = apply_preset(obj, path)
-        except SettingsError as exc:
+        except GROWTH_ERRORS as exc:
             obj.tpms.status = str(exc)
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
@@ -184,6 +195,8 @@ class TPMS_OT_preset_save(bpy.types.Operator):
 
     name: StringProperty(name="Name", default="My preset",
                          description="Name of the preset: letters, digits, spaces, '-', '_' and '.'")
+    overwrite: BoolProperty(name="Overwrite", default=False,
+                            description="Replace a preset of your own of the same name (any case)")
 
     @classmethod
     def poll(cls, context):
@@ -194,18 +207,28 @@ class TPMS_OT_preset_save(bpy.types.Operator):
 
     def execute(self, context):
         obj = active_surface(context)
-        if not NAME_PATTERN.match(self.name):
+        name = self.name.strip()
+        if not NAME_PATTERN.fullmatch(name):
             self.report({'ERROR'}, f"preset name {self.name!r}: use letters, digits, spaces, '-', '_', '.'")
             return {'CANCELLED'}
+        if find_preset(name, builtin_paths()) is not None:
+            self.report({'ERROR'}, f"preset name {name!r} is a shipped preset's: choose another name")
+            return {'CANCELLED'}
+        existing = find_preset(name, user_paths())
+        if existing is not None and not self.overwrite:
+            self.report({'ERROR'}, f"a preset of yours is called {existing.stem!r}: tick Overwrite to replace it")
+            return {'CANCELLED'}
         try:
-            data = preset_dict(obj, self.name)
-            parse_preset(json.dumps(data), self.name)  # never save what could not be loaded
-        except SettingsError as exc:
+            data = preset_dict(obj, name)
+            parse_preset(json.dumps(data), name)  # never save what could not be loaded
+        except GROWTH_ERRORS as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
-        path = user_dir() / f"{self.name}.json"
+        if existing is not None:
+            existing.unlink()  # the same name in another case: one file per name
+        path = user_dir() / f"{name}.json"
         path.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-        self.report({'INFO'}, f"saved preset {self.name} to {path}")
+        self.report({'INFO'}, f"saved preset {name} to {path}")
         return {'FINISHED'}
 
 
@@ -221,11 +244,11 @@ class TPMS_OT_preset_delete(bpy.types.Operator):
         return context.window_manager.invoke_confirm(self, event)
 
     def execute(self, context):
-        for path in user_paths():
-            if path.stem == self.name:
-                path.unlink()
-                self.report({'INFO'}, f"deleted preset {self.name}")
-                return {'FINISHED'}
+        path = find_preset(self.name, user_paths())
+        if path is not None:
+            path.unlink()
+            self.report({'INFO'}, f"deleted preset {path.stem}")
+            return {'FINISHED'}
         self.report({'ERROR'}, f"no preset of yours called {self.name!r} (shipped presets cannot be deleted)")
         return {'CANCELLED'}
 

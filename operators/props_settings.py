@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 from dataclasses import fields
 
+import bpy
 import numpy as np
 
 from ..core.errors import SettingsError
@@ -58,6 +59,26 @@ def remember_exact(props, values: dict) -> None:
     props.exact_values = json.dumps(exact)
 
 
+def check_fits(settings: Settings, source: str) -> None:
+    """SettingsError unless every value the settings give a property lies within that property's
+    range (Blender would clamp it without a word); ``source`` names the preset in the message."""
+    rna = type_properties()
+    for f in fields(Settings):
+        prop = rna.get(f.name)
+        value = getattr(settings, f.name)
+        if prop is None or prop.type not in ('INT', 'FLOAT') or isinstance(value, tuple):
+            continue
+        if not prop.hard_min <= value <= prop.hard_max:
+            raise SettingsError(f"preset {source}: {f.name} = {value!r} is outside the range Blender's "
+                                f"property holds, [{prop.hard_min:g}, {prop.hard_max:g}]")
+
+
+def type_properties() -> dict:
+    """The RNA properties of ``Object.tpms`` by name."""
+    group = bpy.types.Object.bl_rna.properties["tpms"].fixed_type
+    return {p.identifier: p for p in group.properties}
+
+
 def settings_from_props(props) -> Settings:
     """The core Settings of an object's ``tpms`` properties (validated)."""
     names = {f.name for f in fields(Settings)}
@@ -65,8 +86,10 @@ def settings_from_props(props) -> Settings:
     if props.extra_settings.strip():
         try:
             extra = json.loads(props.extra_settings)
-        except json.JSONDecodeError as exc:
-            raise SettingsError(f"extra settings are not JSON ({exc})") from None
+        except (ValueError, RecursionError) as exc:
+            raise SettingsError(f"extra settings are not JSON ({str(exc)[:120]})") from None
+        if not isinstance(extra, dict):
+            raise SettingsError("extra settings must be a JSON object of setting names and values")
         for key, value in extra.items():
             if key in names:
                 values[key] = tuple(value) if isinstance(value, list) else value

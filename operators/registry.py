@@ -20,7 +20,7 @@ from ..core.state import STATE_ARRAYS
 from . import cache
 from .display import needs_seam_normals
 from .mesh_sync import read_net, read_positions, topology_matches, write_mesh
-from .stored_state import store_state, stored_snapshot
+from .stored_state import StoredStateError, store_state, stored_snapshot
 
 
 def ensure_uid(obj) -> str:
@@ -82,9 +82,12 @@ def load_simulation(obj, settings: Settings) -> tuple[Simulation, str]:
             sim = sim.with_settings(settings)
             remember(uid, sim)
         return sim, ""
-    stored = stored_snapshot(obj)
     message = ""
     arrays = None
+    try:
+        stored = stored_snapshot(obj)
+    except StoredStateError as exc:
+        stored, message = None, f"the stored state could not be read ({exc})"
     if stored is not None:
         arrays, saved = stored
         same = saved.get("cell", "").upper() == settings.cell.upper() and saved.get("mode") == settings.mode \
@@ -104,18 +107,19 @@ def load_simulation(obj, settings: Settings) -> tuple[Simulation, str]:
                     return sim, ""
                 message = "the mesh was edited by hand"
     if message and not message.startswith("cell") and len(obj.data.vertices):
-        base = sim if arrays is not None else Simulation(settings)
-        if arrays is None:
-            arrays = base.snapshot()
         try:
-            state = base.state_from_net(*read_net(obj.data))
-            arrays = dict(arrays)
-            for name in STATE_ARRAYS:
-                arrays[name] = getattr(state, name)
-            sim = Simulation.from_snapshot(settings, arrays)
+            if arrays is None:  # the saved run is lost: the mesh, at the level its spacing matches
+                sim = Simulation.from_net(settings, *read_net(obj.data))
+            else:  # the saved run goes on with the edited mesh
+                state = sim.state_from_net(*read_net(obj.data))
+                arrays = dict(arrays)
+                for name in STATE_ARRAYS:
+                    arrays[name] = getattr(state, name)
+                sim = Simulation.from_snapshot(settings, arrays)
         except Exception as exc:  # the edited mesh is no longer a patch of the cell
             raise SettingsError(f"{message} and the mesh is no longer a valid patch ({exc}); use Reset") from None
         message += ": continuing from the mesh, constraints re-projected"
+        obj.tpms.status = message
         write(obj, sim, force_topology=True)
         store_state(obj, sim)
         remember(uid, sim)

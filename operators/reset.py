@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import bpy
 
-from ..core.errors import SettingsError
+from ..core.errors import GROWTH_ERRORS
 from . import registry
 from .grow import RUNNING
 from .props_settings import settings_from_props
@@ -25,7 +25,7 @@ class TPMS_OT_reset(SurfaceOperator, bpy.types.Operator):
                 session.stop("the surface was reset: growth stopped")
         try:
             settings = settings_from_props(obj.tpms)
-        except SettingsError as exc:
+        except GROWTH_ERRORS as exc:
             return self.refuse(exc)
         sim = registry.reset_simulation(obj, settings)
         refresh(obj, sim)

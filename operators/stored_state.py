@@ -15,7 +15,7 @@ STATE_KEY = "tpms_state"
 META_KEY = "tpms_state_meta"
 
 
-def store_state(obj, sim: Simulation) -> None:
+def store_state(obj, sim) -> None:
     """The simulation's snapshot into the object's ID properties (exact float64 and rng state)."""
     snap = sim.snapshot()
     meta = {}
@@ -34,15 +34,26 @@ def store_state(obj, sim: Simulation) -> None:
     obj[META_KEY] = json.dumps({"arrays": meta, "settings": settings})
 
 
+class StoredStateError(ValueError):
+    """The stored state is there but cannot be read (damaged, or written by something else)."""
+
+
+ALLOWED_DTYPES = {"<f8", "<i8", "<i4", "|i1", "<u8"}
+
+
 def stored_snapshot(obj):
-    """(arrays, settings dict) stored with the object, or None."""
-    if STATE_KEY not in obj or META_KEY not in obj:
+    """(arrays, settings dict) stored with the object, or None when there is none; StoredStateError
+    (one line) when it is there but cannot be read -- every array's bytes must fill its stated shape."""
+    if STATE_KEY not in obj and META_KEY not in obj:
         return None
     try:
         meta = json.loads(obj[META_KEY])
         group = obj[STATE_KEY]
         arrays = {}
         for name, (dtype, shape) in meta["arrays"].items():
+            if dtype not in ALLOWED_DTYPES or not isinstance(shape, list) or len(shape) > 2 \
+                    or not all(type(n) is int and 0 <= n < 2**31 for n in shape):
+                raise StoredStateError(f"array {name!r} has an unknown type or shape")
             dtype = np.dtype(dtype)
             count = int(np.prod(shape))
             if count == 0:
@@ -51,10 +62,19 @@ def stored_snapshot(obj):
                 arr = np.frombuffer(group[name], np.float64).copy()
             else:
                 raw = np.frombuffer(group[name], np.int32).tobytes()
+                if len(raw) < count * dtype.itemsize:
+                    raise StoredStateError(f"array {name!r} is shorter than its shape")
                 arr = np.frombuffer(raw[: count * dtype.itemsize], dtype).copy()
+            if arr.size != count:
+                raise StoredStateError(f"array {name!r} has {arr.size} values for its shape {shape}")
             arrays[name] = arr.reshape(shape)
-        return arrays, meta["settings"]
-    except (KeyError, TypeError, ValueError):
-        return None
+        settings = meta["settings"]
+        if not isinstance(settings, dict):
+            raise StoredStateError("its settings are not an object")
+        return arrays, settings
+    except StoredStateError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError, RecursionError) as exc:
+        raise StoredStateError(f"{type(exc).__name__}: {str(exc)[:120]}") from None
 
 

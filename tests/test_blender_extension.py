@@ -177,7 +177,6 @@ def test_thickness_is_an_optional_solidify_at_the_end(scene):
 
 def test_display_falls_back_when_the_face_count_is_too_high(scene, monkeypatch):
     obj = grown_surface(steps=300)
-    stack = ext("operators.stack")
     monkeypatch.setitem(ext("operators.display").VIEW_FACE_LIMIT, False, 48 * len(obj.data.polygons) * 2)
     obj.tpms.lattice_x = obj.tpms.lattice_y = obj.tpms.lattice_z = 3
     obj.tpms.display = 'LATTICE'

@@ -29,12 +29,12 @@ def test_each_shipped_preset_loads_and_grows(scene, name):
 
 
 BAD = {
-    "not json": ("{cell: P", "not valid JSON"),
+    "not json": ("{cell: P", "cannot be read as JSON"),
     "not an object": ("[1, 2]", "not a JSON object"),
     "unknown key": ('{"schema_version": 1, "cell": "P", "colour": "red"}', "unknown key 'colour'"),
     "wrong type": ('{"schema_version": 1, "cell": "P", "k": "ten"}', "k has the wrong type"),
     "bool for a number": ('{"schema_version": 1, "cell": "P", "seed": true}', "seed has the wrong type"),
-    "NaN": ('{"schema_version": 1, "cell": "P", "k": NaN}', "not valid JSON"),
+    "NaN": ('{"schema_version": 1, "cell": "P", "k": NaN}', "cannot be read as JSON"),
     "schema version": ('{"schema_version": 99, "cell": "P"}', "schema_version"),
     "too short": ('{"schema_version": 1, "cell": "P", "length_levels": [0.2, 0.0015]}', "below"),
     "lattice": ('{"schema_version": 1, "cell": "P", "blender": {"lattice": [11, 1, 1]}}', "more than 10 cells"),
@@ -43,7 +43,7 @@ BAD = {
     "blender key": ('{"schema_version": 1, "cell": "P", "blender": {"script": "import os"}}', "unknown key"),
     "hostile code": ('{"schema_version": 1, "cell": "__import__(\'os\').system(\'touch PWNED\')"}', "unknown cell"),
     "unknown cell": ('{"schema_version": 1, "cell": "Q"}', "unknown cell"),
-    "negative": ('{"schema_version": 1, "cell": "P", "dt": -1}', "dt must be a positive"),
+    "negative": ('{"schema_version": 1, "cell": "P", "dt": -1}', "dt must be a number in [1e-09, 10], got -1.0"),
 }
 
 

@@ -1,0 +1,168 @@
+"""The Blender side under hostile input (issue 9): validate fully then apply, never lose the grown
+patch, every engine error a report, preset names with one rule."""
+
+import json
+
+import numpy as np
+import pytest
+
+import bpy  # noqa: I001
+from blender_helpers import ROOT, add_surface, ext, extension, scene  # noqa: F401
+from tpms_grower.core.settings import load_preset
+
+
+def grown(steps=300, **kw):
+    obj = add_surface(**kw)
+    assert bpy.ops.tpms.grow(steps=steps) == {'FINISHED'}
+    return obj
+
+
+def props_dict(obj):
+    return {k: getattr(obj.tpms, k) for k in obj.tpms.bl_rna.properties.keys() if k not in ("rna_type", "status")}
+
+
+def preset(tmp_path, **changes):
+    data = json.loads((ROOT / "presets/P-thesis.json").read_text())
+    data.update(changes)
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+# --- 3, 8: validate fully, then apply; nothing clamped without a word ---------------------------------------
+@pytest.mark.parametrize("changes, message", [
+    ({"seed": 2**40}, "seed must be an integer in [0, 2.14748e+09]"),
+    ({"level_step_cap": 2**31}, "level_step_cap must be an integer in [1, 100000]"),
+    ({"k": 1e300}, "k must be a number in [1e-09, 1e+06]"),
+    ({"length_levels": [], "length_rate": 0.999999}, "length_rate must be a number in [0.001, 0.999]"),
+    ({"length_levels": [1.0]}, "larger than 0.5"),
+])
+def test_a_preset_out_of_range_is_refused_and_the_growth_goes_on(scene, tmp_path, changes, message):
+    obj = grown()
+    before, vertices, iteration = props_dict(obj), len(obj.data.vertices), ext("operators.registry").cached(obj).iteration
+    with pytest.raises(RuntimeError, match=message.replace("[", r"\[").replace("+", r"\+")):
+        bpy.ops.tpms.preset_apply(filepath=str(preset(tmp_path, **changes)))
+    assert props_dict(obj) == before and len(obj.data.vertices) == vertices
+    assert bpy.ops.tpms.grow(steps=10) == {'FINISHED'}
+    assert ext("operators.registry").cached(obj).iteration == iteration + 10  # went on, not from the seed
+
+
+def test_a_preset_that_fails_while_being_applied_changes_nothing(scene, tmp_path, monkeypatch):
+    obj = grown()
+    before, vertices = props_dict(obj), len(obj.data.vertices)
+    presets = ext("operators.presets")
+    real = presets.apply_settings
+
+    def half_then_fail(props, settings):
+        props.k = 77.0
+        props.mode = 'SOAP'
+        raise RuntimeError("disk on fire")
+
+    monkeypatch.setattr(presets, "apply_settings", half_then_fail)
+    with pytest.raises(RuntimeError, match="disk on fire"):
+        presets.apply_preset(obj, preset(tmp_path))
+    monkeypatch.setattr(presets, "apply_settings", real)
+    assert props_dict(obj) == before and len(obj.data.vertices) == vertices
+
+
+# --- 4, 7: a stored state that cannot be read never loses the patch ------------------------------------------
+def damage_meta(obj):
+    obj["tpms_state_meta"] = "{not json"
+
+
+def damage_length(obj):
+    meta = json.loads(obj["tpms_state_meta"])
+    meta["arrays"]["positions"][1][0] += 7  # the shape no longer matches the values
+    obj["tpms_state_meta"] = json.dumps(meta)
+
+
+def damage_engine(obj):
+    values = np.array(obj["tpms_state"]["engine"], np.float64)
+    values[:] = np.nan
+    obj["tpms_state"]["engine"] = values
+
+
+def damage_missing(obj):
+    del obj["tpms_state"]["counters"]
+
+
+def damage_constraint(obj):
+    meta = json.loads(obj["tpms_state_meta"])
+    n = meta["arrays"]["constraint"][1][0]
+    obj["tpms_state"]["constraint"] = np.full(n, 99, np.int32)
+
+
+@pytest.mark.parametrize("damage", [damage_meta, damage_length, damage_engine, damage_missing, damage_constraint])
+def test_an_unreadable_stored_state_is_reported_and_the_mesh_is_kept(scene, damage):
+    obj = grown()
+    vertices = len(obj.data.vertices)
+    ext("operators.cache").clear()  # as after reopening the file
+    damage(obj)
+    assert bpy.ops.tpms.grow(steps=5) == {'FINISHED'}
+    assert obj.tpms.status.startswith("the stored state could not be read")
+    sim = ext("operators.registry").cached(obj)
+    assert sim.level == 3, "went on at the level the mesh's spacing matches (the run was at level 4 of 6)"
+    assert len(obj.data.vertices) >= vertices - 5, "continued from the mesh, not from the five-particle seed"
+    assert sim.constraints.residuals(sim.state).max() <= 1e-9 * obj.tpms.size
+
+
+def test_a_soap_mesh_with_quads_is_an_operator_report_not_a_traceback(scene):
+    import bmesh
+
+    obj = grown(steps=3, mode='SOAP')
+    ext("operators.cache").clear()
+    bm = bmesh.new()
+    bm.from_mesh(obj.data)
+    bm.edges.ensure_lookup_table()
+    inner = [e for e in bm.edges if not e.is_boundary]
+    bmesh.ops.dissolve_edges(bm, edges=inner[:3])
+    bm.to_mesh(obj.data)
+    bm.free()
+    assert any(len(p.vertices) == 4 for p in obj.data.polygons)
+    try:
+        assert bpy.ops.tpms.grow(steps=3) == {'FINISHED'}
+    except RuntimeError as exc:  # an operator's report: one line, no traceback
+        assert "Traceback" not in str(exc) and len(str(exc).strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("length_levels", "1.0", "larger than 0.5"),
+    ("extra_settings", "[1, 2]", "extra settings must be a JSON object"),
+    ("extra_settings", "[" * 5000 + "]" * 5000, "extra settings are not JSON"),
+])
+def test_bad_properties_are_reports(scene, field, value, message):
+    obj = grown(steps=50)
+    setattr(obj.tpms, field, value)
+    with pytest.raises(RuntimeError, match=message):
+        bpy.ops.tpms.grow(steps=5)
+
+
+def test_deep_and_huge_presets_are_refused(scene, tmp_path):
+    add_surface()
+    for name, text in (("deep.json", "[" * 100_000 + "]" * 100_000),
+                       ("digits.json", '{"schema_version": 1, "seed": ' + "9" * 5000 + "}")):
+        (tmp_path / name).write_text(text)
+        with pytest.raises(RuntimeError, match=f"preset {name}: "):
+            bpy.ops.tpms.preset_apply(filepath=str(tmp_path / name))
+
+
+# --- 12: one schema, one name rule ---------------------------------------------------------------------
+def test_preset_names_saving_and_deleting_follow_one_rule(scene):
+    presets = ext("operators.presets")
+    obj = add_surface()
+    obj.tpms.k = 31.0
+    assert bpy.ops.tpms.preset_save(name="  Mine\n") == {'FINISHED'}
+    path = presets.user_dir() / "Mine.json"
+    assert path.is_file() and [p.name for p in presets.user_paths()] == ["Mine.json"]
+    assert load_preset(str(path))[1].k == 31.0  # the command line reads what Blender saved
+    with pytest.raises(RuntimeError, match="tick Overwrite"):
+        bpy.ops.tpms.preset_save(name="mine")
+    obj.tpms.k = 32.0
+    assert bpy.ops.tpms.preset_save(name="mine", overwrite=True) == {'FINISHED'}
+    assert [p.name for p in presets.user_paths()] == ["mine.json"]
+    with pytest.raises(RuntimeError, match="shipped preset"):
+        bpy.ops.tpms.preset_save(name="p")
+    assert presets.find_preset("P").parent == presets.PRESET_DIR  # never shadowed
+    assert bpy.ops.tpms.preset_apply(name="MINE") == {'FINISHED'} and obj.tpms.k == 32.0
+    assert bpy.ops.tpms.preset_delete(name="MINE") == {'FINISHED'}
+    assert presets.user_paths() == []
