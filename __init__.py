@@ -11,7 +11,7 @@ _handlers: list = []
 def _make_handlers():
     import bpy
 
-    from .operators import cache, grow
+    from .operators import cache, converted, grow, surface
 
     @bpy.app.handlers.persistent
     def tpms_load_pre(*_args):
@@ -21,14 +21,31 @@ def _make_handlers():
 
     @bpy.app.handlers.persistent
     def tpms_save_pre(*_args):
-        """Before saving: every running growth's exact state goes into its object."""
+        """Before saving: every running growth's exact state and status line go into its object."""
         for session in list(grow.RUNNING):
             try:
                 session.keep()
+                obj = session.object()
+                if obj is not None:
+                    obj.tpms.status = surface.figures(session.sim)
             except ReferenceError:
                 pass
 
-    return [(bpy.app.handlers.load_pre, tpms_load_pre), (bpy.app.handlers.save_pre, tpms_save_pre)]
+    @bpy.app.handlers.persistent
+    def tpms_load_post(*_args):
+        """A file was loaded: each surface's status line from its stored state."""
+        for obj in bpy.data.objects:
+            if obj.tpms.is_surface:
+                obj.tpms.status = surface.stored_status(obj) or obj.tpms.status
+
+    @bpy.app.handlers.persistent
+    def tpms_depsgraph_update_post(*_args):
+        """A surface that lost its TPMS modifier (Convert, Apply): repaired, what it showed baked."""
+        converted.repair_converted()
+
+    return [(bpy.app.handlers.load_pre, tpms_load_pre), (bpy.app.handlers.save_pre, tpms_save_pre),
+            (bpy.app.handlers.load_post, tpms_load_post),
+            (bpy.app.handlers.depsgraph_update_post, tpms_depsgraph_update_post)]
 
 
 def _menu(self, context):

@@ -44,6 +44,13 @@ def _stack_update(self, context):
             pass
 
 
+def _mode_update(self, context):
+    from .operators.props_settings import mode_changed
+
+    if isinstance(self.id_data, bpy.types.Object):
+        mode_changed(self.id_data)
+
+
 class TPMS_ObjectSettings(bpy.types.PropertyGroup):
     is_surface: BoolProperty(
         name="TPMS Surface", default=False,
@@ -58,8 +65,9 @@ class TPMS_ObjectSettings(bpy.types.PropertyGroup):
     size: FloatProperty(
         name="Cell Size", default=2.0, min=1e-4, soft_max=100.0, subtype='DISTANCE', unit='LENGTH',
         description="Edge a of the cubic cell, in scene length units (changing it resets the growth)")
-    mode: EnumProperty(name="Mode", items=MODE_ITEMS, default=DEFAULT_MODE.upper(),
-                       description="Which model moves the particles (changing it resets the growth)")
+    mode: EnumProperty(name="Mode", items=MODE_ITEMS, default=DEFAULT_MODE.upper(), update=_mode_update,
+                       description="Which model moves the particles; switching applies that mode's default "
+                                   "preset for the cell, keeping the size, display and lattice (resets the growth)")
 
     # --- growth (ideal-length schedule) --------------------------------------------------------
     length_start: FloatProperty(
@@ -167,9 +175,11 @@ class TPMS_ObjectSettings(bpy.types.PropertyGroup):
     bake_struts: BoolProperty(name="Struts", default=False,
                               description="Also bake the springs as a mesh of edges (struts), no faces")
     record_stages: BoolProperty(name="Record Stages", default=False,
-                                description="While growing, keep a copy of the state every N ticks in a collection (on/off)")
+                                description="While growing, keep a copy of the state in a hidden collection "
+                                            "'<name> Stages': in soap mode at the end of every level, in thesis "
+                                            "mode every N ticks (on/off)")
     record_every: IntProperty(name="Every", default=20, min=1, max=100000,
-                              description="Ticks between recorded stages (ticks)")
+                              description="Thesis mode: ticks between recorded stages (ticks)")
 
     # --- status (written by the operators) -----------------------------------------------------
     status: StringProperty(name="Status", default="", description="What the last operation reported (text)")

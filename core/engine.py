@@ -20,5 +20,6 @@ import enum
 
 class Event(enum.Enum):
     ITERATED = "iterated"  # an iteration ran; its level goes on
+    CHECKED = "checked"  # an iteration ran, changed the topology and its net passed the disk check
     LEVEL_ENDED = "level ended"  # an iteration ran and ended its level (the last one ends the growth)
 

@@ -14,7 +14,7 @@ class TopologyError(RuntimeError):
 
 
 class SolverDiverged(RuntimeError):
-    """The state became non-finite; the last good state is kept."""
+    """The state became non-finite; the simulation is back at the last state that passed the disk check."""
 
 
 class SnapshotError(ValueError):
@@ -22,7 +22,7 @@ class SnapshotError(ValueError):
 
 
 class LimitExceeded(RuntimeError):
-    """The growth passed a cap of its settings (``max_particles``); the last good state is kept."""
+    """The growth passed a cap (``max_particles``, a time limit); the state before it is kept."""
 
 
 # What a growth raises for its user (each message one line): the CLI and the operators report these.

@@ -4,8 +4,8 @@ A net of near-equilateral triangles with edge h covers about (sqrt(3)/2) h^2 of 
 particle, so the patch of a cell with area A per unit cell (edge 1) and C copies per unit cell holds
 about A / C / (sqrt(3)/2 (h/a)^2) particles.  The mean edge h is a mode's share of the final ideal
 length L: the thesis's springs settle at about L (P-thesis: 59 estimated, 64 grown); the soap mode's
-remeshing keeps edges between 0.65 L and 4/3 L and settles at about 0.84 L, counted as 0.8 L here (P:
-2 449 estimated, 2 357 grown).  Used by the Blender panel and the preset checks; no Blender module here.
+remeshing keeps edges between 0.65 L and 4/3 L and settles at about 0.84 L (P: 2 221 estimated, 2 357
+grown; D: 1 817 and 1 949).  Used by the Blender panel and the preset checks; no Blender module here.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import math
 from .cells import load_cell
 
 PARTICLE_AREA = math.sqrt(3.0) / 2.0
-MEAN_EDGE = {"thesis": 1.0, "soap": 0.8}  # mean edge / L of grown nets (see above)
+MEAN_EDGE = {"thesis": 1.0, "soap": 0.84}  # mean spring / L of grown nets (see above)
 
 
 def patch_particles(settings) -> int:
@@ -37,8 +37,13 @@ def module_copies(settings) -> int:
 
 
 def strut_length(settings) -> float:
-    """The final ideal length L in scene units (the strut length of the grown net)."""
+    """The final ideal length L in scene units."""
     return float(min(settings.levels()) * settings.size)
+
+
+def mean_strut(settings) -> float:
+    """The mean spring the grown net is expected to have, in scene units: the mode's share of L."""
+    return strut_length(settings) * MEAN_EDGE[settings.mode]
 
 
 def lattice_particles(settings, counts: tuple[int, int, int]) -> int:

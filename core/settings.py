@@ -26,6 +26,15 @@ MAX_LEVELS = 64
 MAX_ITERATIONS = 1_000_000  # levels times level_step_cap: the most iterations a growth may run
 MAX_DESCRIPTION = 2000  # characters
 
+# The settings each mode reads (the others it ignores): the panel shows a mode's own only.
+MODE_FIELDS = {
+    "thesis": ("stiffness", "k", "dt", "damping", "split_threshold", "collapse_threshold", "topology_every",
+               "settle_tolerance", "level_step_cap", "seed", "ring_radii"),
+    "soap": ("split_threshold", "collapse_threshold", "level_step_cap", "newton_per_level", "refactor_every",
+             "remesh_passes", "relax_iterations", "final_relax_iterations", "area_window", "spacing_rounds",
+             "final_spacing_rounds", "spacing_band"),
+}
+
 # Every number a setting may take: (smallest, largest), both included; every value is also finite.
 # The Blender properties take their hard limits from here, so no value is clamped without a word.
 BOUNDS = {

@@ -16,7 +16,7 @@ from .cells import load_cell
 from .constraints import CellConstraints
 from .engine import Event
 from .cells import FACE, FIXED, FREE, SEGMENT
-from .errors import LimitExceeded, SnapshotError
+from .errors import LimitExceeded, SnapshotError, SolverDiverged
 from .metrics import history_metrics, patch_metrics, shape_metrics
 from .settings import Settings
 from .mesh import edge_lengths, edges_of
@@ -24,7 +24,8 @@ from .state import STATE_ARRAYS, NetState, element_masks
 from .topology import check_disk
 
 HISTORY_COLUMNS = ("iteration", "level", "ideal_length", "particles", "springs", "triangles",
-                   "mean_length_deviation", "length_deviation_spread", "length_cv", "patch_area", "area_error",
+                   "mean_length_deviation", "length_deviation_spread", "length_cv", "mean_length", "patch_area",
+                   "area_error",
                    "thesis_radius_deviation", "level_end")
 _INTEGER_COLUMNS = {"iteration", "level", "particles", "springs", "triangles", "level_end"}
 LOG_EVERY = 100  # iterations between history rows inside a level
@@ -58,6 +59,7 @@ class Simulation:
         self.finished = False
         self.history: list[tuple] = []
         self.log(level_end=False)
+        self._good = self.snapshot()  # the last state that passed the disk check (the seed is checked)
 
     # --- the run ---------------------------------------------------------------------------
     @property
@@ -79,7 +81,7 @@ class Simulation:
         while not self.finished:
             if deadline is not None and time.perf_counter() > deadline:
                 raise LimitExceeded(f"the time limit of {time_limit:g} s passed at iteration {self.iteration}; "
-                                    f"the last good state is kept")
+                                    f"kept the state reached")
             if self._iterate() is Event.LEVEL_ENDED and progress:
                 progress(self)
 
@@ -90,10 +92,15 @@ class Simulation:
             self._iterate()
 
     def _iterate(self) -> Event:
-        state, event = self.engine.iterate(self)
+        try:
+            state, event = self.engine.iterate(self)
+        except SolverDiverged as exc:  # back to the last state that passed the disk check
+            self._restore(self._good)
+            raise SolverDiverged(f"{exc}; kept the last state that passed the disk check (iteration "
+                                 f"{self.iteration})") from None
         if state.particle_count > self.settings.max_particles:  # checked at every iteration
             raise LimitExceeded(f"the patch grew to {state.particle_count:,} particles at iteration {self.iteration}, "
-                                f"more than max_particles {self.settings.max_particles:,}; the last good state is kept")
+                                f"more than max_particles {self.settings.max_particles:,}; kept the state before it")
         self.state = state
         self.iteration += 1
         self.level_iteration += 1
@@ -101,6 +108,8 @@ class Simulation:
             self.next_level()
         elif not self.finished and self.level_iteration % LOG_EVERY == 0:
             self.log(level_end=False)
+        if event is not Event.ITERATED:
+            self._good = self.snapshot()
         return event
 
     def next_level(self) -> None:
@@ -128,6 +137,10 @@ class Simulation:
         m.update(iterations=self.iteration, level=self.level, levels=len(self.lengths), finished=self.finished)
         m.update(self.engine.metrics(self))
         return m
+
+    def last_row(self) -> dict:
+        """The newest history row as a dict (HISTORY_COLUMNS)."""
+        return dict(zip(HISTORY_COLUMNS, self.history[-1]))
 
     def level_rows(self) -> list[dict]:
         """The history rows logged at the end of each level."""
@@ -169,13 +182,16 @@ class Simulation:
 
     def with_settings(self, settings: Settings) -> "Simulation":
         """The same run state under changed settings of the same cell, size and mode: the level is
-        kept (the last one when the new schedule is shorter) and the springs take its length."""
+        kept (the last one when the new schedule is shorter; after a finished growth the first added
+        level, so that a lower target refines the net grown so far) and the springs take its length."""
         arrays = self.snapshot()
         levels = len(settings.levels())
         counters = arrays["counters"].copy()
-        if counters[1] >= levels:
+        if counters[1] >= levels:  # a shorter schedule: its last level
             counters[1] = levels - 1
             counters[3] = 0
+        elif counters[3] and counters[1] < levels:  # finished, and levels were added: they run next
+            counters[2] = counters[3] = 0
         arrays["counters"] = counters
         new = Simulation.from_snapshot(settings, arrays)
         if not new.finished and not settings.ring_radii:
@@ -197,14 +213,18 @@ class Simulation:
         """The run of :meth:`snapshot`'s arrays; SnapshotError when they cannot be a state of the cell."""
         sim = cls(settings)
         check_snapshot(sim, arrays)
-        sim.state = NetState(**{name: np.array(arrays[name]) for name in STATE_ARRAYS})
-        sim.iteration, sim.level, sim.level_iteration, finished = (int(v) for v in arrays["counters"])
-        sim.finished = bool(finished)
-        sim.rng = _rng_from_array(arrays["rng_state"])
-        sim.engine.restore(np.asarray(arrays["engine"], np.float64))
-        sim.history = [tuple(_history_value(c, v) for c, v in zip(HISTORY_COLUMNS, row)) for row in arrays["history"]]
+        sim._restore(arrays)
         check_disk(sim.cell, sim.state, sim.size, chart=False)
+        sim._good = sim.snapshot()
         return sim
+
+    def _restore(self, arrays: dict) -> None:
+        self.state = NetState(**{name: np.array(arrays[name]) for name in STATE_ARRAYS})
+        self.iteration, self.level, self.level_iteration, finished = (int(v) for v in arrays["counters"])
+        self.finished = bool(finished)
+        self.rng = _rng_from_array(arrays["rng_state"])
+        self.engine.restore(np.asarray(arrays["engine"], np.float64))
+        self.history = [tuple(_history_value(c, v) for c, v in zip(HISTORY_COLUMNS, row)) for row in arrays["history"]]
 
 
 def check_snapshot(sim: Simulation, arrays: dict) -> None:

@@ -211,7 +211,8 @@ class SoapEngine:
         s = sim.settings
         last = len(sim.lengths) - 1
         final = sim.level >= last
-        if sim.level_iteration == 0 and sim.level <= last:
+        remeshed = sim.level_iteration == 0 and sim.level <= last
+        if remeshed:
             patch = self.patch
             counts = {}
             for _ in range(s.remesh_passes):
@@ -258,7 +259,7 @@ class SoapEngine:
             new, move = newton_step(self.newton, X, area, g, d, values)
         if not (np.isfinite(new).all() and np.isfinite(move)) or move > sim.size:
             self.newton.lu = None
-            raise SolverDiverged(f"the solver diverged at iteration {sim.iteration}; the last good state is kept")
+            raise SolverDiverged(f"the solver diverged at iteration {sim.iteration}")
         if refactor:
             self.factor_positions = X
         self.areas = areas
@@ -268,12 +269,13 @@ class SoapEngine:
         state = self.publish(sim.ideal_length)
         level_iteration = sim.level_iteration + 1  # counting this one
         if sim.level < last:
-            return state, Event.LEVEL_ENDED if level_iteration >= s.newton_per_level else Event.ITERATED
-        if sim.level == last:
+            if level_iteration >= s.newton_per_level:
+                return state, Event.LEVEL_ENDED
+        elif sim.level == last:
             self.converged = False
             if level_iteration >= s.level_step_cap:
                 return state, Event.LEVEL_ENDED
-        return state, Event.ITERATED
+        return state, Event.CHECKED if remeshed else Event.ITERATED
 
     def _criterion_met(self, areas, whole_area, gmax, size, window) -> bool:
         if len(areas) <= window:

@@ -163,7 +163,7 @@ class ThesisEngine:
             force = sum(f(state) for f in self.forces)
             moved = sim.constraints.project(state, state.positions + force * sim.settings.dt)
         if not np.isfinite(moved).all():
-            raise SolverDiverged(f"the solver diverged at iteration {sim.iteration}; the last good state is kept")
+            raise SolverDiverged(f"the solver diverged at iteration {sim.iteration}")
         state.velocities = moved - state.positions
         state.positions = moved
         return state
@@ -182,7 +182,7 @@ class ThesisEngine:
         if settled or level_iteration >= s.level_step_cap:
             self.settled = bool(settled)
             return new, Event.LEVEL_ENDED
-        return new, Event.ITERATED
+        return new, Event.CHECKED
 
     def scalars(self) -> np.ndarray:
         return np.array([float(self.settled)])

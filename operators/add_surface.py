@@ -9,7 +9,7 @@ from ..core.errors import GROWTH_ERRORS
 from ..core.settings import DEFAULT_MODE, Settings, check_cell_and_mode, load_preset, preset_for
 from ..properties import CELL_ITEMS, DISPLAY_ITEMS, MODE_ITEMS
 from . import registry, stack
-from .props_settings import apply_settings, remember_exact, settings_from_props
+from .props_settings import apply_settings, applying, remember_exact, settings_from_props
 
 
 def default_settings(cell: str, mode: str) -> Settings:
@@ -31,9 +31,10 @@ def new_surface(context, cell: str, size: float, mode: str | None = None, displa
     obj.location = scene.cursor.location
     props = obj.tpms
     props.is_surface = True
-    apply_settings(props, default_settings(cell, mode))
-    props.cell, props.mode, props.size, props.display = cell, mode.upper(), size, display
-    remember_exact(props, {"size": size})
+    with applying():
+        apply_settings(props, default_settings(cell, mode))
+        props.cell, props.mode, props.size, props.display = cell, mode.upper(), size, display
+        remember_exact(props, {"size": size})
     registry.ensure_uid(obj)
     registry.reset_simulation(obj, settings_from_props(props))
     stack.ensure_stack(obj)

@@ -73,12 +73,16 @@ def _copy_props(source, target) -> None:
 
 
 def record_stage(obj, sim) -> bpy.types.Object:
-    """A copy of the current state as a surface of its own in the collection '<name> Stages' (bakeable)."""
+    """A copy of the current state as a surface of its own (bakeable) in the collection '<name> Stages', a
+    child of the surface's collection, hidden in the viewport and left out of renders until shown."""
     coll_name = f"{obj.name} Stages"
     coll = bpy.data.collections.get(coll_name)
     if coll is None:
         coll = bpy.data.collections.new(coll_name)
-        bpy.context.scene.collection.children.link(coll)
+        parent = obj.users_collection[0] if obj.users_collection else bpy.context.scene.collection
+        parent.children.link(coll)
+        coll.hide_viewport = True
+        coll.hide_render = True
     mesh = bpy.data.meshes.new(f"{obj.name} stage {sim.iteration}")
     stage = bpy.data.objects.new(mesh.name, mesh)
     coll.objects.link(stage)
@@ -90,7 +94,6 @@ def record_stage(obj, sim) -> bpy.types.Object:
     store_state(stage, sim)
     stack.ensure_stack(stage)
     stack.update_stack(stage, len(sim.state.triangles))
-    stage.hide_set(True) if stage.name in bpy.context.view_layer.objects else None
     return stage
 
 

@@ -7,8 +7,10 @@ drive ``modal()`` with timer, key, navigation, Edit Mode and deleted-object even
 Each tick: find the object again (it may have been renamed, deleted or be in Edit Mode), check the
 mesh is still what was written (a hand edit or an undo stops the run with a message), read the
 settings (a change takes effect now), spend at most the time budget on solver steps, write the mesh
-once, update the stack and the plots, show the figures.  Enter finishes (one undo step), Esc or
-right-click restores the state from before the run, P pauses.
+once, update the stack and the plots, show the figures.  Enter and Esc end the run keeping what it
+grew (one undo step: Ctrl+Z goes back to before it; Revert Run does the same without undo), P
+pauses; right-click and every navigation and selection event pass through.  The panel's Pause and
+Stop buttons do what P and Enter do.
 """
 
 from __future__ import annotations
@@ -16,12 +18,13 @@ from __future__ import annotations
 import time
 
 import bpy
-from bpy.props import IntProperty
+from bpy.props import BoolProperty, IntProperty
 
-from ..core.errors import GROWTH_ERRORS
+from ..core.errors import GROWTH_ERRORS, SettingsError
 from ..core.simulation import Simulation
-from . import registry, stack
+from . import cache, registry, stack
 from .bake import record_stage
+from .converted import repair_converted
 from .props_settings import settings_from_props
 from .stored_state import store_state
 from .surface import SurfaceOperator, active_surface, figures, refresh
@@ -37,12 +40,14 @@ class GrowSession:
     """One run of the grower on one surface (modal or executed)."""
 
     def __init__(self, context, obj, timed: bool):
-        self.uid = registry.ensure_uid(obj)
-        self.name = obj.name
+        repair_converted()  # a Convert or Apply since the last depsgraph update
         settings = settings_from_props(obj.tpms)
         self.sim, self.message = registry.load_simulation(obj, settings)
+        self.uid = obj.tpms.uid  # after loading: a duplicated surface gets its own there
+        self.name = obj.name
         self.before = self.sim.snapshot()
         self.before_settings = self.sim.settings
+        cache.put(self.uid, "before_run", (self.before_settings, self.before))
         self.timed = timed
         self.paused = False
         self.stopped_reason = ""
@@ -51,6 +56,7 @@ class GrowSession:
         self.window_manager = None
         self.last_text = ""
         self.last_ui = 0.0
+        self.stop_requested = False
 
     # --- ticks --------------------------------------------------------------------------------
     def object(self):
@@ -89,22 +95,27 @@ class GrowSession:
         if settings != sim.settings:
             self.sim = sim = sim.with_settings(settings)
             registry.remember(self.uid, sim)
+        # soap levels are few and each a stage of the surface: recorded as each ends; the thesis's
+        # every record_every ticks
+        at_level_ends = obj.tpms.record_stages and sim.settings.mode == "soap"
         try:
-            if steps is not None:
-                sim.step(steps)
-            else:
-                budget = obj.tpms.time_budget / 1000.0
-                start = time.perf_counter()
-                done = 0
-                while done < obj.tpms.substeps and not sim.finished and time.perf_counter() - start < budget:
-                    done += sim.step(1)
-        except GROWTH_ERRORS as exc:
+            deadline = None if steps is not None else time.perf_counter() + obj.tpms.time_budget / 1000.0
+            done, wanted = 0, obj.tpms.substeps if steps is None else steps
+            while done < wanted and not sim.finished and (deadline is None or time.perf_counter() < deadline):
+                level = sim.level
+                done += sim.step(1)
+                if at_level_ends and sim.level != level:
+                    record_stage(obj, sim)
+        except GROWTH_ERRORS as exc:  # the simulation kept a valid state: show it, store it, say so
             self.message = str(exc)
+            self.write(obj)
+            store_state(obj, self.sim)
+            obj.tpms.status = self.message
             return 'STOPPED'
         self.ticks += 1
         if steps is None:  # a live tick writes the mesh; an executed run writes once at the end
             self.write(obj, force=False)
-        if obj.tpms.record_stages and self.ticks % obj.tpms.record_every == 0:
+        if obj.tpms.record_stages and not at_level_ends and self.ticks % obj.tpms.record_every == 0:
             record_stage(obj, sim)
         if sim.finished:
             self.message = "growth finished: the schedule reached its target"
@@ -143,25 +154,15 @@ class GrowSession:
 
     # --- ending ---------------------------------------------------------------------------------
     def keep(self) -> None:
+        """Store the run's exact state with the object -- in Edit Mode too (the mesh shown is the one
+        written before it; an edit made there is noticed by the next Grow)."""
         obj = self.object()
-        if obj is not None and obj.mode != 'EDIT':
+        if obj is not None:
             try:
-                if registry.mesh_matches_written(obj, self.sim):
+                if obj.mode == 'EDIT' or registry.mesh_matches_written(obj, self.sim):
                     store_state(obj, self.sim)
             except ReferenceError:
                 pass
-
-    def restore(self) -> None:
-        """Back to the state from before the run (mesh and exact state)."""
-        obj = self.object()
-        sim = Simulation.from_snapshot(self.before_settings, self.before)
-        self.sim = sim
-        registry.remember(self.uid, sim)
-        if obj is not None and obj.mode != 'EDIT':
-            registry.write(obj, sim, force_topology=True)
-            store_state(obj, sim)
-            refresh(obj, sim)
-            obj.tpms.status = "growth cancelled: restored the state from before the run"
 
     def stop(self, reason: str) -> None:
         """Stop from outside (file load, add-on disabled): the next event ends the run."""
@@ -209,6 +210,8 @@ class GrowSession:
             self.end(context)
             report({'WARNING'}, self.stopped_reason)
             return {'CANCELLED'}
+        if self.stop_requested:  # the panel's Stop: as Enter
+            return self.finish(context, report)
         kind, value = event.type, event.value
         if kind == 'TIMER':
             result = self.tick()
@@ -232,27 +235,58 @@ class GrowSession:
             return {'RUNNING_MODAL'}
         if value != 'PRESS':
             return {'PASS_THROUGH'}
-        if kind in {'ESC', 'RIGHTMOUSE'}:
-            self.restore()
-            self.end(context)
-            report({'INFO'}, "growth cancelled: restored the state from before the run")
-            return {'CANCELLED'}
-        if kind in {'RET', 'NUMPAD_ENTER'}:
-            self.keep()
-            self.end(context)
-            report({'INFO'}, f"growth kept: {figures(self.sim)}")
-            return {'FINISHED'}
+        if kind in {'RET', 'NUMPAD_ENTER', 'ESC'}:
+            return self.finish(context, report)
         if kind == PAUSE_KEY:
-            self.paused = not self.paused
-            self.last_text = "TPMS paused: P continues, Enter keeps, Esc cancels" if self.paused else self.last_text
-            self.show(context)
+            self.toggle_pause(context)
             return {'RUNNING_MODAL'}
         return {'PASS_THROUGH'}
 
+    def finish(self, context, report) -> set:
+        """End the run keeping what it grew (the operator's one undo step)."""
+        self.keep()
+        self.end(context)
+        obj = self.object()
+        text = f"growth kept: {figures(self.sim)}"
+        if obj is not None:
+            obj.tpms.status = text
+        report({'INFO'}, text + " (Ctrl+Z or Revert Run goes back to before the run)")
+        return {'FINISHED'}
+
+    def toggle_pause(self, context=None) -> None:
+        self.paused = not self.paused
+        self.last_text = "TPMS paused: P continues, Enter or Esc keeps" if self.paused else self.last_text
+        if context is not None:
+            self.show(context)
+
 
 def stop_all(reason: str) -> None:
+    """Stop every run from outside (file load, the add-on disabled), each keeping its state first."""
     for session in list(RUNNING):
+        try:
+            session.keep()
+        except ReferenceError:  # the file is already going away
+            pass
         session.stop(reason)
+
+
+def running_session(obj) -> GrowSession | None:
+    return next((s for s in RUNNING if obj is not None and s.uid == obj.tpms.uid), None)
+
+
+def revert_run(obj) -> Simulation:
+    """The surface back at the state from before its last run (mesh and exact state), without undo."""
+    before = cache.get(obj.tpms.uid, "before_run")
+    if before is None:
+        raise SettingsError("no run to revert since the file was opened")
+    settings, snapshot = before
+    sim = Simulation.from_snapshot(settings, snapshot)
+    registry.remember(obj.tpms.uid, sim)
+    registry.write(obj, sim, force_topology=True)
+    store_state(obj, sim)
+    refresh(obj, sim)
+    obj.tpms.status = f"reverted to the state from before the run: {figures(sim)}"
+    return sim
 
 
 class TPMS_OT_grow(SurfaceOperator, bpy.types.Operator):
@@ -264,6 +298,11 @@ class TPMS_OT_grow(SurfaceOperator, bpy.types.Operator):
 
     steps: IntProperty(name="Steps", default=100, min=1, max=10_000_000,
                        description="Solver iterations to run when executed from a script (iterations)")
+    live: BoolProperty(options={'HIDDEN', 'SKIP_SAVE'}, description="Started from the viewport (a live run)")
+
+    def draw(self, context):  # the redo panel: Steps mean something only for a scripted run
+        if not self.live:
+            self.layout.prop(self, "steps")
 
     def execute(self, context):
         obj = active_surface(context)
@@ -287,10 +326,10 @@ class TPMS_OT_grow(SurfaceOperator, bpy.types.Operator):
         if context.window is None or bpy.app.background:
             return self.execute(context)
         obj = active_surface(context)
-        for running in RUNNING:
-            if running.uid == obj.tpms.uid:
-                self.report({'WARNING'}, "this surface is already growing")
-                return {'CANCELLED'}
+        if running_session(obj) is not None:
+            self.report({'WARNING'}, "this surface is already growing")
+            return {'CANCELLED'}
+        self.live = True
         try:
             session = GrowSession(context, obj, timed=True)
         except GROWTH_ERRORS as exc:
@@ -314,4 +353,59 @@ class TPMS_OT_grow(SurfaceOperator, bpy.types.Operator):
             session.end(context)
 
 
-classes = (TPMS_OT_grow,)
+class TPMS_OT_grow_pause(SurfaceOperator, bpy.types.Operator):
+    """Pause the running growth of the active surface, or resume it (as P in the viewport)"""
+
+    bl_idname = "tpms.grow_pause"
+    bl_label = "Pause / Resume"
+
+    @classmethod
+    def poll(cls, context):
+        return running_session(active_surface(context)) is not None
+
+    def execute(self, context):
+        session = running_session(active_surface(context))
+        session.toggle_pause()
+        self.report({'INFO'}, "growth paused" if session.paused else "growth resumed")
+        return {'FINISHED'}
+
+
+class TPMS_OT_grow_stop(SurfaceOperator, bpy.types.Operator):
+    """Stop the running growth of the active surface, keeping what it grew (as Enter in the viewport)"""
+
+    bl_idname = "tpms.grow_stop"
+    bl_label = "Stop"
+
+    @classmethod
+    def poll(cls, context):
+        return running_session(active_surface(context)) is not None
+
+    def execute(self, context):
+        running_session(active_surface(context)).stop_requested = True  # the run ends at its next event
+        return {'FINISHED'}
+
+
+class TPMS_OT_revert_run(SurfaceOperator, bpy.types.Operator):
+    """Return the active surface to the state from before its last run (as Ctrl+Z, without undo)"""
+
+    bl_idname = "tpms.revert_run"
+    bl_label = "Revert Run"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        obj = active_surface(context)
+        return (super().poll(context) and running_session(obj) is None
+                and cache.get(obj.tpms.uid, "before_run") is not None)
+
+    def execute(self, context):
+        obj = active_surface(context)
+        try:
+            revert_run(obj)
+        except GROWTH_ERRORS as exc:
+            return self.refuse(exc, obj)
+        self.report({'INFO'}, obj.tpms.status)
+        return {'FINISHED'}
+
+
+classes = (TPMS_OT_grow, TPMS_OT_grow_pause, TPMS_OT_grow_stop, TPMS_OT_revert_run)

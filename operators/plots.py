@@ -89,6 +89,7 @@ def _image(name: str) -> bpy.types.Image:
         if img is not None:
             bpy.data.images.remove(img)
         img = bpy.data.images.new(name, WIDTH, HEIGHT, alpha=True, float_buffer=False)
+        img.use_fake_user = True  # no material uses it: without this it would not be saved with the file
     return img
 
 

@@ -4,8 +4,9 @@
 A preset is the core's settings (``core.settings.settings_from_dict`` checks keys, types and bounds)
 plus an optional ``"blender"`` object with the display: ``display``, ``lattice`` ([x, y, z]),
 ``weld``, ``substeps``, ``time_budget``.  On top of the core's checks, the extension refuses
-ideal lengths below ``MIN_LENGTH`` (L/a), more than ``MAX_LATTICE`` cells per axis and more than
-``MAX_PARTICLES`` estimated particles in the lattice.  A preset is validated as a whole (also against
+ideal lengths below ``MIN_LENGTH`` (L/a) and more than ``MAX_LATTICE`` cells per axis; the patch's
+particles are bounded by the core (``max_particles``: the solver's work is the patch, the lattice is
+copies the viewport draws as instances).  A preset is validated as a whole (also against
 the ranges of the Blender properties it sets) before anything changes, and applying it restores the
 surface's properties when anything fails: a rejected preset changes nothing.
 
@@ -22,17 +23,15 @@ from pathlib import Path
 import bpy
 from bpy.props import BoolProperty, StringProperty
 
-from ..core import estimate
 from ..core.settings import MIN_LENGTH as CORE_MIN_LENGTH
 from ..core.errors import GROWTH_ERRORS, SettingsError
 from ..core.settings import PRESET_DIR, PRESET_SCHEMA_VERSION, parse_preset_text, settings_from_dict
 from . import registry
-from .props_settings import apply_settings, check_fits, exact_float, remember_exact, settings_from_props
+from .props_settings import apply_settings, applying, check_fits, exact_float, remember_exact, settings_from_props
 from .surface import active_surface, refresh
 
 MIN_LENGTH = CORE_MIN_LENGTH  # L/a; the core's bound (the shipped P-fine goes to 0.0028, below the 0.003 once proposed)
 MAX_LATTICE = 10  # cells per axis
-MAX_PARTICLES = 1_000_000  # estimated, in the lattice the preset asks for
 BLENDER_KEYS = {"display": str, "lattice": list, "weld": bool, "substeps": int, "time_budget": (int, float)}
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9 _.-]{0,62}$")
 
@@ -87,11 +86,7 @@ def parse_preset(text: str, source: str):
     smallest = min(settings.levels())
     if smallest < MIN_LENGTH:
         raise SettingsError(f"preset {source}: ideal length L/a = {smallest:g} is below {MIN_LENGTH:g}")
-    particles = estimate.lattice_particles(settings, tuple(lattice))
-    if particles > MAX_PARTICLES:
-        raise SettingsError(f"preset {source}: about {particles:,} particles estimated in its lattice, "
-                            f"more than {MAX_PARTICLES:,}")
-    return settings, options
+    return settings, options  # the patch's particles are bounded by the core (max_particles)
 
 
 def read_preset(path: Path):
@@ -109,12 +104,13 @@ def apply_preset(obj, path: Path) -> str:
     props = obj.tpms
     before = {name: getattr(props, name) for name in props.bl_rna.properties.keys()
               if name != "rna_type" and not props.bl_rna.properties[name].is_readonly}
-    try:
-        _apply(obj, settings, options)
-    except Exception:  # restore every property; the surface is untouched until the reset below
-        for name, value in before.items():
-            setattr(props, name, value)
-        raise
+    with applying():
+        try:
+            _apply(obj, settings, options)
+        except Exception:  # restore every property; the surface is untouched until the reset below
+            for name, value in before.items():
+                setattr(props, name, value)
+            raise
     sim = registry.reset_simulation(obj, settings_from_props(props))
     refresh(obj, sim)
     props.status = f"preset {Path(path).stem} applied: {settings.description or 'no description'}"

@@ -9,6 +9,7 @@ properties are float32 in Blender: the exact float64 value applied last is kept 
 from __future__ import annotations
 
 import json
+from contextlib import contextmanager
 from dataclasses import fields
 
 import bpy
@@ -57,6 +58,40 @@ def remember_exact(props, values: dict) -> None:
     exact = _exact(props)
     exact.update({k: float(v) for k, v in values.items()})
     props.exact_values = json.dumps(exact)
+
+
+_applying = []  # non-empty while settings are written: the mode's update callback stands back
+
+
+@contextmanager
+def applying():
+    """Properties written by the extension itself (a preset, a new surface): no update reacts."""
+    _applying.append(True)
+    try:
+        yield
+    finally:
+        _applying.pop()
+
+
+def mode_changed(obj) -> None:
+    """The user switched the mode: that mode's default preset for the cell, keeping the cell size,
+    the display and the lattice (``Object.tpms.mode``'s update)."""
+    from ..core.settings import load_preset, preset_for
+
+    props = obj.tpms
+    if _applying or not props.is_surface:
+        return
+    try:
+        name, settings = load_preset(preset_for(props.cell, props.mode.lower(), "default"))
+    except SettingsError as exc:
+        props.status = f"mode {props.mode}: {exc}; the other settings are kept"
+        return
+    size = exact_float(props, "size")
+    with applying():
+        apply_settings(props, settings)
+        props.size = size
+        remember_exact(props, {"size": size})
+    props.status = f"mode {props.mode}: preset {name} applied (cell size, display and lattice kept); press Grow"
 
 
 def check_fits(settings: Settings, source: str) -> None:
@@ -112,6 +147,11 @@ def settings_from_props(props) -> Settings:
 
 def apply_settings(props, settings: Settings) -> None:
     """Write core Settings into an object's ``tpms`` properties (size kept as it is in the scene)."""
+    with applying():
+        _write_settings(props, settings)
+
+
+def _write_settings(props, settings: Settings) -> None:
     props.cell = settings.cell.upper()
     props.mode = settings.mode.upper()
     plain = _plain_fields(props)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from ..core.settings import Settings
 from ..core.simulation import Simulation
 from . import plots, stack
 
@@ -36,6 +37,28 @@ def figures(sim: Simulation) -> str:
             f"area error {100 * m['area_error']:+.2f} %, spacing spread {100 * m['length_cv']:.1f} %, "
             f"iteration {sim.iteration}, level {min(sim.level + 1, len(sim.lengths))}/{len(sim.lengths)}")
     return text + (" (finished)" if sim.finished else "")
+
+
+def stored_status(obj) -> str:
+    """The status line of a surface from its stored state alone (a reopened file); "" when it has none."""
+    from ..core.simulation import HISTORY_COLUMNS
+    from .stored_state import StoredStateError, stored_snapshot
+
+    try:
+        stored = stored_snapshot(obj)
+    except StoredStateError as exc:
+        return f"the stored state could not be read ({exc}); Grow continues from the mesh"
+    if stored is None or not len(stored[0]["history"]):
+        return ""
+    arrays, settings = stored
+    row = dict(zip(HISTORY_COLUMNS, arrays["history"][-1]))
+    iteration, level, _, finished = (int(v) for v in arrays["counters"])
+    try:
+        levels = Settings(**{k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()}).level_count()
+    except (TypeError, ValueError, ZeroDivisionError):  # settings of another version
+        levels = "?"
+    return (f"TPMS: {len(arrays['positions'])} particles, {len(arrays['springs'])} springs, iteration {iteration}, "
+            f"level {level + (0 if finished else 1)}/{levels}" + (" (finished)" if finished else "") + " (as saved)")
 
 
 def refresh(obj, sim: Simulation) -> None:

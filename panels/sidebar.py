@@ -5,15 +5,14 @@ from __future__ import annotations
 import bpy
 
 from ..core import estimate
+from ..core.settings import MODE_FIELDS
 from ..core.errors import SettingsError
 from ..operators import plots, registry
-from ..operators.grow import RUNNING
+from ..operators.grow import running_session
 from ..operators.props_settings import settings_from_props
 from ..operators.surface import active_surface
 
 
-SOAP_PROPS = ("newton_per_level", "refactor_every", "remesh_passes", "relax_iterations", "final_relax_iterations",
-              "area_window")
 
 
 def settings_layout(panel, context):
@@ -54,9 +53,15 @@ class TPMS_PT_main(TPMS_PT_base, bpy.types.Panel):
             layout.operator("tpms.add_surface", icon='ADD')
             return
         row = layout.row(align=True)
-        running = any(s.uid == obj.tpms.uid for s in RUNNING)
-        row.operator("tpms.grow", text="Growing…" if running else "Grow", icon='PLAY', depress=running)
-        row.operator("tpms.reset", icon='FILE_REFRESH')
+        session = running_session(obj)
+        if session is None:
+            row.operator("tpms.grow", text="Grow", icon='PLAY')
+            row.operator("tpms.reset", icon='FILE_REFRESH')
+            layout.operator("tpms.revert_run", icon='LOOP_BACK')
+        else:
+            row.operator("tpms.grow_pause", text="Resume" if session.paused else "Pause",
+                         icon='PLAY' if session.paused else 'PAUSE')
+            row.operator("tpms.grow_stop", icon='SNAP_FACE')
         if obj.tpms.status:
             layout.label(text=obj.tpms.status[:120], icon='INFO')
 
@@ -88,14 +93,20 @@ class TPMS_PT_growth(TPMS_PT_sub, bpy.types.Panel):
 
     def draw(self, context):
         layout, props = settings_layout(self, context)
+        layout.prop(props, "length_levels")
+        explicit = bool(props.length_levels.strip())
         col = layout.column(align=True)
+        col.active = not explicit  # one source of the schedule: the explicit levels win
         col.prop(props, "length_start")
         col.prop(props, "length_target")
         col.prop(props, "length_rate")
-        layout.prop(props, "length_levels")
-        layout.prop(props, "lengths")
-        if props.lengths == 'MULTIPLE':
-            layout.prop(props, "ring_radii")
+        if explicit:
+            layout.label(text="The levels above are the schedule: start, target and rate are not used",
+                         icon='INFO')
+        if props.mode == 'THESIS':
+            layout.prop(props, "lengths")
+            if props.lengths == 'MULTIPLE':
+                layout.prop(props, "ring_radii")
         col = layout.column(align=True)
         col.prop(props, "substeps")
         col.prop(props, "time_budget")
@@ -105,7 +116,12 @@ class TPMS_PT_growth(TPMS_PT_sub, bpy.types.Panel):
             box = layout.box()
             box.label(text=f"Estimated: {estimate.patch_particles(settings):,} particles in the patch, "
                            f"{estimate.patch_particles(settings) * estimate.module_copies(settings):,} in the module")
-            box.label(text=f"Strut length: {estimate.strut_length(settings):.4g} (L/a {min(settings.levels()):.4g})")
+            box.label(text=f"Mean strut, estimated: {estimate.mean_strut(settings):.4g} "
+                           f"(L {estimate.strut_length(settings):.4g}, L/a {min(settings.levels()):.4g})")
+            sim = registry.cached(active_surface(context))
+            if sim is not None and sim.history:
+                box.label(text=f"Mean strut, measured: {sim.last_row()['mean_length']:.4g} at level "
+                               f"{min(sim.level + 1, len(sim.lengths))}")
         except SettingsError as exc:
             layout.label(text=str(exc)[:120], icon='ERROR')
 
@@ -117,14 +133,9 @@ class TPMS_PT_solver(TPMS_PT_sub, bpy.types.Panel):
 
     def draw(self, context):
         layout, props = settings_layout(self, context)
-        for name in ("stiffness", "k", "dt", "damping", "split_threshold", "collapse_threshold",
-                     "topology_every", "settle_tolerance", "level_step_cap", "seed"):
-            layout.prop(props, name)
-        if props.mode == 'SOAP':
-            box = layout.box()
-            box.label(text="Soap film")
-            for name in SOAP_PROPS:
-                box.prop(props, name)
+        for name in MODE_FIELDS[props.mode.lower()]:  # each mode's own settings only
+            if name in props.bl_rna.properties:
+                layout.prop(props, name)
 
 
 class TPMS_PT_reflect(TPMS_PT_sub, bpy.types.Panel):
@@ -152,14 +163,14 @@ class TPMS_PT_analysis(TPMS_PT_sub, bpy.types.Panel):
         layout = self.layout
         obj = active_surface(context)
         sim = registry.cached(obj)
-        if sim is None:
+        if sim is None or not sim.history:
             layout.label(text=f"{len(obj.data.vertices)} particles, {len(obj.data.edges)} springs")
-        else:
-            m = sim.metrics()
+        else:  # the last history row: logged by the run, nothing measured on a redraw
+            row = sim.last_row()
             col = layout.column(align=True)
-            col.label(text=f"Particles {m['particles']:,}   Springs {m['springs']:,}")
-            col.label(text=f"Ideal length {sim.ideal_length:.4g}   Iteration {sim.iteration}")
-            col.label(text=f"Area error {100 * m['area_error']:+.3f} %   Spread {100 * m['length_cv']:.2f} %")
+            col.label(text=f"Particles {row['particles']:,}   Springs {row['springs']:,}")
+            col.label(text=f"Ideal length {row['ideal_length']:.4g}   Iteration {row['iteration']}")
+            col.label(text=f"Area error {100 * row['area_error']:+.3f} %   Spread {100 * row['length_cv']:.2f} %")
         growth, lengths = plots.plot_images(obj)
         for title, img in (("Growth: particles (blue), |area error| (orange)", growth),
                            ("Spring length / L (0–2)", lengths)):

@@ -44,8 +44,8 @@ def test_navigation_and_selection_pass_through(scene):
     assert session.sim.iteration == 0
 
 
-@pytest.mark.parametrize("key", ['ESC', 'RIGHTMOUSE'])
-def test_esc_and_right_click_restore_the_state_before_the_run(scene, key):
+@pytest.mark.parametrize("key", ['ESC', 'RET'])
+def test_esc_and_enter_keep_the_run_and_revert_run_goes_back(scene, key):
     obj = add_surface()
     bpy.ops.tpms.grow(steps=150)
     before = ext("operators.registry").cached(obj).snapshot()
@@ -55,14 +55,31 @@ def test_esc_and_right_click_restore_the_state_before_the_run(scene, key):
     for _ in range(4):
         modal(op, 'TIMER', 'NOTHING')
     assert session.sim.iteration > 150
-    assert modal(op, key) == {'CANCELLED'}
+    assert modal(op, key) == {'FINISHED'}  # kept, one undo step
+    stored, _ = ext("operators.stored_state").stored_snapshot(obj)
+    assert np.array_equal(stored["positions"], session.sim.state.positions)
+    assert session not in ext("operators.grow").RUNNING and obj.tpms.status.startswith("growth kept")
+    assert bpy.ops.tpms.revert_run() == {'FINISHED'}  # back to before the run, without undo
     sim = ext("operators.registry").cached(obj)
     for name, arr in before.items():
         assert np.array_equal(arr, sim.snapshot()[name]), name
     assert np.array_equal(mesh_positions(obj), before_mesh)
+
+
+def test_right_click_passes_through_and_the_panel_buttons_pause_and_stop(scene):
+    obj, session, op = start()
+    assert modal(op, 'RIGHTMOUSE') == {'PASS_THROUGH'}
+    assert bpy.ops.tpms.grow_pause() == {'FINISHED'} and session.paused
+    modal(op, 'TIMER', 'NOTHING')
+    assert session.sim.iteration == 0
+    assert bpy.ops.tpms.grow_pause() == {'FINISHED'} and not session.paused
+    modal(op, 'TIMER', 'NOTHING')
+    assert session.sim.iteration > 0
+    assert bpy.ops.tpms.grow_stop() == {'FINISHED'}
+    assert modal(op, 'TIMER', 'NOTHING') == {'FINISHED'}
     stored, _ = ext("operators.stored_state").stored_snapshot(obj)
-    assert np.array_equal(stored["positions"], before["positions"])
-    assert session not in ext("operators.grow").RUNNING
+    assert np.array_equal(stored["positions"], session.sim.state.positions)
+    assert not bpy.ops.tpms.grow_stop.poll()
 
 
 def test_enter_finishes_and_keeps_the_state(scene):

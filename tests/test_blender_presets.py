@@ -39,7 +39,7 @@ BAD = {
     "too short": ('{"schema_version": 1, "cell": "P", "length_levels": [0.2, 0.0015]}', "below"),
     "lattice": ('{"schema_version": 1, "cell": "P", "blender": {"lattice": [11, 1, 1]}}', "more than 10 cells"),
     "particles": ('{"schema_version": 1, "cell": "P", "length_levels": [0.2, 0.01], '
-                  '"blender": {"lattice": [10, 10, 10]}}', "particles estimated"),
+                  '"max_particles": 100}', "more than max_particles 100"),
     "blender key": ('{"schema_version": 1, "cell": "P", "blender": {"script": "import os"}}', "unknown key"),
     "hostile code": ('{"schema_version": 1, "cell": "__import__(\'os\').system(\'touch PWNED\')"}', "unknown cell"),
     "unknown cell": ('{"schema_version": 1, "cell": "Q"}', "unknown cell"),

@@ -214,7 +214,7 @@ def test_the_particle_cap_is_checked_at_every_iteration_and_keeps_the_last_good_
     from dataclasses import replace
 
     sim = Simulation(replace(settings, max_particles=60))  # estimated 59: accepted; it grows to 64
-    with pytest.raises(LimitExceeded, match="more than max_particles 60; the last good state is kept"):
+    with pytest.raises(LimitExceeded, match="more than max_particles 60; kept the state before it"):
         sim.run()
     assert sim.state.particle_count <= 60
     sim.state.positions.sum()  # a state, not a half-built one
@@ -233,7 +233,7 @@ def test_a_level_ends_at_its_step_cap_between_topology_passes():
 def test_a_diverging_growth_writes_its_last_good_state_and_says_so(tmp_path):
     preset = preset_file(tmp_path / "wild.json", dt=5.0, k=1e6)
     result = run_cli("--preset", str(preset), "--out", str(tmp_path / "o"))
-    one_line(result, 1, "the last good state is kept; written to")
+    one_line(result, 1, "kept the last state that passed the disk check (iteration 0); written to")
     report = json.loads((tmp_path / "o" / "report.json").read_text())
     assert report["converged"] is False and "diverged" in report["stopped"]
     assert (tmp_path / "o" / "module.obj").stat().st_size > 0

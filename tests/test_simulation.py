@@ -48,15 +48,17 @@ def test_a_different_seed_grows_a_different_net(thesis_settings, grown_thesis):
         other.state.positions, grown_thesis.state.positions)
 
 
-def test_divergence_stops_and_keeps_the_last_good_state(thesis_settings):
+def test_divergence_stops_and_keeps_the_last_state_that_passed_the_disk_check(thesis_settings):
     from dataclasses import replace
 
+    from tpms_grower.core.topology import check_disk
+
     sim = Simulation(replace(thesis_settings, dt=5.0, k=1e6))  # an exploding step
-    with pytest.raises(SolverDiverged, match=r"diverged at iteration \d+; the last good state is kept"):
-        for _ in range(100):
-            before = sim.snapshot()
-            sim.step(1)
-    after = sim.snapshot()
-    for key in before:
-        assert np.array_equal(before[key], after[key]), key
+    with pytest.raises(SolverDiverged, match=r"diverged at iteration \d+; kept the last state that passed the "
+                                             r"disk check \(iteration \d+\)"):
+        sim.step(100)
     assert np.isfinite(sim.state.positions).all()
+    check_disk(sim.cell, sim.state, sim.size)  # a disk, not folded in the chart: no particles piled on corners
+    # the kept state grows on with sane settings
+    sane = Simulation.from_snapshot(thesis_settings, sim.snapshot())
+    assert sane.step(50) == 50 and np.isfinite(sane.state.positions).all()

@@ -213,17 +213,22 @@ def test_ten_times_and_100_iterations_after_convergence_change_nothing(preset):
 def test_a_diverging_solver_stops_and_keeps_the_last_good_state(monkeypatch):
     sim = Simulation(load_preset("P")[1])
     sim.step(8)
-    before = sim.snapshot()
-    state = sim.state
     from tpms_grower.core import shape
 
+    solve = shape.AreaNewton.solve
     monkeypatch.setattr(shape.AreaNewton, "solve", lambda self, g: np.full_like(g, np.nan))
-    with pytest.raises(SolverDiverged, match=r"diverged at iteration \d+; the last good state is kept"):
+    with pytest.raises(SolverDiverged, match=r"diverged at iteration \d+; kept the last state that passed the "
+                                             r"disk check \(iteration \d+\)"):
         sim.step(5)
-    assert sim.state is state and np.isfinite(sim.state.positions).all()
-    after = sim.snapshot()
-    for key in before:
-        assert np.array_equal(before[key], after[key], equal_nan=before[key].dtype.kind == "f"), key
+    assert sim.iteration <= 8 and np.isfinite(sim.state.positions).all()
+    check_disk(sim.cell, sim.state, sim.size, chart=False)
+    kept = sim.snapshot()
+    monkeypatch.setattr(shape.AreaNewton, "solve", solve)
+    sim.run()  # the kept state grows on to the end
+    assert sim.metrics()["converged"] and abs(sim.metrics()["area_error"]) < 1e-4
+    again = Simulation.from_snapshot(sim.settings, kept)  # and it is a state a run resumes from
+    again.run()
+    assert np.array_equal(again.state.positions, sim.state.positions)
 
 
 @pytest.mark.parametrize("preset,first", [("P", 3), ("P", 8), ("D", 7)])

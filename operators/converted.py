@@ -1,0 +1,63 @@
+"""Object › Convert › Mesh and Apply Modifier on a surface: what it showed becomes a plain mesh object,
+and the surface keeps its growth.
+
+The stack shows the module and the lattice as instances, which Convert and Apply drop: left alone, the
+surface would end as an empty mesh without its modifiers and the next Grow would start from the seed.
+So a surface found without its TPMS modifier is repaired from its stored exact state: the structure it
+displayed (patch, welded module or lattice, as Bake makes it) goes into a new plain object
+'<name> converted', and the surface gets its mesh and its stack back.
+"""
+
+from __future__ import annotations
+
+import bpy
+
+from ..core.errors import GROWTH_ERRORS
+from ..core.simulation import Simulation
+from . import registry, stack
+from .bake import bake_objects, plain_mesh
+from .props_settings import settings_from_props
+from .stored_state import StoredStateError, stored_snapshot
+
+_repairing: list = []  # non-empty while a repair runs: the depsgraph handler does not re-enter
+
+
+def repair_converted() -> list[str]:
+    """Repair every surface that lost its TPMS modifier; the names of the plain objects made."""
+    if _repairing:
+        return []
+    _repairing.append(True)
+    try:
+        return [name for obj in list(bpy.data.objects) if _lost_its_stack(obj) for name in _repair(obj)]
+    finally:
+        _repairing.pop()
+
+
+def _lost_its_stack(obj) -> bool:
+    return obj.type == 'MESH' and obj.tpms.is_surface and stack.MODIFIER_NAME not in obj.modifiers
+
+
+def _repair(obj) -> list[str]:
+    try:
+        stored = stored_snapshot(obj)
+        if stored is None:
+            return []
+        sim = Simulation.from_snapshot(settings_from_props(obj.tpms), stored[0])
+    except (StoredStateError, *GROWTH_ERRORS):  # nothing to repair from: the surface is what it is
+        return []
+    shown = obj.tpms.display_effective or obj.tpms.display
+    if shown == 'PATCH':
+        made = [bpy.data.objects.new(f"{obj.name} patch", plain_mesh(f"{obj.name} patch", sim.state.positions,
+                                                                      sim.state.triangles))]
+        made[0].matrix_world = obj.matrix_world.copy()
+        (obj.users_collection[0] if obj.users_collection else bpy.context.scene.collection).objects.link(made[0])
+    else:
+        made = bake_objects(obj, sim, shown, False)
+    made[0].name = f"{obj.name} converted"
+    registry.remember(registry.ensure_uid(obj), sim)
+    registry.write(obj, sim, force_topology=True)
+    stack.ensure_stack(obj)
+    stack.update_stack(obj, len(sim.state.triangles))
+    obj.tpms.status = (f"Convert or Apply on a TPMS surface: what it showed is the mesh object '{made[0].name}'; "
+                       f"the surface and its growth are kept")
+    return [made[0].name]

@@ -1,0 +1,249 @@
+"""Live growth a designer can steer (issue 10): what a Blender user does to a growing surface."""
+
+import numpy as np
+import pytest
+
+import bpy  # noqa: I001
+from blender_helpers import add_surface, ext, extension, scene  # noqa: F401
+from test_blender_modal import modal, start
+
+
+def cached(obj):
+    return ext("operators.registry").cached(obj)
+
+
+def stored(obj):
+    return ext("operators.stored_state").stored_snapshot(obj)[0]
+
+
+# --- 2: refine without starting over --------------------------------------------------------------------
+@pytest.mark.parametrize("mode, preset", [("SOAP", "P"), ("THESIS", "P-thesis-draft")])
+def test_a_lower_target_after_a_finished_growth_refines_the_net_grown(scene, mode, preset):
+    obj = add_surface(mode=mode)
+    assert bpy.ops.tpms.preset_apply(name=preset) == {'FINISHED'}
+    bpy.ops.tpms.grow(steps=100_000)
+    sim = cached(obj)
+    assert sim.finished
+    particles, levels, iteration = sim.state.particle_count, len(sim.lengths), sim.iteration
+    finest = float(obj.tpms.length_levels.split(",")[-1])
+    obj.tpms.length_levels += f", {finest / 2!r}"
+    assert bpy.ops.tpms.grow(steps=100_000) == {'FINISHED'}
+    sim = cached(obj)
+    assert sim.finished and len(sim.lengths) == levels + 1 and sim.iteration > iteration
+    assert sim.state.particle_count > 2.5 * particles  # a level finer, from the net grown (not from the seed)
+    assert sim.level_rows()[levels - 1]["particles"] == particles
+    assert f"level {levels + 1}/{levels + 1}" in obj.tpms.status
+
+
+# --- 3: one schedule source, each mode's own settings -------------------------------------------------
+class Recorder:
+    """A layout that records ("prop", name) and ("label", text) of what a draw() asks for."""
+
+    def __init__(self, calls):
+        self.calls = calls
+        self.use_property_split = self.use_property_decorate = False
+        self.active = self.enabled = True
+
+    def _sub(self, *a, **k):
+        return Recorder(self.calls)
+
+    row = column = box = split = _sub
+
+    def prop(self, data, name, **kw):
+        self.calls.append(("prop", name))
+
+    def label(self, text="", **kw):
+        self.calls.append(("label", text))
+
+    def operator(self, idname, **kw):
+        self.calls.append(("operator", idname))
+        return type("Props", (), {})()
+
+    def template_icon(self, **kw):
+        pass
+
+    def icon(self, *a):
+        return 0
+
+    def menu(self, *a, **kw):
+        pass
+
+    def separator(self, **kw):
+        pass
+
+
+def drawn(panel_name, obj):
+    calls = []
+    panel = getattr(ext("panels.sidebar"), panel_name)
+    panel.draw(type("P", (), {"layout": Recorder(calls)})(), bpy.context)
+    return calls
+
+
+def test_the_solver_panel_shows_each_modes_own_settings(scene):
+    obj = add_surface(mode='SOAP')
+    shown = {c[1] for c in drawn("TPMS_PT_solver", obj) if c[0] == "prop"}
+    assert {"newton_per_level", "relax_iterations"} <= shown and not {"k", "dt", "stiffness", "damping"} & shown
+    obj.tpms.mode = 'THESIS'
+    shown = {c[1] for c in drawn("TPMS_PT_solver", obj) if c[0] == "prop"}
+    assert {"k", "dt", "stiffness", "topology_every"} <= shown and "newton_per_level" not in shown
+
+
+def test_explicit_levels_are_shown_as_the_schedule_source(scene):
+    obj = add_surface(mode='SOAP')  # the preset gives explicit levels
+    calls = drawn("TPMS_PT_growth", obj)
+    assert any(c[0] == "label" and "start, target and rate are not used" in c[1] for c in calls)
+
+
+# --- 4: switching mode applies that mode's default preset -------------------------------------------------
+def test_switching_mode_applies_the_modes_preset_keeping_size_display_and_lattice(scene):
+    obj = add_surface(mode='THESIS')
+    obj.tpms.size, obj.tpms.display, obj.tpms.lattice_x = 3.5, 'LATTICE', 3
+    obj.tpms.mode = 'SOAP'
+    settings = ext("operators.props_settings").settings_from_props(obj.tpms)
+    preset = ext("core.settings").load_preset("P")[1]
+    assert settings.length_levels == preset.length_levels and settings.spacing_rounds == preset.spacing_rounds
+    assert (obj.tpms.size, obj.tpms.display, obj.tpms.lattice_x) == (3.5, 'LATTICE', 3)
+    assert "preset P applied" in obj.tpms.status
+    obj.tpms.mode = 'THESIS'
+    settings = ext("operators.props_settings").settings_from_props(obj.tpms)
+    assert (settings.dt, settings.k) == (0.002, 100.0)  # the thesis preset's, not the property defaults
+
+
+# --- 6, 14: the panel costs nothing; the strut length it shows -----------------------------------------
+def test_the_analysis_panel_reads_the_last_history_row(scene, monkeypatch):
+    obj = add_surface(mode='SOAP')
+    bpy.ops.tpms.grow(steps=100)
+    monkeypatch.setattr(type(cached(obj)), "metrics", lambda self: pytest.fail("metrics() on a redraw"))
+    calls = drawn("TPMS_PT_analysis", obj)
+    assert any(c[0] == "label" and f"Particles {cached(obj).state.particle_count:,}" in c[1] for c in calls)
+
+
+def test_the_growth_panel_shows_the_expected_and_the_measured_mean_strut(scene):
+    obj = add_surface(mode='SOAP')
+    bpy.ops.tpms.grow(steps=100)
+    sim = cached(obj)
+    labels = [c[1] for c in drawn("TPMS_PT_growth", obj) if c[0] == "label"]
+    expected = next(l for l in labels if l.startswith("Mean strut, estimated"))
+    measured = next(l for l in labels if l.startswith("Mean strut, measured"))
+    L = min(sim.lengths)
+    assert f"{0.84 * L:.4g}" in expected and f"(L {L:.4g}" in expected
+    mean = float(np.linalg.norm(np.diff(sim.state.positions[sim.state.springs], axis=1)[:, 0], axis=1).mean())
+    assert f"{mean:.4g}" in measured and abs(mean / (0.84 * L) - 1) < 0.05
+
+
+# --- 7: a duplicate is its own surface ---------------------------------------------------------------
+def test_a_duplicate_grows_itself_not_the_original(scene):
+    original = add_surface()
+    bpy.ops.tpms.grow(steps=100)
+    before = original.data.vertices[0].co.copy(), cached(original).iteration
+    bpy.ops.object.duplicate()
+    copy = bpy.context.active_object
+    assert copy != original and copy.tpms.uid == original.tpms.uid  # Shift+D copies the properties
+    assert bpy.ops.tpms.grow(steps=50) == {'FINISHED'}
+    assert copy.tpms.uid != original.tpms.uid
+    assert cached(copy).iteration == 150  # went on from the copied state
+    assert cached(original).iteration == before[1] and original.data.vertices[0].co == before[0]
+
+
+# --- 9: Enter in Edit Mode and disabling the add-on store the state first -------------------------------------
+def test_enter_in_edit_mode_stores_the_state(scene):
+    obj, session, op = start()
+    obj.tpms.substeps = 100
+    for _ in range(3):
+        modal(op, 'TIMER', 'NOTHING')
+    bpy.ops.object.mode_set(mode='EDIT')
+    assert modal(op, 'RET') == {'FINISHED'}
+    bpy.ops.object.mode_set(mode='OBJECT')
+    assert int(stored(obj)["counters"][0]) == session.sim.iteration > 0
+
+
+def test_disabling_mid_run_stores_the_counters_and_warns_nothing_false(scene):
+    obj, session, op = start()
+    obj.tpms.substeps = 100
+    for _ in range(3):
+        modal(op, 'TIMER', 'NOTHING')
+    iteration = session.sim.iteration
+    ext("operators.grow").stop_all("TPMS Grower was disabled: growth stopped")  # what unregister() does first
+    ext("operators.cache").clear()
+    assert int(stored(obj)["counters"][0]) == iteration
+    sim, message = ext("operators.registry").load_simulation(
+        obj, ext("operators.props_settings").settings_from_props(obj.tpms))
+    assert message == "" and sim.iteration == iteration
+
+
+# --- 10: after a divergence the state kept is valid and the next Grow works ------------------------------------
+def test_after_a_divergence_the_kept_state_is_valid_and_the_next_grow_works(scene):
+    obj = add_surface(mode='THESIS')
+    obj.tpms.dt, obj.tpms.k = 5.0, 1e6
+    with pytest.raises(RuntimeError, match="kept the last state that passed the disk check"):
+        bpy.ops.tpms.grow(steps=100)
+    assert "kept the last state that passed the disk check" in obj.tpms.status
+    obj.tpms.dt, obj.tpms.k = 0.002, 100.0
+    assert bpy.ops.tpms.grow(steps=300) == {'FINISHED'}
+    sim = cached(obj)
+    assert np.isfinite(sim.state.positions).all() and sim.state.particle_count > 5
+
+
+# --- 11: recorded stages at level ends, hidden ------------------------------------------------------------
+def test_soap_records_a_stage_at_every_level_end_into_a_hidden_collection(scene):
+    obj = add_surface(mode='SOAP')
+    obj.tpms.record_stages = True
+    bpy.ops.tpms.grow(steps=100_000)
+    levels = len(cached(obj).lengths)
+    coll = bpy.data.collections[f"{obj.name} Stages"]
+    assert len(coll.objects) == levels
+    assert coll.hide_viewport and coll.hide_render
+    assert coll.name in obj.users_collection[0].children
+
+
+# --- 12: a preset of what the viewport shows can be saved ------------------------------------------------
+def test_save_preset_counts_the_patch_not_the_lattice_copies(scene):
+    obj = add_surface(mode='SOAP')
+    obj.tpms.lattice_x = obj.tpms.lattice_y = obj.tpms.lattice_z = 3
+    assert bpy.ops.tpms.preset_save(name="Lattice 3") == {'FINISHED'}
+    bpy.ops.tpms.preset_delete(name="Lattice 3")
+
+
+# --- 15: after save and reopen the status and the plots are there ---------------------------------------
+def test_status_and_plots_survive_save_and_reopen(scene, tmp_path):
+    obj, session, op = start()
+    obj.tpms.substeps = 30
+    for _ in range(3):
+        modal(op, 'TIMER', 'NOTHING')
+    iteration, name = session.sim.iteration, obj.name
+    path = str(tmp_path / "s.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    obj = bpy.data.objects[name]
+    assert f"iteration {iteration}" in obj.tpms.status and "(as saved)" in obj.tpms.status
+    growth, lengths = ext("operators.plots").plot_images(obj)
+    assert growth is not None and lengths is not None
+
+
+# --- 16: the redo panel ---------------------------------------------------------------------------
+def test_the_redo_panel_shows_steps_only_for_a_scripted_run(scene):
+    grow = ext("operators.grow").TPMS_OT_grow
+    for live, expected in ((False, ["steps"]), (True, [])):
+        calls = []
+        grow.draw(type("G", (), {"layout": Recorder(calls), "live": live})(), bpy.context)
+        assert [c[1] for c in calls if c[0] == "prop"] == expected
+
+
+# --- 8: Convert and Apply give the displayed geometry, the growth is kept -------------------------------------
+@pytest.mark.parametrize("display", ['MODULE', 'PATCH'])
+def test_convert_to_mesh_gives_what_was_shown_and_keeps_the_growth(scene, display):
+    obj = add_surface()
+    bpy.ops.tpms.grow(steps=300)
+    obj.tpms.display = display
+    name, particles, triangles = obj.name, len(obj.data.vertices), len(obj.data.polygons)
+    iteration = cached(obj).iteration
+    bpy.ops.object.convert(target='MESH')
+    bpy.context.view_layer.update()  # the depsgraph handler repairs the surface
+    obj = bpy.data.objects[name]
+    converted = bpy.data.objects[f"{name} converted"]
+    expected = triangles * (48 if display == 'MODULE' else 1)
+    assert len(converted.data.polygons) == expected and not converted.modifiers
+    assert not converted.tpms.is_surface
+    assert len(obj.data.vertices) == particles and ext("operators.stack").MODIFIER_NAME in obj.modifiers
+    assert bpy.ops.tpms.grow(steps=10) == {'FINISHED'}
+    assert cached(obj).iteration == iteration + 10  # the growth went on, not from the seed
