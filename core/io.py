@@ -11,12 +11,34 @@ import numpy as np
 
 
 def write_obj(path: Path, vertices: np.ndarray, faces: np.ndarray, comment: str = "") -> None:
-    """Triangles as a Wavefront OBJ in the frame of docs/cells.md (Z up), coordinates with %.17g."""
-    header = "".join(f"# {line}\n" for line in comment.splitlines())
-    # one % over all numbers at once: three times faster than a format per line
-    vertex_lines = ("v %.17g %.17g %.17g\n" * len(vertices)) % tuple(np.asarray(vertices, float).ravel().tolist())
-    face_lines = ("f %d %d %d\n" * len(faces)) % tuple((np.asarray(faces) + 1).ravel().tolist())
-    Path(path).write_text(header + vertex_lines + face_lines)
+    """Triangles as a Wavefront OBJ in the frame of docs/cells.md (Z up), coordinates with %.17g.
+
+    Each distinct coordinate is formatted once (a module's 48 copies are signed permutations of the
+    patch's: a few per cent of its numbers are distinct) and each vertex number once; the lines are
+    then filled by one %s pass per chunk of rows and streamed to the file.
+    """
+    vertices = np.asarray(vertices, float)
+    faces = np.asarray(faces)
+    values, inverse = np.unique(vertices.ravel(), return_inverse=True)
+    coordinates = _formatted("%.17g", values.tolist())[inverse]
+    numbers = _formatted("%d", range(1, len(vertices) + 1))[faces.ravel()]
+    with open(path, "w") as out:
+        out.write("".join(f"# {line}\n" for line in comment.splitlines()))
+        for row in range(0, len(vertices), OBJ_CHUNK):
+            part = coordinates[3 * row:3 * (row + OBJ_CHUNK)]
+            out.write(("v %s %s %s\n" * (len(part) // 3)) % tuple(part.tolist()))
+        for row in range(0, len(faces), OBJ_CHUNK):
+            part = numbers[3 * row:3 * (row + OBJ_CHUNK)]
+            out.write(("f %s %s %s\n" * (len(part) // 3)) % tuple(part.tolist()))
+
+
+OBJ_CHUNK = 200_000  # rows per formatting pass: bounds the memory of the strings being written
+
+
+def _formatted(pattern: str, numbers) -> np.ndarray:
+    """(k,) object array of the numbers formatted with ``pattern``, from one % pass."""
+    numbers = list(numbers)
+    return np.array(((pattern + "\n") * len(numbers) % tuple(numbers)).split("\n")[:-1], dtype=object)
 
 
 def read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
