@@ -48,17 +48,19 @@ def stored_status(obj) -> str:
         stored = stored_snapshot(obj)
     except StoredStateError as exc:
         return f"the stored state could not be read ({exc}); Grow continues from the mesh"
-    if stored is None or not len(stored[0]["history"]):
+    if stored is None:
         return ""
     arrays, settings = stored
-    row = dict(zip(HISTORY_COLUMNS, arrays["history"][-1]))
-    iteration, level, _, finished = (int(v) for v in arrays["counters"])
     try:
+        row = dict(zip(HISTORY_COLUMNS, arrays["history"][-1]))
+        iteration, level, _, finished = (int(v) for v in arrays["counters"])
+        particles, springs = len(arrays["positions"]), len(arrays["springs"])
         levels = Settings(**{k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()}).level_count()
-    except (TypeError, ValueError, ZeroDivisionError):  # settings of another version
-        levels = "?"
-    return (f"TPMS: {len(arrays['positions'])} particles, {len(arrays['springs'])} springs, iteration {iteration}, "
-            f"level {level + (0 if finished else 1)}/{levels}" + (" (finished)" if finished else "") + " (as saved)")
+    except (KeyError, IndexError, TypeError, ValueError, ZeroDivisionError):  # damaged, or another version's
+        return "the stored state could not be read; Grow continues from the mesh"
+    return (f"TPMS: {particles} particles, {springs} springs, area error {100 * row['area_error']:+.2f} %, "
+            f"iteration {iteration}, level {level + (0 if finished else 1)}/{levels}"
+            + (" (finished)" if finished else "") + " (as saved)")
 
 
 def refresh(obj, sim: Simulation) -> None:
