@@ -37,20 +37,25 @@ P_EXACT = 2.345102884
 QUICK = "--quick" in sys.argv
 
 
-def evolver_run():
+def evolver_run(datafile="p96.fe", commands="run_p96_l5.cmd", exact=P_EXACT, docs=EVOLVER_DOCS):
+    """Surface Evolver on ``datafile`` with ``commands`` (in a copy of ``docs``): per LEVEL line its facets,
+    area error against ``exact`` and clock, and the whole process's wall time; None when not installed."""
     exe = shutil.which("evolver-nox-d")
-    if exe is None or not (EVOLVER_DOCS / "p96.fe").is_file():
+    if exe is None or not (docs / datafile).is_file():
         return None
     work = Path(tempfile.mkdtemp(prefix="tpms-evolver-"))
-    for f in EVOLVER_DOCS.iterdir():
-        shutil.copy(f, work)
+    for f in docs.iterdir():
+        if f.is_file():
+            shutil.copy(f, work)
+    if Path(commands).is_file():  # a command file of ours, beside the model
+        shutil.copy(commands, work)
     started = time.perf_counter()
-    out = subprocess.run([exe, "-i", "-x", "-frun_p96_l5.cmd", "p96.fe"], cwd=work, capture_output=True,
+    out = subprocess.run([exe, "-i", "-x", f"-f{Path(commands).name}", datafile], cwd=work, capture_output=True,
                          text=True, timeout=600).stdout
     wall = time.perf_counter() - started
     levels = {}
     for m in re.finditer(r"LEVEL (\d+) facets (\d+) .*?cellA\(a=1\)\s+([-\d.eE+]+) clock\s+([\d.]+)", out):
-        levels[int(m.group(1))] = dict(facets=int(m.group(2)), error=float(m.group(3)) / P_EXACT - 1,
+        levels[int(m.group(1))] = dict(facets=int(m.group(2)), error=float(m.group(3)) / exact - 1,
                                        clock=float(m.group(4)))
     shutil.rmtree(work, ignore_errors=True)
     return dict(levels=levels, wall=wall)
@@ -79,7 +84,7 @@ def grow(preset: str, target: float | None = None, repeats: int = 3):
 
 GROW_ONLY = ("import sys; from tpms_grower.core.settings import load_preset; "
              "from tpms_grower.core.simulation import Simulation; "
-             "s = Simulation(load_preset('P')[1].with_target(float(sys.argv[1]))); "
+             "s = Simulation(load_preset(sys.argv[2] if len(sys.argv) > 2 else 'P')[1].with_target(float(sys.argv[1]))); "
              "s.run(); assert s.engine.converged")
 
 

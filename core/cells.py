@@ -73,6 +73,7 @@ class Cell:
     half_turn_line: int = -1  # segment about which the half-turn maps the patch onto itself, -1: none
     half_seed_triangles: np.ndarray | None = None  # seed triangles of one half (indices into seed)
     placement_point: np.ndarray | None = None  # a point of the patch that places each copy in the module box
+    thesis_unavailable: str | None = None  # why the thesis's projected Delaunay cannot grow this patch
 
     @property
     def face_count(self) -> int:
@@ -270,4 +271,5 @@ def _build_cell(data: dict) -> Cell:
         half_seed_triangles=(np.array([[seed_names.index(n) for n in tri] for tri in half["seed_triangles"]], np.int32)
                              if half else None),
         placement_point=np.asarray(data["placement_point"], float) if "placement_point" in data else None,
+        thesis_unavailable=data.get("thesis_unavailable"),
     )

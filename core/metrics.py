@@ -47,7 +47,9 @@ def shape_metrics(cell: Cell, constraints: CellConstraints, state: NetState) -> 
       segment particle from its line.
     - ``mirror_angle_max_deg``: the largest deviation from 90 deg of the angle between a boundary
       triangle's normal and its mirror's normal.
-    - ``d_t`` (with ``d_t_error``) and ``half_turn_residual`` from the cell's ``corner_check``.
+    - ``corners_a``: per cell edge holding one particle (a corner of the patch), its position in units of a.
+    - ``d_t`` (with ``d_t_error``) and ``half_turn_residual`` from the cell's ``corner_check`` (P: d on FV;
+      Neovius and the batwing: q1 on OF).
     """
     from .cells import FACE, SEGMENT
     from .shape import ElementGeometry, mirror_angles_deg, shape_gradient
@@ -79,6 +81,12 @@ def shape_metrics(cell: Cell, constraints: CellConstraints, state: NetState) -> 
         "boundary_distance_max_a": float(distance.max() / size),
         "mirror_angle_max_deg": float(angles.max()) if len(angles) else 0.0,
     }
+    # the patch's corners: the one particle on each cell edge the surface crosses
+    out["corners_a"] = {}
+    for s, name in enumerate(cell.segment_names):
+        on = np.flatnonzero(seg & (state.constraint == s))
+        if len(on) == 1 and not (cell.surface_lines >> s) & 1:
+            out["corners_a"][name] = [float(v) for v in X[on[0]] / size]
     check = cell.corner_check
     if check:
         on = np.flatnonzero(seg & (state.constraint == cell.segment_index(check["segment"])))
@@ -90,8 +98,9 @@ def shape_metrics(cell: Cell, constraints: CellConstraints, state: NetState) -> 
         if pair:
             ends = [np.flatnonzero(seg & (state.constraint == cell.segment_index(name))) for name in pair["segments"]]
             if all(len(e) == 1 for e in ends):
-                axis = pair["axis"]
-                total = X[ends[0][0], axis] + X[ends[1][0], axis]
+                # one coordinate axis for both, or one per segment (Neovius: q1.z + q1'.y)
+                axes = pair["axis"] if isinstance(pair["axis"], list) else [pair["axis"]] * 2
+                total = X[ends[0][0], axes[0]] + X[ends[1][0], axes[1]]
                 out["half_turn_residual"] = float(abs(total - pair["sum"] * size) / size)
     return out
 
@@ -183,3 +192,45 @@ def _manifold(vertex_count: int, faces: np.ndarray, edges: np.ndarray, counts: n
     interior = boundary_degree == 0
     return bool((incident > 0).all() and (fans[interior] == 0).all()
                 and (fans[~interior] == 1).all() and (boundary_degree[~interior] == 2).all())
+
+
+def intersecting_triangle_pairs(vertices: np.ndarray, faces: np.ndarray, chunk: int = 200_000) -> np.ndarray:
+    """The pairs of triangles that share no vertex and intersect (an edge of one crosses the other);
+    empty for an embedded mesh.  Candidates come from a cKDTree of the centroids within twice the
+    largest centroid-to-corner distance, so no pair that could touch is missed."""
+    from scipy.spatial import cKDTree
+
+    p = vertices[faces]
+    centroid = p.mean(axis=1)
+    reach = float(np.linalg.norm(p - centroid[:, None], axis=2).max())
+    pairs = cKDTree(centroid).query_pairs(2 * reach, output_type="ndarray")
+    found = []
+    for start in range(0, len(pairs), chunk):
+        i, j = pairs[start:start + chunk].T
+        fi, fj = faces[i], faces[j]
+        apart = ~(fi[:, :, None] == fj[:, None, :]).any(axis=(1, 2))
+        i, j = i[apart], j[apart]
+        hit = _edges_cross(p[i], p[j]) | _edges_cross(p[j], p[i])
+        found.append(np.stack([i[hit], j[hit]], axis=1))
+    return np.concatenate(found) if found else np.empty((0, 2), np.int64)
+
+
+def _edges_cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Per pair, whether an edge of triangle ``a`` passes through the inside of triangle ``b``
+    (signed volumes: the edge's ends on opposite sides of b's plane, and the edge on the same side
+    of b's three edges)."""
+    hit = np.zeros(len(a), bool)
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    normal = np.cross(b1 - b0, b2 - b0)
+    for k in range(3):
+        s, t = a[:, k], a[:, (k + 1) % 3]
+        ds = np.einsum("ij,ij->i", s - b0, normal)
+        dt = np.einsum("ij,ij->i", t - b0, normal)
+        crosses = ds * dt < 0
+        u = t - s
+        v0 = np.einsum("ij,ij->i", np.cross(b0 - s, b1 - s), u)
+        v1 = np.einsum("ij,ij->i", np.cross(b1 - s, b2 - s), u)
+        v2 = np.einsum("ij,ij->i", np.cross(b2 - s, b0 - s), u)
+        inside = ((v0 > 0) & (v1 > 0) & (v2 > 0)) | ((v0 < 0) & (v1 < 0) & (v2 < 0))
+        hit |= crosses & inside
+    return hit

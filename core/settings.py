@@ -62,6 +62,7 @@ BOUNDS = {
     "final_spacing_rounds": (0, 100),
     "spacing_band": (1.01, 1.99),
     "max_particles": (1, 100_000_000),
+    "saddle_levels": (0, 64),
 }
 
 
@@ -97,6 +98,8 @@ class Settings:
     final_spacing_rounds: int = 0  # the same in the last level's remeshing pass
     spacing_band: float = 1.25  # ... longer than this times the mean edge, or shorter than 2 minus it
     max_particles: int = 1_000_000  # the patch may not grow larger (estimated before, checked every iteration)
+    saddle_levels: int = 0  # the last levels whose Newton steps take the Hessian as it is, the full (capped)
+    # step (a saddle: the batwing); the others shift an indefinite Hessian and halve steps that raise the area
     description: str = ""
 
     def levels(self) -> tuple[float, ...]:
@@ -268,13 +271,17 @@ def _not_json(name: str):
 
 
 def check_cell_and_mode(cell: str, mode: str) -> None:
-    """SettingsError unless ``cell`` names a cell (any case) and ``mode`` is one of MODES."""
+    """SettingsError unless ``cell`` names a cell (any case) and ``mode`` is one of MODES that the cell
+    allows."""
     try:
         cell_name(cell)
     except CellError as exc:
         raise SettingsError(str(exc)) from None
     if mode not in MODES:
         raise SettingsError(f"unknown mode {mode!r}; available: {', '.join(MODES)}")
+    message = mode_unavailable(cell, mode)  # the cell's data may rule a mode out (its reason, one line)
+    if message:
+        raise SettingsError(message)
 
 
 def _preset_files() -> dict[str, Path]:
@@ -325,6 +332,14 @@ def parse_preset_text(text: str, source: str):
         return json.loads(text, parse_constant=_not_json)
     except ValueError as exc:  # JSONDecodeError, NaN, or an integer of more digits than Python converts
         raise SettingsError(f"preset {source}: cannot be read as JSON ({str(exc)[:120]})") from None
+
+
+def mode_unavailable(cell: str, mode: str) -> str | None:
+    """The one line saying why a cell cannot be grown in this mode (its cell data says so), or None."""
+    from .cells import load_cell
+
+    reason = load_cell(cell).thesis_unavailable if mode == "thesis" else None
+    return f"the thesis mode is not available for cell {load_cell(cell).name}: {reason}" if reason else None
 
 
 def preset_for(cell: str, mode: str, quality: str) -> str:

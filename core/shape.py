@@ -182,6 +182,17 @@ class AreaNewton:
         self.lu = splu(matrix, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                        options=dict(SymmetricMode=True))
 
+    def negative_eigenvalues(self, values: np.ndarray) -> int:
+        """The Hessian's index (its number of negative eigenvalues), by Sylvester's law from the
+        signs of its LDL^T pivots: the symmetric-mode factorization without pivoting permutes rows
+        and columns alike, so U's diagonal is D."""
+        if self.m == 0:
+            return 0
+        self.factor(values)
+        if not np.array_equal(self.lu.perm_r, self.lu.perm_c):  # a pivot was swapped: no inertia
+            raise ArithmeticError("the factorization pivoted; its diagonal does not give the inertia")
+        return int((self.lu.U.diagonal() < 0).sum())
+
     def solve(self, g: np.ndarray) -> np.ndarray:
         return self.lu.solve(-g)
 
@@ -192,20 +203,21 @@ class AreaNewton:
 
 
 def newton_step(newton: AreaNewton, positions: np.ndarray, area: float, g: np.ndarray, d: np.ndarray,
-                values: np.ndarray | None, max_step: float = 1.0 / 3.0):
+                values: np.ndarray | None, max_step: float = 1.0 / 3.0, descent: bool = True):
     """One Newton step at ``positions`` from :meth:`AreaNewton.gradient`'s ``area``, ``g`` and ``d``; returns (new positions, largest move).
 
     ``values`` (the Hessian) refactors; None reuses the last factorization.  The step is capped at
-    ``max_step`` times the mean edge (a trust region) and halved while it raises the area.  A step
+    ``max_step`` times the mean edge (a trust region).  With ``descent`` (a minimum is sought), a step
     that is not a descent direction (an indefinite Hessian far from the solution) is retried with a
-    diagonal shift.
+    diagonal shift, and the step is halved while it raises the area; without it (a saddle: any
+    critical point of the area), the Hessian is taken as it is and the full capped step is taken.
     """
     if newton.m == 0:
         return positions, 0.0
     if values is not None:
         newton.factor(values)
     delta = newton.solve(g)
-    if g @ delta >= 0 and values is not None:
+    if descent and g @ delta >= 0 and values is not None:
         scale = float(np.abs(values).max())
         shift = 1e-3 * scale
         while g @ delta >= 0 and shift < 1e3 * scale:
@@ -218,8 +230,8 @@ def newton_step(newton: AreaNewton, positions: np.ndarray, area: float, g: np.nd
         delta *= cap / biggest
     step = 1.0
     new = newton.moved(positions, d, delta)
-    new_area = total_area(new, newton.triangles)
-    while new_area > area * (1 + 1e-13) and step > 1e-3:
+    new_area = total_area(new, newton.triangles) if descent else area
+    while descent and new_area > area * (1 + 1e-13) and step > 1e-3:
         step *= 0.5
         new = newton.moved(positions, d, step * delta)
         new_area = total_area(new, newton.triangles)

@@ -52,7 +52,8 @@ class Simulation:
         self.rng = np.random.default_rng(settings.seed)
         self.engine = make_engine(self)
         self.state = self.engine.seed_state(self)
-        check_disk(self.cell, self.state, self.size)
+        # the chart (the thesis's projected triangulation) exists only for patches that are graphs
+        check_disk(self.cell, self.state, self.size, chart=settings.mode == "thesis")
         self.iteration = 0
         self.level = 0
         self.level_iteration = 0

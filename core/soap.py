@@ -127,6 +127,7 @@ class SoapEngine:
         self.patch: Patch | None = None  # the part that is solved
         self.published = None
         self._reset_solver()
+        self._index_of = (None, None)  # (positions, Hessian index) of the last net asked about
         self.converged = False
         self.last_counts = {}
 
@@ -256,7 +257,8 @@ class SoapEngine:
                     return self.published, Event.LEVEL_ENDED
             # the Hessian only once the criterion says a step is taken
             values = self.newton.hessian(terms) if refactor else None
-            new, move = newton_step(self.newton, X, area, g, d, values)
+            descent = sim.level < len(sim.lengths) - s.saddle_levels
+            new, move = newton_step(self.newton, X, area, g, d, values, descent=descent)
         if not (np.isfinite(new).all() and np.isfinite(move)) or move > sim.size:
             self.newton.lu = None
             raise SolverDiverged(f"the solver diverged at iteration {sim.iteration}")
@@ -317,4 +319,19 @@ class SoapEngine:
             "solved_part": "half patch, unfolded by the half-turn about the feature line" if self.unfold is not None
             else "whole patch",
             "last_remesh_counts": dict(self.last_counts),
+            "hessian_index": self.hessian_index() if sim.finished else None,
+            "hessian_index_note": "negative eigenvalues of the area Hessian in the shape directions of the solved "
+                                  "part, the feature line held (LDL^T inertia); 0 at a stable minimum, 1 at an "
+                                  "index-1 saddle",
         }
+
+    def hessian_index(self) -> int:
+        """The area Hessian's number of negative eigenvalues on the solved part (its feature line held),
+        once per net."""
+        p = self.patch
+        X, T, kind, cid = p.positions, p.triangles, p.kind, p.constraint
+        if self._index_of[0] is not X:
+            e = X[T[:, [1, 2, 0]]] - X[T]
+            newton = AreaNewton(self.geometry, T, kind, cid, float(np.sqrt(np.einsum("fkj,fkj->fk", e, e)).mean()))
+            self._index_of = (X, newton.negative_eigenvalues(newton.hessian(newton.gradient(X)[3])))
+        return self._index_of[1]

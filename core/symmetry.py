@@ -167,8 +167,11 @@ class WeldedMesh:
     source: np.ndarray  # (n, 3) int: module index, group element, patch vertex of each vertex
 
 
-def reflect(cell: Cell, state: NetState, size: float, counts: tuple[int, int, int] = (1, 1, 1)) -> WeldedMesh:
-    """The patch mapped into ``counts`` modules (a lattice of modules), welded by the seam map."""
+def reflect(cell: Cell, state: NetState, size: float, counts: tuple[int, int, int] = (1, 1, 1),
+            periodic: bool = False) -> WeldedMesh:
+    """The patch mapped into ``counts`` modules (a lattice of modules), welded by the seam map;
+    ``periodic`` also welds across the lattice's outer faces (the surface on the 3-torus, whose
+    Euler characteristic gives the genus)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -187,6 +190,8 @@ def reflect(cell: Cell, state: NetState, size: float, counts: tuple[int, int, in
         if len(verts) == 0:
             continue
         target = modules + group.translations[t]
+        if periodic:
+            target %= shape
         inside = ((target >= 0) & (target < shape)).all(axis=1)
         m_from = np.flatnonzero(inside)
         m_to = np.ravel_multi_index(target[inside].T, counts)

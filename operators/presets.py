@@ -4,7 +4,7 @@
 A preset is the core's settings (``core.settings.settings_from_dict`` checks keys, types and bounds)
 plus an optional ``"blender"`` object with the display: ``display``, ``lattice`` ([x, y, z]),
 ``weld``, ``substeps``, ``time_budget``.  On top of the core's checks, the extension refuses
-ideal lengths below ``MIN_LENGTH`` (L/a) and more than ``MAX_LATTICE`` cells per axis; the patch's
+ideal lengths below ``MIN_LENGTH`` (L/a, per mode) and more than ``MAX_LATTICE`` cells per axis; the patch's
 particles are bounded by the core (``max_particles``: the solver's work is the patch, the lattice is
 copies the viewport draws as instances).  A preset is validated as a whole (also against
 the ranges of the Blender properties it sets) before anything changes, and applying it restores the
@@ -23,14 +23,14 @@ from pathlib import Path
 import bpy
 from bpy.props import BoolProperty, StringProperty
 
-from ..core.settings import MIN_LENGTH as CORE_MIN_LENGTH
+from ..core.settings import MIN_LENGTH_BY_MODE
 from ..core.errors import GROWTH_ERRORS, SettingsError
 from ..core.settings import PRESET_DIR, PRESET_SCHEMA_VERSION, parse_preset_text, settings_from_dict
 from . import registry
 from .props_settings import apply_settings, applying, check_fits, exact_float, remember_exact, settings_from_props
 from .surface import active_surface, refresh
 
-MIN_LENGTH = CORE_MIN_LENGTH  # L/a; the core's bound (the shipped P-fine goes to 0.0028, below the 0.003 once proposed)
+MIN_LENGTH = MIN_LENGTH_BY_MODE  # L/a per mode; the core's bounds (NEOVIUS-fine goes to 0.0014 in the soap mode)
 MAX_LATTICE = 10  # cells per axis
 BLENDER_KEYS = {"display": str, "lattice": list, "weld": bool, "substeps": int, "time_budget": (int, float)}
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9 _.-]{0,62}$")
@@ -84,8 +84,9 @@ def parse_preset(text: str, source: str):
     settings = settings_from_dict(data, source)
     check_fits(settings, source)
     smallest = min(settings.levels())
-    if smallest < MIN_LENGTH:
-        raise SettingsError(f"preset {source}: ideal length L/a = {smallest:g} is below {MIN_LENGTH:g}")
+    if smallest < MIN_LENGTH[settings.mode]:
+        raise SettingsError(f"preset {source}: ideal length L/a = {smallest:g} is below {MIN_LENGTH[settings.mode]:g} "
+                            f"(the {settings.mode} mode's bound)")
     return settings, options  # the patch's particles are bounded by the core (max_particles)
 
 

@@ -7,6 +7,7 @@ import bpy
 from ..core import estimate
 from ..core.settings import MODE_FIELDS
 from ..core.errors import SettingsError
+from ..core.settings import mode_unavailable
 from ..operators import plots, registry
 from ..operators.grow import running_session
 from ..operators.props_settings import settings_from_props
@@ -83,6 +84,9 @@ class TPMS_PT_cell(TPMS_PT_sub, bpy.types.Panel):
         layout.prop(props, "cell")
         layout.prop(props, "size")
         layout.prop(props, "mode")
+        refusal = mode_unavailable(props.cell, props.mode.lower())
+        if refusal:
+            layout.label(text=refusal, icon='ERROR')
         if props.description:
             layout.label(text=props.description[:120])
 

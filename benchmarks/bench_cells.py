@@ -1,0 +1,101 @@
+"""Neovius and the batwing against Surface Evolver, in one run.
+
+    .venv/bin/python benchmarks/bench_cells.py [CELL ...]      (default: NEOVIUS BATWING)
+
+For each preset of the cell (default and fine): our converged area error, and the first Evolver level
+whose error is at most ours.  Times: our ``seconds`` (Simulation.run, best of 3, the CLI's figure)
+against Evolver's own clock at that level; whole-process wall times (a fresh interpreter growing the
+patch only, and the full CLI writing every output) against a whole Evolver process that stops at that
+level (its command file cut after that level's report).  Evolver's models: ``neo96.fe`` with
+``run_neo.cmd`` (shared/docs/evolver, from its 7-vertex start), ``batwing96.fe`` (shared/docs/batwing, a
+converged 1024-facet start built from the adjoint patch) with ``evolver/run_batwing_levels.cmd`` (the
+refinement and Newton steps of its ``run_batwing.cmd``, without the diagnostics).
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_soap import EVOLVER_DOCS, GROW_ONLY, ROOT, evolver_run, grow, process_wall  # noqa: E402
+
+MODELS = {  # cell: (folder, datafile, commands, reference area per unit cell)
+    "NEOVIUS": (EVOLVER_DOCS, "neo96.fe", "run_neo.cmd", 3.5104781),
+    "BATWING": (EVOLVER_DOCS.parent / "batwing", "batwing96.fe",
+                str(Path(__file__).resolve().parent / "evolver" / "run_batwing_levels.cmd"), 5.0055061),
+}
+
+
+def evolver_to_level(docs: Path, datafile: str, commands: str, level: int) -> float:
+    """Wall time of a whole Evolver process that stops after ``report(level)``."""
+    work = Path(tempfile.mkdtemp(prefix="tpms-evolver-cut-"))
+    for f in docs.iterdir():
+        if f.is_file():
+            shutil.copy(f, work)
+    text = (Path(commands) if Path(commands).is_file() else docs / commands).read_text()
+    mark = next(m for m in (f"report({level});", f"level({level});") if m in text)
+    cut = text[: text.index(mark) + len(mark)] + "\nq\n"
+    (work / "cut.cmd").write_text(cut)
+    best = float("inf")
+    for _ in range(2):
+        started = time.perf_counter()
+        subprocess.run([shutil.which("evolver-nox-d"), "-i", "-x", "-fcut.cmd", datafile], cwd=work,
+                       capture_output=True, timeout=600)
+        best = min(best, time.perf_counter() - started)
+    shutil.rmtree(work, ignore_errors=True)
+    return best
+
+
+def cell_table(cell: str) -> None:
+    docs, datafile, commands, exact = MODELS[cell]
+    evolver = evolver_run(datafile, commands, exact, docs)
+    print(f"### {cell} against Surface Evolver ({datafile}, {commands})\n")
+    if evolver is None:
+        print("Surface Evolver (evolver-nox-d) is not installed: skipped.\n")
+        return
+    print("| Evolver level | facets (1/96) | its error | clock s |\n|---|---|---|---|")
+    for level, ev in sorted(evolver["levels"].items()):
+        print(f"| {level} | {ev['facets']} | {ev['error']:+.3e} | {ev['clock']:.3f} |")
+    print()
+    print("| preset | particles | our error | our seconds | first Evolver level at or below it | its error | "
+          "Evolver clock s | ratio | our process, grow only s | our CLI process s | Evolver process to that level s | "
+          "ratio (processes: CLI / Evolver) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for preset in (cell, f"{cell}-fine"):
+        sim, seconds = grow(preset)
+        m = sim.metrics()
+        reached = [lv for lv, ev in sorted(evolver["levels"].items()) if 0 < ev["error"] <= m["area_error"]]
+        target = str(sim.settings.levels()[-1])
+        grow_only = process_wall([sys.executable, "-c", GROW_ONLY, target, preset])
+        out = Path(tempfile.mkdtemp(prefix="tpms-bench-cli-"))
+        cli = process_wall([sys.executable, "-m", "tpms_grower", "grow", "--preset", preset, "--out", str(out / "o")])
+        shutil.rmtree(out, ignore_errors=True)
+        if not reached:
+            print(f"| {preset} | {m['particles']} | {m['area_error']:+.3e} | {seconds:.3f} | not reached | | | | "
+                  f"{grow_only:.3f} | {cli:.3f} | | |")
+            continue
+        level = reached[0]
+        ev = evolver["levels"][level]
+        ev_process = evolver_to_level(docs, datafile, commands, level)
+        print(f"| {preset} | {m['particles']} | {m['area_error']:+.3e} | {seconds:.3f} | {level} | {ev['error']:+.3e} | "
+              f"{ev['clock']:.3f} | {seconds / ev['clock']:.3f} | {grow_only:.3f} | {cli:.3f} | {ev_process:.3f} | "
+              f"{cli / ev_process:.3f} |")
+    print()
+
+
+def main():
+    print(f"## Cells against Surface Evolver ({platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"Python {platform.python_version()})\n")
+    for cell in sys.argv[1:] or ["NEOVIUS", "BATWING"]:
+        cell_table(cell.upper())
+
+
+if __name__ == "__main__":
+    main()

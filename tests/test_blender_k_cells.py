@@ -1,0 +1,90 @@
+"""Neovius C(P) and the batwing in Blender (issue 12): the soap growth, its stack (48 copies, lattice
+multiples, welded), bake, save/reopen bit-identical, and the thesis mode refused with its reason."""
+
+import numpy as np
+import pytest
+
+import bpy  # noqa: I001
+from blender_helpers import (add_surface, evaluated_faces, ext, extension, realized_faces, scene)  # noqa: F401
+
+CELLS = ["NEOVIUS", "BATWING"]
+STEPS = {"NEOVIUS": 9, "BATWING": 13}  # the presets' first five levels: a few hundred particles
+
+
+def grown(cell, steps=None):
+    obj = add_surface(cell=cell, mode="SOAP")
+    bpy.ops.tpms.preset_apply(name=cell)
+    assert obj.tpms.cell == cell and obj.tpms.mode == 'SOAP'
+    assert bpy.ops.tpms.grow(steps=steps or STEPS[cell]) == {'FINISHED'}
+    return obj
+
+
+@pytest.mark.parametrize("cell", CELLS)
+def test_grows_and_its_stack_has_exact_face_counts(scene, cell):
+    obj = grown(cell)
+    registry = ext("operators.registry")
+    sim = registry.cached(obj)
+    a, T = obj.tpms.size, len(obj.data.polygons)
+    assert sim.cell.name == cell and T == len(sim.state.triangles) and len(obj.data.vertices) > 100
+    assert sim.constraints.residuals(sim.state).max() <= 1e-12 * a
+    obj.tpms.display = 'PATCH'
+    assert evaluated_faces(obj) == T
+    obj.tpms.display = 'MODULE'
+    assert evaluated_faces(obj) == 48 * T
+    obj.tpms.lattice_x, obj.tpms.lattice_y, obj.tpms.lattice_z = 2, 1, 3
+    obj.tpms.display = 'LATTICE'
+    assert evaluated_faces(obj) == 48 * T * 6
+    obj.tpms.weld = True
+    st = sim.state
+    reflect = ext("core.symmetry").reflect
+    lattice = reflect(sim.cell, st, a, (2, 1, 3))
+    assert realized_faces(obj) == (48 * T * 6, len(lattice.vertices))
+    obj.tpms.display = 'MODULE'
+    module = reflect(sim.cell, st, a)
+    assert realized_faces(obj) == (48 * T, len(module.vertices))  # every seam closed, nothing else merged
+
+
+@pytest.mark.parametrize("cell", CELLS)
+def test_bake(scene, cell):
+    obj = grown(cell)
+    T = len(obj.data.polygons)
+    obj.tpms.bake_what = 'LATTICE'
+    obj.tpms.lattice_x, obj.tpms.lattice_y, obj.tpms.lattice_z = 1, 2, 2
+    before = set(bpy.data.objects)
+    assert bpy.ops.tpms.bake() == {'FINISHED'}
+    (lattice,) = set(bpy.data.objects) - before
+    assert len(lattice.modifiers) == 0 and len(lattice.data.polygons) == 48 * T * 4
+    assert all(p.use_smooth for p in lattice.data.polygons)
+
+
+@pytest.mark.parametrize("cell", CELLS)
+def test_save_mid_growth_reopen_and_grow_on_is_bit_identical(scene, tmp_path, cell):
+    first, then = STEPS[cell] - 3, 3
+    grown(cell, first)
+    path = str(tmp_path / "neo.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    obj = bpy.data.objects[f"TPMS {cell}"]
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.tpms.grow(steps=then) == {'FINISHED'}
+    resumed = ext("operators.registry").cached(obj)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    straight = ext("core.simulation").Simulation(resumed.settings)
+    straight.step(first + then)
+    assert resumed.iteration == straight.iteration == first + then
+    other = resumed.snapshot()
+    for name, arr in straight.snapshot().items():  # bytes: the history holds NaN (these cells have no neck figure)
+        assert arr.dtype == other[name].dtype and arr.shape == other[name].shape, name
+        assert arr.tobytes() == other[name].tobytes(), name
+
+
+@pytest.mark.parametrize("cell", CELLS)
+def test_thesis_mode_is_refused_with_its_reason(scene, cell):
+    with pytest.raises(RuntimeError, match=f"thesis mode is not available for cell {cell}"):
+        bpy.ops.tpms.add_surface(cell=cell, mode="THESIS")
+    obj = grown(cell, 1)
+    obj.tpms.mode = 'THESIS'
+    assert ext("core.settings").mode_unavailable(obj.tpms.cell, "thesis").startswith("the thesis mode")
+    with pytest.raises(RuntimeError, match="not a graph over"):
+        bpy.ops.tpms.grow(steps=1)
