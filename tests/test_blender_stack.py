@@ -20,6 +20,7 @@ import bpy  # noqa: I001
 from blender_helpers import add_surface, ext, extension, scene  # noqa: F401
 
 STEPS = 150
+STEPS_OF = {"NEOVIUS": 9, "BATWING": 13}  # their presets' first five levels: a few hundred particles
 MODE = "SOAP"
 
 
@@ -27,7 +28,7 @@ def grown(cell, display, counts=(1, 1, 1)):
     obj = add_surface(cell=cell, mode=MODE)
     obj.tpms.lattice_x, obj.tpms.lattice_y, obj.tpms.lattice_z = counts
     obj.tpms.display = display
-    assert bpy.ops.tpms.grow(steps=STEPS) == {'FINISHED'}
+    assert bpy.ops.tpms.grow(steps=STEPS_OF.get(cell, STEPS)) == {'FINISHED'}
     assert obj.tpms.display_effective == display and not obj.tpms.weld
     return obj
 
@@ -167,7 +168,8 @@ def assert_consistently_oriented(obj, co, tris, normals, counts):
 
 
 CASES = [("P", "MODULE", (1, 1, 1)), ("D", "MODULE", (1, 1, 1)),
-         ("P", "LATTICE", (2, 2, 2)), ("D", "LATTICE", (2, 2, 2))]
+         ("P", "LATTICE", (2, 2, 2)), ("D", "LATTICE", (2, 2, 2)),
+         ("NEOVIUS", "MODULE", (1, 1, 1)), ("BATWING", "MODULE", (1, 1, 1)), ("BATWING", "LATTICE", (2, 1, 1))]
 
 
 @pytest.mark.parametrize("cell, display, counts", CASES)
@@ -187,7 +189,7 @@ def test_the_viewport_instances_are_drawn_wound_with_their_normals_and_across_th
 def test_the_operations_carry_the_winding_of_each_copy(scene):
     stack = ext("operators.stack")
     symmetry, load_cell = ext("core.symmetry"), ext("core.cells").load_cell
-    for cell in ("P", "D"):
+    for cell in ("P", "D", "NEOVIUS", "BATWING"):
         group = symmetry.symmetry_group(load_cell(cell))
         turn, mirror, axes = symmetry.copy_orientation(load_cell(cell))
         assert np.array_equal(mirror, np.linalg.det(group.matrices[:, :3, :3]) < 0)
