@@ -46,7 +46,11 @@ def delaunay_patch(cell: Cell, state: NetState, size: float) -> tuple[np.ndarray
     """Triangles of the chart's Delaunay with rule 1 applied, and the particles they use."""
     from scipy.spatial import Delaunay  # imported here: costs 0.1-0.2 s, only the thesis mode needs it
 
-    p2 = chart_coordinates(cell, state.positions, size)
+    with np.errstate(invalid="ignore"):
+        p2 = chart_coordinates(cell, state.positions, size)
+    if not np.isfinite(p2).all():  # on both faces of a chart pair (their common edge): no chart point
+        raise TopologyError("a particle reached an edge where two faces of the chart meet; the net has no "
+                            "projected triangulation there")
     tris = Delaunay(p2).simplices.astype(np.int32)
     reversed_ = signed_areas_2d(p2, tris) < 0
     tris[reversed_] = tris[reversed_][:, [0, 2, 1]]
