@@ -244,10 +244,12 @@ def check_snapshot(sim: Simulation, arrays: dict) -> None:
     if a["triangles"].ndim != 2 or a["triangles"].shape[1] != 3 or a["history"].ndim != 2 \
             or a["history"].shape[1] != len(HISTORY_COLUMNS):
         raise SnapshotError("the saved triangles or history have the wrong shape")
-    for key in ("positions", "velocities", "rest_lengths", "engine", "history"):
+    for key in ("positions", "velocities", "rest_lengths"):
         if not np.issubdtype(a[key].dtype, np.floating) or not np.isfinite(a[key]).all():
-            if key != "history":  # history rows keep NaN for figures a net has none of
-                raise SnapshotError(f"the saved {key} are not all finite numbers")
+            raise SnapshotError(f"the saved {key} are not all finite numbers")
+    # the engine's run state may hold an infinite "no move yet"; history rows NaN for figures a net has none of
+    if not np.issubdtype(a["engine"].dtype, np.floating) or np.isnan(a["engine"]).any():
+        raise SnapshotError("the saved engine state is not all numbers")
     kind, cid = a["kind"], a["constraint"]
     counts = {FACE: sim.cell.face_count, SEGMENT: len(sim.cell.segment_names)}
     if not np.isin(kind, (FREE, FIXED, FACE, SEGMENT)).all():

@@ -12,8 +12,9 @@ iterates until the run's own criterion holds:
 - the largest particle move of the last iteration <= 1e-9 a,
 
 or until ``level_step_cap`` iterations, after which ``converged`` is false.  The reference area is
-never looked at.  One iteration is one Newton step, or the final check (the first of a level also
-remeshes).
+never looked at.  A level's first iteration is its remeshing pass; each after it is one Newton
+step, or the final check.  (So a live tick -- as many iterations as fit its time budget -- is never
+a remeshing pass and a Newton step at once.)
 
 The area window is a few Newton iterations (the presets: 2), not 100: that figure fits an explicit
 solver, whose area creeps; a Newton step from a gradient of at most 1e-8 A/a changes the area
@@ -204,7 +205,8 @@ class SoapEngine:
 
     # --- one iteration ---------------------------------------------------------------------
     def iterate(self, sim) -> tuple[NetState, Event]:
-        """A level's first iteration remeshes; each is then a Newton step, or the final check."""
+        """A level's first iteration remeshes (and only that: a live tick is a remeshing pass or a Newton
+        step, never both); each after it is a Newton step, or the final check."""
         from .remesh import relax_tangential, remesh_pass
 
         if sim.state is not self.published:
@@ -226,11 +228,13 @@ class SoapEngine:
             self.last_counts = counts
             self._topology_changed()
             try:  # the whole patch: a fault in the solved half shows in it (its image doubles it)
-                check_disk(sim.cell, self.publish(sim.ideal_length), sim.size, chart=False)
+                state = self.publish(sim.ideal_length)
+                check_disk(sim.cell, state, sim.size, chart=False)
             except TopologyError:  # keep the last good net, as a diverging solver does
                 self.patch, self.whole, self.published = before
                 self._reset_solver()
                 raise
+            return state, Event.CHECKED
         X, T, kind, cid = self.patch.positions, self.patch.triangles, self.patch.kind, self.patch.constraint
         if self.newton is None:
             e = X[T[:, [1, 2, 0]]] - X[T]
@@ -269,15 +273,15 @@ class SoapEngine:
         self.last_move = move
         self.patch = self.patch.with_positions(new)
         state = self.publish(sim.ideal_length)
-        level_iteration = sim.level_iteration + 1  # counting this one
+        newton_steps = sim.level_iteration  # this one included: the level's first iteration remeshed
         if sim.level < last:
-            if level_iteration >= s.newton_per_level:
+            if newton_steps >= s.newton_per_level:
                 return state, Event.LEVEL_ENDED
         elif sim.level == last:
             self.converged = False
-            if level_iteration >= s.level_step_cap:
+            if newton_steps >= s.level_step_cap:
                 return state, Event.LEVEL_ENDED
-        return state, Event.CHECKED if remeshed else Event.ITERATED
+        return state, Event.ITERATED
 
     def _criterion_met(self, areas, whole_area, gmax, size, window) -> bool:
         if len(areas) <= window:
