@@ -19,6 +19,7 @@ positions, ``T`` (t, 3) its triangles, ``kind``/``cidx`` the particles' constrai
 from __future__ import annotations
 
 from dataclasses import replace
+from functools import partial
 
 import numpy as np
 
@@ -591,10 +592,32 @@ def even_out_spacing(patch: Patch, geo, rounds: int, band: float = 1.25, relax_i
     return patch, edits
 
 
+def remesh_stages(settings, L: float, spacing_rounds: int, final_relax: int) -> list:
+    """A level's remeshing as steps ``step(patch, geo, counts) -> patch`` that a solver may run as
+    separate iterations (each leaves a valid net): per pass (``remesh_passes``) the Botsch-Kobbelt
+    :func:`refine_pass` at target length ``L`` and ``spacing_rounds`` :func:`spacing_round`\ s, then
+    ``final_relax`` tangential relaxations when asked."""
+    stages = []
+    for _ in range(settings.remesh_passes):
+        stages.append(partial(refine_pass, L=L, settings=settings))
+        stages += [partial(spacing_round, settings=settings, last=k == spacing_rounds - 1) for k in range(spacing_rounds)]
+    if final_relax:
+        stages.append(lambda patch, geo, counts: relax_tangential(patch, geo, final_relax))
+    return stages
+
+
 def remesh_pass(patch: Patch, geo, L: float, settings, spacing_rounds: int, counts: dict | None = None) -> Patch:
+    """One whole pass: :func:`refine_pass`, then ``spacing_rounds`` rounds of :func:`spacing_round`."""
+    counts = {} if counts is None else counts
+    patch = refine_pass(patch, geo, counts, L, settings)
+    for k in range(spacing_rounds):
+        patch = spacing_round(patch, geo, counts, settings, last=k == spacing_rounds - 1)
+    return patch
+
+
+def refine_pass(patch: Patch, geo, counts: dict, L: float, settings) -> Patch:
     """One Botsch-Kobbelt pass at target edge length ``L`` with the settings' ``split_threshold``,
-    ``collapse_threshold`` and ``relax_iterations``, then ``spacing_rounds`` rounds of
-    :func:`even_out_spacing` (band ``spacing_band``); ``counts`` (a dict) gets the edit counts added."""
+    ``collapse_threshold`` and ``relax_iterations``; ``counts`` gets the edit counts added."""
     split_factor, collapse_factor = settings.split_threshold, settings.collapse_threshold
     splits = 0
     while True:
@@ -617,17 +640,26 @@ def remesh_pass(patch: Patch, geo, L: float, settings, spacing_rounds: int, coun
     collapses += k
     patch, flips = flip_valence(patch)
     patch = relax_tangential(patch, geo, settings.relax_iterations)
-    spacing_edits = 0
-    if spacing_rounds and len(patch.positions) > 30:  # below that, the net is the seed's few triangles
-        patch, spacing_edits = even_out_spacing(patch, geo, spacing_rounds, settings.spacing_band)
-        # the length flips can leave a particle of too low a valence (a needle triangle at a sharp
-        # corner) that relaxation cannot open: the valence flips once more
-        patch, more = flip_valence(patch, rounds=2)
-        if more:
-            patch = relax_tangential(patch, geo, 2)
-        flips += more
-    if counts is not None:
-        for name, k in (("splits", splits), ("collapses", collapses), ("flips", flips),
-                        ("spacing_edits", spacing_edits)):
-            counts[name] = counts.get(name, 0) + k
+    _count(counts, splits=splits, collapses=collapses, flips=flips, spacing_edits=0)
     return patch
+
+
+def spacing_round(patch: Patch, geo, counts: dict, settings, last: bool) -> Patch:
+    """One round of :func:`even_out_spacing` (band ``spacing_band``); after the ``last`` one, valence
+    flips once more: the length flips can leave a particle of too low a valence (a needle triangle
+    at a sharp corner) that relaxation cannot open.  A net of the seed's few triangles is left as it is."""
+    if len(patch.positions) <= 30:
+        return patch
+    patch, edits = even_out_spacing(patch, geo, 1, settings.spacing_band)
+    flips = 0
+    if last:
+        patch, flips = flip_valence(patch, rounds=2)
+        if flips:
+            patch = relax_tangential(patch, geo, 2)
+    _count(counts, spacing_edits=edits, flips=flips)
+    return patch
+
+
+def _count(counts: dict, **edits) -> None:
+    for name, k in edits.items():
+        counts[name] = counts.get(name, 0) + k

@@ -204,28 +204,33 @@ class SoapEngine:
         self.published = state
 
     # --- one iteration ---------------------------------------------------------------------
-    def iterate(self, sim) -> tuple[NetState, Event]:
-        """A level's first iteration remeshes (and only that: a live tick is a remeshing pass or a Newton
-        step, never both); each after it is a Newton step, or the final check."""
-        from .remesh import relax_tangential, remesh_pass
+    def remesh_stages(self, sim) -> list:
+        """The steps of the current level's remeshing (remesh.remesh_stages), one iteration each."""
+        from .remesh import remesh_stages
 
+        s = sim.settings
+        last = len(sim.lengths) - 1
+        if sim.level > last:  # polishing after the growth finished: no remeshing
+            return []
+        final = sim.level == last
+        return remesh_stages(s, sim.ideal_length, s.final_spacing_rounds if final else s.spacing_rounds,
+                             s.final_relax_iterations if final else 0)
+
+    def iterate(self, sim) -> tuple[NetState, Event]:
+        """A level's first iterations are its remeshing steps (one each: a live tick is never more than
+        a remeshing step or a Newton step); each after them is a Newton step, or the final check."""
         if sim.state is not self.published:
             self.adopt(sim.state)
         s = sim.settings
         last = len(sim.lengths) - 1
         final = sim.level >= last
-        remeshed = sim.level_iteration == 0 and sim.level <= last
-        if remeshed:
-            patch = self.patch
-            counts = {}
-            for _ in range(s.remesh_passes):
-                patch = remesh_pass(patch, self.geometry, sim.ideal_length, s,
-                                    s.final_spacing_rounds if final else s.spacing_rounds, counts)
-            if final:
-                patch = relax_tangential(patch, self.geometry, s.final_relax_iterations)
+        stages = self.remesh_stages(sim)
+        if sim.level_iteration < len(stages):
+            if sim.level_iteration == 0:
+                self.last_counts = {}
+            patch = stages[sim.level_iteration](self.patch, self.geometry, self.last_counts)
             before = (self.patch, self.whole, self.published)
             self.patch = patch
-            self.last_counts = counts
             self._topology_changed()
             try:  # the whole patch: a fault in the solved half shows in it (its image doubles it)
                 state = self.publish(sim.ideal_length)
@@ -273,7 +278,7 @@ class SoapEngine:
         self.last_move = move
         self.patch = self.patch.with_positions(new)
         state = self.publish(sim.ideal_length)
-        newton_steps = sim.level_iteration  # this one included: the level's first iteration remeshed
+        newton_steps = sim.level_iteration - len(stages) + 1  # this one included
         if sim.level < last:
             if newton_steps >= s.newton_per_level:
                 return state, Event.LEVEL_ENDED

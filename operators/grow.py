@@ -100,10 +100,13 @@ class GrowSession:
         at_level_ends = obj.tpms.record_stages and sim.settings.mode == "soap"
         try:
             deadline = None if steps is not None else time.perf_counter() + obj.tpms.time_budget / 1000.0
-            done, wanted = 0, obj.tpms.substeps if steps is None else steps
-            while done < wanted and not sim.finished and (deadline is None or time.perf_counter() < deadline):
-                level = sim.level
+            done, wanted, took = 0, obj.tpms.substeps if steps is None else steps, 0.0
+            # a live tick starts no iteration that the last one's duration says would overrun its budget
+            while done < wanted and not sim.finished and (deadline is None or done == 0
+                                                          or time.perf_counter() + took <= deadline):
+                level, started = sim.level, time.perf_counter()
                 done += sim.step(1)
+                took = time.perf_counter() - started
                 if at_level_ends and sim.level != level:
                     record_stage(obj, sim)
         except GROWTH_ERRORS as exc:  # the simulation kept a valid state: show it, store it, say so

@@ -31,10 +31,11 @@ class SurfaceOperator:
 
 
 def figures(sim: Simulation) -> str:
-    """The status line of a growth."""
-    m = sim.metrics()
-    text = (f"TPMS: {m['particles']} particles, {m['springs']} springs, L {sim.ideal_length:.4g}, "
-            f"area error {100 * m['area_error']:+.2f} %, spacing spread {100 * m['length_cv']:.1f} %, "
+    """The status line of a growth: the counts now, the figures of the last history row (logged at
+    every level's end: nothing is measured for a status line)."""
+    row = sim.last_row()
+    text = (f"TPMS: {sim.state.particle_count} particles, {sim.state.spring_count} springs, L {sim.ideal_length:.4g}, "
+            f"area error {100 * row['area_error']:+.2f} %, spacing spread {100 * row['length_cv']:.1f} %, "
             f"iteration {sim.iteration}, level {min(sim.level + 1, len(sim.lengths))}/{len(sim.lengths)}")
     return text + (" (finished)" if sim.finished else "")
 

@@ -14,6 +14,17 @@ REPO = "tpms_ext"
 MODULE = f"bl_ext.{REPO}.tpms_grower"
 
 
+def iterations_to_level(preset: str, levels: int) -> int:
+    """How many iterations the preset's growth takes to finish its first ``levels`` levels."""
+    from tpms_grower.core.settings import load_preset
+    from tpms_grower.core.simulation import Simulation
+
+    sim = Simulation(load_preset(preset)[1])
+    while sim.level < levels:
+        sim.step(1)
+    return sim.iteration
+
+
 def ext(name=""):
     """A submodule of the enabled extension (``ext("operators.registry")``)."""
     return sys.modules[MODULE + ("." + name if name else "")]

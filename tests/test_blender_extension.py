@@ -408,9 +408,9 @@ def test_soap_mode_when_the_engine_has_it(scene, cell):
     obj.tpms.mode = 'SOAP'
     bpy.ops.tpms.preset_apply(name=cell)  # the cell's soap preset
     assert obj.tpms.mode == 'SOAP'
-    assert bpy.ops.tpms.grow(steps=4) == {'FINISHED'}
+    assert bpy.ops.tpms.grow(steps=20) == {'FINISHED'}
     sim = ext("operators.registry").cached(obj)
-    assert len(obj.data.vertices) > 5 and sim.iteration == 4
+    assert len(obj.data.vertices) > 5 and sim.iteration == 20
     assert sim.constraints.residuals(sim.state).max() <= 1e-12 * obj.tpms.size
     assert evaluated_faces(obj) == 48 * len(obj.data.polygons)
     obj.tpms.weld = True

@@ -5,10 +5,11 @@ import numpy as np
 import pytest
 
 import bpy  # noqa: I001
-from blender_helpers import (add_surface, evaluated_faces, ext, extension, realized_faces, scene)  # noqa: F401
+from blender_helpers import (add_surface, evaluated_faces, ext, extension, iterations_to_level, realized_faces,  # noqa: F401
+                             scene)
 
 CELLS = ["NEOVIUS", "BATWING"]
-STEPS = {"NEOVIUS": 9, "BATWING": 13}  # the presets' first five levels: a few hundred particles
+STEPS = {cell: iterations_to_level(cell, 5) for cell in ("NEOVIUS", "BATWING")}  # a few hundred particles
 
 
 def grown(cell, steps=None):

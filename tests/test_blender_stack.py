@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 
 import bpy  # noqa: I001
-from blender_helpers import add_surface, ext, extension, scene  # noqa: F401
+from blender_helpers import add_surface, ext, extension, iterations_to_level, scene  # noqa: F401
 
 STEPS = 150
-STEPS_OF = {"NEOVIUS": 9, "BATWING": 13}  # their presets' first five levels: a few hundred particles
+STEPS_OF = {cell: iterations_to_level(cell, 5) for cell in ("NEOVIUS", "BATWING")}  # a few hundred particles
 MODE = "SOAP"
 
 

@@ -219,8 +219,8 @@ def test_a_diverging_solver_stops_and_keeps_the_last_good_state(monkeypatch):
     monkeypatch.setattr(shape.AreaNewton, "solve", lambda self, g: np.full_like(g, np.nan))
     with pytest.raises(SolverDiverged, match=r"diverged at iteration \d+; kept the last state that passed the "
                                              r"disk check \(iteration \d+\)"):
-        sim.step(5)
-    assert sim.iteration < 8 + 5 and np.isfinite(sim.state.positions).all()
+        sim.step(50)  # the next Newton step, after the level's remeshing steps
+    assert sim.iteration < 8 + 50 and np.isfinite(sim.state.positions).all()
     check_disk(sim.cell, sim.state, sim.size, chart=False)
     kept = sim.snapshot()
     monkeypatch.setattr(shape.AreaNewton, "solve", solve)
