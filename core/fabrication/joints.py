@@ -1,0 +1,160 @@
+"""Joints: every particle is a hub with one socket per strut direction; hubs are grouped into
+types up to rotation within an angle tolerance, mirror images apart (they are different parts).
+
+A module joint is a copy of a patch particle's *full* star: its springs and their images under the
+mirrors through it (a mirror particle's star is its springs and their reflections; corner b of P
+gets twelve), mapped by the copy's symmetry operation.  A copy by an operation with determinant -1
+is the star's mirror image.  So the types are found on the 2V stars (each patch particle and its
+mirror image) and counted over the module's joints; a joint on the module's boundary is counted
+with the neighbouring module's struts (the lattice's joint).
+
+Two stars of one valence are the same type when a rotation takes every strut direction of one to
+within the tolerance of a strut of the other: each star is put in its own frame (the normal of its
+best-fitting plane along z, the struts in angular order about it), and a candidate rotation is the
+best turn about z for each cyclic matching, with the star as it is or turned over (a half-turn
+about x).  The deviation found is that of a real rotation, so a joint said to be of a type fits it
+within the tolerance (the grouping may split more than the best rotation would).  Types are made
+greedily in a fixed order (each star joins the nearest type within the tolerance, else starts one).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..cells import Cell
+
+JOINT_TOLERANCES_DEG = (1.0, 2.0, 5.0)
+DEFAULT_JOINT_TOLERANCE_DEG = 2.0
+
+
+@dataclass(frozen=True)
+class JointTypes:
+    tolerance_deg: float
+    star_type: np.ndarray  # (2V,) type of patch particle v's star (v) and its mirror image (V + v)
+    counts: np.ndarray  # (types,) module joints per type
+    valence: np.ndarray  # (types,) struts per joint of the type
+
+
+def full_stars(cell: Cell, positions: np.ndarray, springs: np.ndarray, on_faces: np.ndarray) -> list[np.ndarray]:
+    """Per patch particle the unit directions of its struts, closed under the mirrors through it."""
+    n = len(positions)
+    ends = np.concatenate([springs, springs[:, ::-1]])
+    order = np.argsort(ends[:, 0], kind="stable")
+    ends = ends[order]
+    start = np.searchsorted(ends[:, 0], np.arange(n + 1))
+    d = positions[ends[:, 1]] - positions[ends[:, 0]]
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    mirrors = [np.eye(3) - 2.0 * np.outer(nf, nf) for nf, m in zip(cell.face_normals, cell.face_is_mirror) if m]
+    mirror_bits = [f for f in range(cell.face_count) if cell.face_is_mirror[f]]
+    stars = []
+    for v in range(n):
+        star = d[start[v]:start[v + 1]]
+        through = [mirrors[k] for k, f in enumerate(mirror_bits) if (on_faces[v] >> f) & 1]
+        while through:
+            grown = _unique_directions(np.concatenate([star] + [star @ m.T for m in through]))
+            if len(grown) == len(star):
+                break
+            star = grown
+        stars.append(star)
+    return stars
+
+
+def _unique_directions(d: np.ndarray) -> np.ndarray:
+    key = np.round(d * 1e7).astype(np.int64)
+    _, first = np.unique(key, axis=0, return_index=True)
+    return d[np.sort(first)]
+
+
+def _canonical(star: np.ndarray) -> np.ndarray:
+    """The star in its own frame: its plane's normal along z, struts by angle about it."""
+    _, vecs = np.linalg.eigh(star.T @ star)
+    frame = vecs[:, [2, 1, 0]]  # largest spread along x, the plane's normal along z
+    if np.linalg.det(frame) < 0:
+        frame[:, 1] *= -1
+    local = star @ frame
+    return local[np.argsort(np.arctan2(local[:, 1], local[:, 0]), kind="stable")]
+
+
+def _angle_signature(star: np.ndarray) -> np.ndarray:
+    """The sorted angles between every two struts, in degrees (unchanged by any rotation)."""
+    i, j = np.triu_indices(len(star), 1)
+    return np.sort(np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", star[i], star[j]), -1.0, 1.0))))
+
+
+def _candidates(local: np.ndarray) -> np.ndarray:
+    """(2k, k, 3): every cyclic order of the star as it is and turned over (half-turn about x)."""
+    turned = local * [1.0, -1.0, -1.0]
+    turned = turned[np.argsort(np.arctan2(turned[:, 1], turned[:, 0]), kind="stable")]
+    k = len(local)
+    shifts = (np.arange(k)[:, None] + np.arange(k)[None, :]) % k
+    return np.concatenate([local[shifts], turned[shifts]])
+
+
+def _deviation_deg(reps: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+    """Per representative (r, k, 3), the smallest over candidates (c, k, 3) of the largest strut
+    angle after the best rotation about z."""
+    a = reps[:, None]  # (r, 1, k, 3)
+    b = candidates[None]  # (1, c, k, 3)
+    cross_z = (a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]).sum(-1)
+    dot_xy = (a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]).sum(-1)
+    theta = np.arctan2(cross_z, dot_xy)[..., None]  # (r, c, 1)
+    cos, sin = np.cos(theta), np.sin(theta)
+    ax = a[..., 0] * cos - a[..., 1] * sin
+    ay = a[..., 0] * sin + a[..., 1] * cos
+    gap = np.sqrt((ax - b[..., 0]) ** 2 + (ay - b[..., 1]) ** 2 + (a[..., 2] - b[..., 2]) ** 2)
+    angle = 2.0 * np.degrees(np.arcsin(np.minimum(gap / 2.0, 1.0)))
+    return angle.max(-1).min(-1)
+
+
+def star_types(stars: list[np.ndarray], tolerance_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Greedy types of the stars and their mirror images: (type per star (2V,), valence per type)."""
+    V = len(stars)
+    locals_ = [_canonical(s) for s in stars] + [_canonical(s * [-1.0, 1.0, 1.0]) for s in stars]
+    signatures = [_angle_signature(s) for s in stars] * 2  # a mirror image has the same angles
+    valence = np.array([len(s) for s in locals_])
+    out = np.empty(2 * V, np.int64)
+    type_valence = []
+    reps: dict[int, list[np.ndarray]] = {}
+    rep_signatures: dict[int, list[np.ndarray]] = {}
+    ids: dict[int, list[int]] = {}
+    for i, local in enumerate(locals_):
+        k = int(valence[i])
+        group = reps.setdefault(k, [])
+        sigs = rep_signatures.setdefault(k, [])
+        if group:
+            # a rotation that moves no strut by more than tol changes no angle between two struts
+            # by more than 2 tol: only the types that pass this are compared strut by strut
+            near = np.flatnonzero(np.abs(np.array(sigs) - signatures[i]).max(axis=1) <= 2.0 * tolerance_deg)
+            if len(near):
+                dev = _deviation_deg(np.array([group[j] for j in near]), _candidates(local))
+                best = int(np.argmin(dev))
+                if dev[best] <= tolerance_deg:
+                    out[i] = ids[k][near[best]]
+                    continue
+        group.append(local)
+        sigs.append(signatures[i])
+        ids.setdefault(k, []).append(len(type_valence))
+        out[i] = len(type_valence)
+        type_valence.append(k)
+    return out, np.array(type_valence, np.int64)
+
+
+def joint_types(stars: list[np.ndarray], source: np.ndarray, group_matrices: np.ndarray,
+                tolerance_deg: float) -> tuple[JointTypes, np.ndarray]:
+    """The types at one tolerance and the type of every module joint (``source``: the welded
+    mesh's (module, copy, particle) rows)."""
+    star_type, valence = star_types(stars, tolerance_deg)
+    mirrored = np.linalg.det(group_matrices[:, :3, :3]) < 0
+    _, g, v = source.T
+    joint = star_type[v + len(stars) * mirrored[g]]
+    counts = np.bincount(joint, minlength=len(valence))
+    return JointTypes(float(tolerance_deg), star_type, counts, valence), joint
+
+
+def joint_directions(stars: list[np.ndarray], source: np.ndarray, group_matrices: np.ndarray) -> list[np.ndarray]:
+    """Every module joint's strut directions in the module frame (its star mapped by its copy)."""
+    _, g, v = source.T
+    rot = group_matrices[:, :3, :3]
+    return [stars[vi] @ rot[gi].T for gi, vi in zip(g.tolist(), v.tolist())]
