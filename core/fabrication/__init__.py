@@ -76,6 +76,8 @@ class Kit:
     joints: dict  # tolerance (deg) -> JointTypes
     joint_type: np.ndarray  # per module joint, its type at the default tolerance
     settings: FabricationSettings
+    geometry: ElementGeometry
+    unfold: object  # soap.HalfTurnUnfold of the grown state, or None
     searched: list = field(default_factory=list)  # (K, share within the tolerance) tried
     seconds: dict = field(default_factory=dict)
 
@@ -159,7 +161,7 @@ def make_kit(sim, settings: FabricationSettings) -> Kit:
     if settings.classes is None:
         settings = replace(settings, classes=int(result.figures["classes"]))
     return Kit(cell, size, group, moved, state, result, struts, topology, stars, joints, joint_type, settings,
-               searched, seconds)
+               geometry, unfold, searched, seconds)
 
 
 def fewest_classes(attempt, coverage: float):
