@@ -15,16 +15,17 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import numpy as np
 
 from ..metrics import MeshTopology, mesh_topology
-from ..settings import SettingsError
+from ..settings import MAX_FABRICATION_STARTS, SettingsError
 from ..shape import ElementGeometry
 from ..symmetry import SymmetryGroup, group_closure, reflect
 from .classes import MAX_CLASSES
 from .joints import DEFAULT_JOINT_TOLERANCE_DEG, JOINT_TOLERANCES_DEG, JointTypes, full_stars, joint_types
-from .rationalize import Rationalized, rationalize
+from .rationalize import Rationalized, Reference, rationalize
 from .struts import ModuleStruts, module_struts
 
 DEFAULT_TOLERANCE = 0.01
@@ -39,6 +40,7 @@ class FabricationSettings:
     tolerance: float = DEFAULT_TOLERANCE  # relative to the class length
     surface_tolerance: float = 0.0  # times a: how far a particle may leave the grown surface
     joint_tolerance_deg: float = DEFAULT_JOINT_TOLERANCE_DEG
+    starts: int = 1  # the fit's starts (Settings.fabrication_starts)
 
     def validated(self) -> "FabricationSettings":
         if self.classes is not None and self.coverage is not None:
@@ -56,6 +58,9 @@ class FabricationSettings:
         if not 0 <= self.surface_tolerance <= MAX_SURFACE_TOLERANCE:
             raise SettingsError(f"the surface tolerance must be in [0, {MAX_SURFACE_TOLERANCE:g}] (times a), "
                                 f"got {self.surface_tolerance!r}")
+        if not (isinstance(self.starts, (int, np.integer)) and 1 <= self.starts <= MAX_FABRICATION_STARTS):
+            raise SettingsError(f"the number of starts must be a whole number from 1 to {MAX_FABRICATION_STARTS}, "
+                                f"got {self.starts!r}")
         if not 0 < self.joint_tolerance_deg <= 45:
             raise SettingsError(f"the joint angle tolerance must be in (0, 45] degrees, got {self.joint_tolerance_deg!r}")
         return self
@@ -78,6 +83,7 @@ class Kit:
     settings: FabricationSettings
     geometry: ElementGeometry
     unfold: object  # soap.HalfTurnUnfold of the grown state, or None
+    reference: Reference
     searched: list = field(default_factory=list)  # (K, share within the tolerance) tried
     seconds: dict = field(default_factory=dict)
 
@@ -119,6 +125,37 @@ def half_turn_unfold(sim):
     return unfold
 
 
+def reference_surface(sim) -> Reference:
+    """The surface to hold: for a soap net, the cell's finest soap preset grown at the same size
+    when it is finer than the net (the true minimal surface, to its own 1e-6 a or so), else the net
+    itself; a thesis net is held to itself (it is not a minimal surface)."""
+    st = sim.state
+    own = Reference(st.positions, st.triangles, st.on_faces, "the grown net", st.kind, st.constraint)
+    if sim.settings.mode != "soap":
+        return own
+    fine = _fine_surface(sim.cell.name)
+    if fine is None or len(fine[0]) <= st.particle_count:
+        return own
+    positions, triangles, on_faces, kind, constraint, name, size = fine
+    return Reference(positions * (sim.size / size), triangles, on_faces,
+                     f"preset {name} grown ({len(positions)} particles)", kind, constraint)
+
+
+@lru_cache(maxsize=4)
+def _fine_surface(cell_name: str):
+    from ..settings import builtin_presets, load_preset
+    from ..simulation import Simulation
+
+    name = f"{cell_name}-fine"
+    if name not in builtin_presets():
+        return None
+    _, settings = load_preset(name)
+    sim = Simulation(settings)
+    sim.run()
+    st = sim.state
+    return st.positions, st.triangles, st.on_faces, st.kind, st.constraint, name, sim.size
+
+
 def make_kit(sim, settings: FabricationSettings) -> Kit:
     """Rationalize the grown patch of ``sim`` and make its parts (the simulation is not changed)."""
     settings = settings.validated()
@@ -132,8 +169,11 @@ def make_kit(sim, settings: FabricationSettings) -> Kit:
     weights = module_struts(cell, group, grown_module, state.springs, state.triangles, state.on_faces,
                             state.on_segments).weights
 
+    reference = reference_surface(sim)
+
     def attempt(k):
-        return rationalize(geometry, state, weights, k, settings.tolerance, settings.surface_tolerance, unfold)
+        return rationalize(geometry, state, weights, k, settings.tolerance, settings.surface_tolerance, unfold,
+                           reference, starts=settings.starts, seed=sim.settings.seed)
 
     searched = []
     if settings.classes is not None:
@@ -161,7 +201,7 @@ def make_kit(sim, settings: FabricationSettings) -> Kit:
     if settings.classes is None:
         settings = replace(settings, classes=int(result.figures["classes"]))
     return Kit(cell, size, group, moved, state, result, struts, topology, stars, joints, joint_type, settings,
-               geometry, unfold, searched, seconds)
+               geometry, unfold, reference, searched, seconds)
 
 
 def fewest_classes(attempt, coverage: float):

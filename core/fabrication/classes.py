@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-MAX_CLASSES = 64
+from ..settings import MAX_STANDARD_LENGTHS as MAX_CLASSES
 
 
 @dataclass(frozen=True)

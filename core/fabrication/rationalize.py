@@ -43,6 +43,9 @@ from .classes import LengthClasses, coverage_classes, nearest_class, weighted_sh
 
 ITERATIONS = 6  # LM steps per class choice
 FOLD_COS = 0.5
+NEAREST_FOR_DISTANCE = 6
+FIT_POINTS = 16
+START_JITTER = 0.15  # random starts: moves in the surface of up to this fraction of the mean spring  # reference particles a chart is fitted to (about the 2-ring of a net of the same spacing)
 
 # the Cauchy loss's scale, relative to the tolerance: wide in the first round (every strut pulls
 # towards its class), narrowing by DECAY per round to FINAL_SCALE (the struts that cannot reach a
@@ -94,12 +97,35 @@ def solved_part(state, unfold=None) -> Solved:
     return Solved(half, owner, flag, unfold.rotation, unfold.shift)
 
 
-class SurfaceCharts:
-    """Every solved particle's chart (see the module docstring) and its variables."""
+@dataclass(frozen=True)
+class Reference:
+    """The surface the particles are held on: a net of it (positions, triangles, mirror bits),
+    finer than the one rationalized or the same."""
+    positions: np.ndarray
+    triangles: np.ndarray
+    on_faces: np.ndarray
+    name: str
+    kind: np.ndarray | None = None  # with constraint: where the reference's segment particles are
+    constraint: np.ndarray | None = None
 
-    def __init__(self, geometry, state, solved: Solved, surface_tolerance: float):
-        X, kind, cid = state.positions, state.kind, state.constraint
-        n, count = state.particle_count, solved.count
+    @property
+    def tree(self):
+        from scipy.spatial import cKDTree
+
+        cached = self.__dict__.get("_tree")
+        if cached is None:
+            cached = cKDTree(self.positions)
+            object.__setattr__(self, "_tree", cached)
+        return cached
+
+
+class SurfaceCharts:
+    """Every solved particle's chart (see the module docstring) and its variables, anchored at the
+    particles' current positions ``X`` (the whole patch)."""
+
+    def __init__(self, geometry, state, X, solved: Solved, surface_tolerance: float, reference: Reference):
+        kind, cid = state.kind, state.constraint
+        count = solved.count
         self.x0 = X[:count].copy()
         normals = vertex_normals(X, state.triangles)
         d, t = geometry.directions(normals, kind, cid)
@@ -119,9 +145,9 @@ class SurfaceCharts:
         T2[face] = geometry.face_normals[cid_s[face]]
         T1[line] = t[:count][line]
         self.N, self.T1, self.T2 = N, T1, T2
-        self.coef = np.zeros((count, 5))  # a1, a2, A, B, C
+        self.coef = np.zeros((count, 6))  # a0, a1, a2, A, B, C
         fit = np.flatnonzero(free | face)
-        self.coef[fit] = _fit_heights(geometry, state, fit, N, T1, T2, face)
+        self.coef[fit] = _fit_heights(geometry, reference, self.x0[fit], N[fit], T1[fit], T2[fit], face[fit])
         # the variables: u for every moving particle, v for free ones, w where a tolerance allows
         has_w = (free | face) & (surface_tolerance > 0)
         has = np.stack([free | face | line, free, has_w], axis=1)
@@ -131,19 +157,11 @@ class SurfaceCharts:
         self.w_dofs = self.dof[has_w, 2]
         self.surface_tolerance = float(surface_tolerance)
 
-    def heights(self, points: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        """Signed distances of ``points`` (in the solved part's frame) above the charts ``rows``
-        along their normals (0 for particles without a chart: they stay on their line or point)."""
-        rel = points - self.x0[rows]
-        u, v, n = (np.einsum("ij,ij->i", rel, F[rows]) for F in (self.T1, self.T2, self.N))
-        a1, a2, A, B, C = self.coef[rows].T
-        return n - (a1 * u + a2 * v + 0.5 * A * u * u + B * u * v + 0.5 * C * v * v)
-
     def positions(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(positions of the solved particles, their derivatives (count, 3, 3) along u, v, w)."""
         u, v, w = (np.where(self.dof[:, k] >= 0, q[np.maximum(self.dof[:, k], 0)], 0.0) for k in range(3))
-        a1, a2, A, B, C = self.coef.T
-        h = a1 * u + a2 * v + 0.5 * A * u * u + B * u * v + 0.5 * C * v * v
+        a0, a1, a2, A, B, C = self.coef.T
+        h = a0 + a1 * u + a2 * v + 0.5 * A * u * u + B * u * v + 0.5 * C * v * v
         hu, hv = a1 + A * u + B * v, a2 + B * u + C * v
         N = self.N
         x = self.x0 + u[:, None] * self.T1 + v[:, None] * self.T2 + (h + w)[:, None] * N
@@ -155,63 +173,64 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v, axis=1)[:, None]
 
 
-def _fit_heights(geometry, state, rows, N, T1, T2, face):
-    """Least-squares heights over each particle's 2-ring and its mirror images (module docstring)."""
-    import scipy.sparse as sp
-
-    X, n = state.positions, state.particle_count
-    S = state.springs
-    A = sp.coo_matrix((np.ones(2 * len(S)), (np.r_[S[:, 0], S[:, 1]], np.r_[S[:, 1], S[:, 0]])), shape=(n, n)).tocsr()
-    A = A + sp.identity(n, format="csr")
-    ring = (A @ A)[rows].tocoo()
-    i, j = rows[ring.row], ring.col
-    keep = i != j
-    i, j = i[keep], j[keep]
-    points = X[j]
-    mirror_faces = [f for f in range(geometry.face_count) if (geometry.mirror_bits >> f) & 1]
-    touched = np.zeros(len(X), np.int64)
-    np.bitwise_or.at(touched, i, state.on_faces[j] & geometry.mirror_bits)
+def _fit_heights(geometry, reference: Reference, x0, N, T1, T2, face):
+    """Least-squares heights over the reference's nearest particles to each chart's origin and
+    their mirror images across the mirrors those lie on (module docstring)."""
+    count = len(x0)
+    _, near = reference.tree.query(x0, k=min(FIT_POINTS, len(reference.positions)))
+    i = np.repeat(np.arange(count), near.shape[1])
+    j = near.ravel()
+    points = reference.positions[j]
+    touched = np.zeros(count, np.int64)
+    np.bitwise_or.at(touched, i, reference.on_faces[j] & geometry.mirror_bits)
     pi, pp = [i], [points]
     offsets = geometry.constraints.offsets
-    for f in mirror_faces:
+    for f in range(geometry.face_count):
+        if not (geometry.mirror_bits >> f) & 1:
+            continue
         sel = (touched[i] >> f) & 1 == 1
         fn = geometry.face_normals[f]
         p = points[sel]
         pi.append(i[sel])
         pp.append(p - 2.0 * ((p @ fn) - offsets[f])[:, None] * fn)
     i, p = np.concatenate(pi), np.concatenate(pp)
-    rel = p - X[i]
+    rel = p - x0[i]
     u, v, hgt = (np.einsum("ij,ij->i", rel, F[i]) for F in (T1, T2, N))
-    scale = np.sqrt(np.bincount(i, u * u + v * v, minlength=n) / np.maximum(np.bincount(i, minlength=n), 1))
-    s = scale[i]
-    su, sv = u / s, v / s
-    phi = np.stack([su, sv, 0.5 * su * su, su * sv, 0.5 * sv * sv], axis=1)
-    slot = np.searchsorted(rows, i)
+    scale = np.sqrt(np.bincount(i, u * u + v * v, minlength=count) / np.bincount(i, minlength=count))
+    su, sv = u / scale[i], v / scale[i]
+    phi = np.stack([np.ones_like(su), su, sv, 0.5 * su * su, su * sv, 0.5 * sv * sv], axis=1)
     # a mirror particle's surface is even in v (its image is the surface too): no v, no u v
-    phi[face[rows[slot]]] *= [1.0, 0.0, 1.0, 0.0, 1.0]
-    M = np.zeros((len(rows), 5, 5))
-    b = np.zeros((len(rows), 5))
-    for r in range(5):
-        b[:, r] = np.bincount(slot, phi[:, r] * hgt, minlength=len(rows))
-        for c in range(5):
-            M[:, r, c] = np.bincount(slot, phi[:, r] * phi[:, c], minlength=len(rows))
-    M += 1e-12 * np.eye(5)  # the unused columns of mirror charts
+    phi[face[i]] *= [1.0, 1.0, 0.0, 1.0, 0.0, 1.0]
+    M = np.zeros((count, 6, 6))
+    b = np.zeros((count, 6))
+    for r in range(6):
+        b[:, r] = np.bincount(i, phi[:, r] * hgt, minlength=count)
+        for c in range(r, 6):
+            M[:, r, c] = M[:, c, r] = np.bincount(i, phi[:, r] * phi[:, c], minlength=count)
+    M += 1e-12 * np.eye(6)  # the unused columns of mirror charts
     coef = np.linalg.solve(M, b[:, :, None])[:, :, 0]
-    sc = scale[rows][:, None]
-    return coef / np.concatenate([sc, sc, sc * sc, sc * sc, sc * sc], axis=1)
+    sc = scale[:, None]
+    return coef / np.concatenate([np.ones_like(sc), sc, sc, sc * sc, sc * sc, sc * sc], axis=1)
 
 
 class LengthFit:
     """Levenberg-Marquardt on the weighted, robust relative length residuals (module docstring)."""
 
-    def __init__(self, charts: SurfaceCharts, solved: Solved, springs: np.ndarray, triangles: np.ndarray,
-                 weights: np.ndarray, scale: float):
-        self.charts, self.solved, self.springs, self.triangles = charts, solved, springs, triangles
+    def __init__(self, solved: Solved, springs: np.ndarray, triangles: np.ndarray, weights: np.ndarray):
+        self.solved, self.springs, self.triangles = solved, springs, triangles
         self.weights = weights / weights.sum()
-        self.scale = float(scale)  # of the Cauchy loss, relative
-        owner = solved.owner
-        self.cols = charts.dof[owner]  # (n, 3) the variables each whole-patch particle moves with
+        self.scale = 1.0  # of the Cauchy loss, relative
+        self.charts = None
+
+    def anchor(self, charts: SurfaceCharts) -> None:
+        """New charts at the current positions; the variables start from them (w from the height
+        above the new chart, within the tolerance)."""
+        self.charts = charts
+        self.cols = charts.dof[self.solved.owner]  # (n, 3) the variables each whole-patch particle moves with
         self.q = np.zeros(charts.m)
+        if len(charts.w_dofs):
+            tol = charts.surface_tolerance
+            self.q[charts.w_dofs] = np.clip(-charts.coef[charts.dof[:, 2] >= 0, 0], -tol, tol)
 
     def whole(self, q):
         x, D = self.charts.positions(q)
@@ -302,35 +321,84 @@ def _triangle_normals(X, T):
     return _unit(cross3(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
 
 
+def fit_rounds(geometry, state, solved: Solved, reference: Reference, weights, target_of, scale_of,
+               rounds: int, iterations: int, surface_tolerance: float = 0.0, jitter=None) -> np.ndarray:
+    """Rounds of: charts anchored at the current positions, the targets chosen on the current
+    lengths (``target_of(lengths)``), LM steps towards them with the loss scale ``scale_of(round)``.
+    ``jitter`` (a random generator) starts from random moves in the surface of up to
+    START_JITTER of the mean spring.  Returns the whole patch's positions."""
+    S = state.springs
+    X = _on_reference_segments(state, solved, reference)
+    fit = LengthFit(solved, S, state.triangles, np.asarray(weights, float))
+    lam = 1e-3
+    for rnd in range(rounds):
+        fit.anchor(SurfaceCharts(geometry, state, X, solved, surface_tolerance, reference))
+        if jitter is not None and rnd == 0:
+            spread = START_JITTER * float(np.linalg.norm(X[S[:, 1]] - X[S[:, 0]], axis=1).mean())
+            moves = fit.charts.dof[:, :2][fit.charts.dof[:, :2] >= 0]
+            fit.q[moves] = jitter.uniform(-spread, spread, len(moves))
+        X, _ = fit.whole(fit.q)
+        fit.scale = scale_of(rnd)
+        lam = fit.solve(target_of(np.linalg.norm(X[S[:, 1]] - X[S[:, 0]], axis=1)), iterations, lam)
+        X, _ = fit.whole(fit.q)
+    return geometry.project(X, state.kind, state.constraint)
+
+
+def _on_reference_segments(state, solved: Solved, reference: Reference) -> np.ndarray:
+    """The grown positions, with the particles where a segment crosses the surface (P's p_a and d:
+    no variables) put where the reference's particle on that segment is."""
+    X = state.positions.copy()
+    if reference.kind is None:
+        return X
+    for i in np.flatnonzero(state.kind[:solved.count] == SEGMENT):
+        same = np.flatnonzero((reference.kind == SEGMENT) & (reference.constraint == state.constraint[i]))
+        if len(same) == 1:
+            X[i] = reference.positions[same[0]]
+    own = solved.owner
+    img = solved.image
+    X[img] = X[own[img]] @ solved.rotation.T + solved.shift
+    return X
+
+
 def rationalize(geometry, state, weights: np.ndarray, k: int, tolerance: float, surface_tolerance: float = 0.0,
-                unfold=None, rounds: int = ROUNDS, iterations: int = ITERATIONS) -> Rationalized:
+                unfold=None, reference: Reference | None = None, starts: int = 1, seed: int = 0,
+                rounds: int = ROUNDS, iterations: int = ITERATIONS) -> Rationalized:
     """Move the particles of ``state`` (the whole patch) so that its springs take ``k`` standard
-    lengths; ``weights``: module struts per spring (struts.ModuleStruts.weights).  Tolerances are
-    relative to the length (``tolerance``) and to the cube edge (``surface_tolerance``)."""
+    lengths; ``weights``: module struts per spring (struts.ModuleStruts.weights); ``reference``:
+    the surface to hold (default: the net itself).  Tolerances are relative to the length
+    (``tolerance``) and to the cube edge (``surface_tolerance``).  ``starts`` > 1 also tries that
+    many - 1 random starts (seeded) and keeps the one with the most struts within the tolerance
+    (then within 3 %): worth it on coarse nets, where the fit finds a local optimum."""
     size = geometry.constraints.size
+    if reference is None:
+        reference = Reference(state.positions, state.triangles, state.on_faces, "the grown net")
     solved = solved_part(state, unfold)
-    charts = SurfaceCharts(geometry, state, solved, surface_tolerance * size)
-    fit = LengthFit(charts, solved, state.springs, state.triangles, np.asarray(weights, float), tolerance)
     S = state.springs
 
     def lengths_of(X):
         return np.linalg.norm(X[S[:, 1]] - X[S[:, 0]], axis=1)
 
+    def targets(lengths):
+        classes = coverage_classes(lengths, weights, k, tolerance)
+        return classes.nominal[nearest_class(lengths, classes.nominal)[0]]
+
+    def scale(rnd):  # graduated: a wide loss first (every strut pulls), narrowing to the tolerance
+        return tolerance * max(FINAL_SCALE, START_SCALE * DECAY**rnd)
+
     before = lengths_of(state.positions)
-    lam = 1e-3
-    for rnd in range(rounds):
-        # graduated: a wide loss first (every strut pulls), narrowing to the tolerance
-        fit.scale = tolerance * max(FINAL_SCALE, START_SCALE * DECAY**rnd)
-        X, _ = fit.whole(fit.q)
-        classes = coverage_classes(lengths_of(X), weights, k, tolerance)
-        cls, _ = nearest_class(lengths_of(X), classes.nominal)
-        lam = fit.solve(classes.nominal[cls], iterations, lam)
-    X, _ = fit.whole(fit.q)
-    positions = geometry.project(X, state.kind, state.constraint)
-    after = lengths_of(positions)
-    classes = coverage_classes(after, weights, k, tolerance)
-    cls, dev = nearest_class(after, classes.nominal)
     w = np.asarray(weights, float)
+    rng = np.random.default_rng(seed)
+    best = None
+    for start in range(starts):
+        X = fit_rounds(geometry, state, solved, reference, weights, targets, scale, rounds, iterations,
+                       surface_tolerance * size, jitter=rng if start else None)
+        length = lengths_of(X)
+        classes = coverage_classes(length, weights, k, tolerance)
+        cls, dev = nearest_class(length, classes.nominal)
+        score = (weighted_share_within(dev, w, tolerance), weighted_share_within(dev, w, 0.03))
+        if best is None or score > best[0]:
+            best = (score, X, length, classes, cls, dev)
+    _, positions, after, classes, cls, dev = best
     figures = dict(
         classes=int(len(classes.nominal)),
         tolerance=float(tolerance),
@@ -340,55 +408,34 @@ def rationalize(geometry, state, weights: np.ndarray, k: int, tolerance: float, 
         share_before_within_tolerance=coverage_classes(before, weights, k, tolerance).covered,
         worst_deviation=float(np.abs(dev).max()),
         area_change=total_area(positions, state.triangles) / total_area(state.positions, state.triangles) - 1.0,
-        surface_distance_max_a=float(np.abs(chart_distance(charts, solved, state, positions)).max() / size),
-        net_distance_max_a=float(net_distance(state.positions, state.triangles, positions).max() / size),
+        surface_distance_max_a=float(reference_distance(reference, positions).max() / size),
+        grown_distance_max_a=float(reference_distance(
+            Reference(state.positions, state.triangles, state.on_faces, ""), positions).max() / size),
+        reference_surface=reference.name,
         largest_move_a=float(np.linalg.norm(positions - state.positions, axis=1).max() / size),
         surface_tolerance_a=float(surface_tolerance),
+        starts=int(starts),
     )
     return Rationalized(positions, classes, after, before, cls, dev, w, float(tolerance), figures)
 
 
-def chart_distance(charts: SurfaceCharts, solved: Solved, state, X: np.ndarray) -> np.ndarray:
-    """Per particle, the distance of its new position from the unrationalized surface: its height
-    above the chart of the grown particle nearest to it among itself and its neighbours (a chart
-    other than its own wherever it moved closer to a neighbour)."""
-    S = state.springs
-    n = state.particle_count
-    cand_p = np.concatenate([np.arange(n), S[:, 0], S[:, 1]])
-    cand_q = np.concatenate([np.arange(n), S[:, 1], S[:, 0]])
-    has_chart = (state.kind == FREE) | (state.kind == FACE)
-    ok = has_chart[cand_q]
-    cand_p, cand_q = cand_p[ok], cand_q[ok]
-    gap = np.linalg.norm(X[cand_p] - state.positions[cand_q], axis=1)
-    best = np.full(n, np.inf)
-    np.minimum.at(best, cand_p, gap)
-    first = np.flatnonzero(gap == best[cand_p])
-    nearest = np.full(n, -1)
-    nearest[cand_p[first[::-1]]] = cand_q[first[::-1]]
-    out = np.zeros(n)
-    sel = np.flatnonzero(nearest >= 0)
-    q = nearest[sel]
-    p = X[sel]
-    img = solved.image[q]
-    # into the solved part's frame: the half-turn is its own inverse
-    p[img] = (p[img] - solved.shift) @ solved.rotation
-    out[sel] = charts.heights(p, solved.owner[q])
-    return out
-
-
-def net_distance(X0: np.ndarray, T: np.ndarray, X: np.ndarray) -> np.ndarray:
-    """Per particle, the distance of its new position ``X`` from the unrationalized net's triangles
-    (``X0``, ``T``) around where it was (its star and its neighbours'; no particle moves by more
-    than a fraction of an edge).  A flat triangle misses the surface by up to about
-    curvature * edge^2 / 8, so this bounds the distance from the surface only to that."""
+def reference_distance(reference: Reference, X: np.ndarray) -> np.ndarray:
+    """Per point, its distance from the reference net's triangles (those around its nearest
+    particles).  A flat triangle misses the smooth surface by up to about curvature * edge^2 / 8,
+    so against the net itself this bounds the distance from the surface only to that."""
     import scipy.sparse as sp
 
-    n = len(X0)
-    inc = sp.coo_matrix((np.ones(T.size), (T.ravel(), np.repeat(np.arange(len(T)), 3))), shape=(n, len(T))).tocsr()
-    near = (inc @ inc.T @ inc).tocoo()  # particle -> triangles of its neighbours' stars
-    p, t = near.row, near.col
-    d = _point_triangle_distance(X[p], X0[T[t, 0]], X0[T[t, 1]], X0[T[t, 2]])
-    out = np.full(n, np.inf)
+    T = reference.triangles
+    n = len(reference.positions)
+    _, near = reference.tree.query(X, k=min(NEAREST_FOR_DISTANCE, n))
+    inc = sp.csr_matrix((np.ones(T.size), (T.ravel(), np.repeat(np.arange(len(T)), 3))), shape=(n, len(T)))
+    pick = sp.csr_matrix((np.ones(near.size), (np.repeat(np.arange(len(X)), near.shape[1]), near.ravel())),
+                         shape=(len(X), n))
+    pairs = (pick @ inc).tocoo()
+    p, t = pairs.row, pairs.col
+    P = reference.positions
+    d = _point_triangle_distance(X[p], P[T[t, 0]], P[T[t, 1]], P[T[t, 2]])
+    out = np.full(len(X), np.inf)
     np.minimum.at(out, p, d)
     return out
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .rationalize import LengthFit, SurfaceCharts, solved_part
+from .rationalize import fit_rounds, solved_part
 
 VALENCE_CLASSES = (6, 5, 4)  # ring class a: valence >= 6, b: 5, c: 4 or less
 DEFAULT_RADII = (0.5, 0.3, 0.2)  # thesis 4.3, times the mean strut length
@@ -115,23 +115,18 @@ def make_rings(kit, radii=DEFAULT_RADII, overlap=OVERLAP, splice=SPLICE, rounds=
     before = pair_figures(state.positions, S, weights, cls, r0, normals, overlap * unit)
 
     solved = solved_part(state, kit.unfold)
-    charts = SurfaceCharts(kit.geometry, state, solved, 0.0)
-    fit = LengthFit(charts, solved, S, state.triangles, weights, WIDE_LOSS)
-    r = r0.copy()
-    lam = 1e-3
-    for _ in range(rounds):
-        X, _ = fit.whole(fit.q)
-        length = np.linalg.norm(X[S[:, 1]] - X[S[:, 0]], axis=1)
-        r = fit_radii(length, S, cls, weights, overlap * unit)
-        target = r[cls[S[:, 0]]] + r[cls[S[:, 1]]] - overlap * unit
-        lam = fit.solve(np.maximum(target, 0.05 * unit), 6, lam)
-    X, _ = fit.whole(fit.q)
-    X = kit.geometry.project(X, state.kind, state.constraint)
+    aim = overlap * unit
+
+    def targets(length):  # the radii fitted to the current lengths, then the lengths they ask for
+        r = fit_radii(length, S, cls, weights, aim)
+        return np.maximum(r[cls[S[:, 0]]] + r[cls[S[:, 1]]] - aim, 0.05 * unit)
+
+    X = fit_rounds(kit.geometry, state, solved, kit.reference, weights, targets, lambda rnd: WIDE_LOSS, rounds, 6)
     length = np.linalg.norm(X[S[:, 1]] - X[S[:, 0]], axis=1)
-    r = fit_radii(length, S, cls, weights, overlap * unit)
+    r = fit_radii(length, S, cls, weights, aim)
     moved_stars = full_stars(kit.cell, X, S, state.on_faces)
     moved_normals = star_normals(moved_stars)
-    after = pair_figures(X, S, weights, cls, r, moved_normals, overlap * unit)
+    after = pair_figures(X, S, weights, cls, r, moved_normals, aim)
     class_rings = np.bincount(cls[kit.struts.mesh.source[:, 2]], minlength=3)
     figures = dict(
         radii_before=[float(x) for x in r0], radii_after=[float(x) for x in r], overlap_aim=float(overlap * unit),
