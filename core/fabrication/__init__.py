@@ -20,9 +20,10 @@ from functools import lru_cache
 import numpy as np
 
 from ..metrics import MeshTopology, mesh_topology
-from ..settings import MAX_FABRICATION_STARTS, SettingsError
+from ..errors import SettingsError
+from ..settings import MAX_FABRICATION_STARTS
 from ..shape import ElementGeometry
-from ..symmetry import SymmetryGroup, group_closure, reflect
+from ..symmetry import SymmetryGroup, reflect, symmetry_group
 from .classes import MAX_CLASSES
 from .joints import DEFAULT_JOINT_TOLERANCE_DEG, JOINT_TOLERANCES_DEG, JointTypes, full_stars, joint_types
 from .rationalize import Rationalized, Reference, rationalize
@@ -162,10 +163,10 @@ def make_kit(sim, settings: FabricationSettings) -> Kit:
     cell, size, state = sim.cell, sim.size, sim.state
     geometry = ElementGeometry(cell, sim.constraints)
     unfold = half_turn_unfold(sim)
-    group = group_closure(cell)
+    group = symmetry_group(cell)
     seconds = {}
     started = time.perf_counter()
-    grown_module = reflect(cell, group, state.positions, state.triangles, state.on_faces, state.on_segments, size)
+    grown_module = reflect(cell, state, size)
     weights = module_struts(cell, group, grown_module, state.springs, state.triangles, state.on_faces,
                             state.on_segments).weights
 
@@ -184,7 +185,7 @@ def make_kit(sim, settings: FabricationSettings) -> Kit:
     moved = state.copy()
     moved.positions = result.positions
     started = time.perf_counter()
-    module = reflect(cell, group, moved.positions, moved.triangles, moved.on_faces, moved.on_segments, size)
+    module = reflect(cell, moved, size)
     struts = module_struts(cell, group, module, moved.springs, moved.triangles, moved.on_faces, moved.on_segments)
     topology = mesh_topology(len(module.vertices), module.faces)
     seconds["module"] = time.perf_counter() - started

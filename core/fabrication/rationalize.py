@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..cells import FACE, FREE, SEGMENT
-from ..shape import cross3, total_area, vertex_normals
+from ..mesh import cross_rows, dot_rows, total_area, triangle_cross, vertex_normals
 from .classes import LengthClasses, coverage_classes, nearest_class, weighted_share_within
 
 ITERATIONS = 6  # LM steps per class choice
@@ -138,8 +138,8 @@ class SurfaceCharts:
         T2 = np.zeros((count, 3))
         N[free] = normals[:count][free]
         helper = np.where(np.abs(N[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])
-        T1[free] = _unit(cross3(N[free], helper[free]))
-        T2[free] = cross3(N[free], T1[free])
+        T1[free] = _unit(cross_rows(N[free], helper[free]))
+        T2[free] = cross_rows(N[free], T1[free])
         N[face] = d[:count][face]
         T1[face] = t[:count][face]
         T2[face] = geometry.face_normals[cid_s[face]]
@@ -317,8 +317,7 @@ class LengthFit:
 
 
 def _triangle_normals(X, T):
-    p = X[T]
-    return _unit(cross3(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+    return _unit(triangle_cross(X, T))
 
 
 def fit_rounds(geometry, state, solved: Solved, reference: Reference, weights, target_of, scale_of,
@@ -444,20 +443,19 @@ def _point_triangle_distance(p, a, b, c):
     """Distances of points from triangles (rows), vectorized: the plane where the projection falls
     inside, else the nearest edge."""
     ab, ac = b - a, c - a
-    nrm = cross3(ab, ac)
-    nn = np.einsum("ij,ij->i", nrm, nrm)
+    nrm = cross_rows(ab, ac)
+    nn = dot_rows(nrm, nrm)
     ap = p - a
     # barycentric coordinates of the projection
-    w_b = np.einsum("ij,ij->i", cross3(ap, ac), nrm) / nn
-    w_c = np.einsum("ij,ij->i", cross3(ab, ap), nrm) / nn
+    w_b = dot_rows(cross_rows(ap, ac), nrm) / nn
+    w_c = dot_rows(cross_rows(ab, ap), nrm) / nn
     inside = (w_b >= 0) & (w_c >= 0) & (w_b + w_c <= 1)
-    plane = np.abs(np.einsum("ij,ij->i", ap, nrm)) / np.sqrt(nn)
+    plane = np.abs(dot_rows(ap, nrm)) / np.sqrt(nn)
 
-    def seg(p, u, v):
+    def seg(p, u, v):  # row-wise: each point to its own segment
         e = v - u
-        s = np.clip(np.einsum("ij,ij->i", p - u, e) / np.einsum("ij,ij->i", e, e), 0.0, 1.0)
-        q = u + s[:, None] * e - p
-        return np.sqrt(np.einsum("ij,ij->i", q, q))
+        t = np.clip(dot_rows(p - u, e) / dot_rows(e, e), 0.0, 1.0)
+        return np.linalg.norm(u + t[:, None] * e - p, axis=1)
 
     edge = np.minimum(np.minimum(seg(p, a, b), seg(p, b, c)), seg(p, c, a))
     return np.where(inside, plane, edge)

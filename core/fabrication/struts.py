@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..state import edge_incidence
+from ..mesh import edge_incidence
 from ..symmetry import WeldedMesh, module_flips
 
 
