@@ -1,7 +1,7 @@
 """From surface to parts: standard strut lengths on the surface, joint types, rings and a cut list.
 
 - ``classes``: the coverage-optimal length classes (dynamic programming on the sorted lengths);
-- ``rationalize``: the particles moved within the surface and their constraints until the struts
+- ``standard_lengths``: the particles moved within the surface and their constraints until the struts
   take their class's length (sparse Levenberg-Marquardt, the half-turn kept exactly);
 - ``struts``: the module's struts and joints as labelled copies of the patch's springs and particles;
 - ``joints``: joint types up to rotation, mirror images apart;
@@ -26,7 +26,7 @@ from ..shape import ElementGeometry
 from ..symmetry import SymmetryGroup, reflect, symmetry_group
 from .classes import MAX_CLASSES
 from .joints import DEFAULT_JOINT_TOLERANCE_DEG, JOINT_TOLERANCES_DEG, JointTypes, full_stars, joint_types
-from .rationalize import Rationalized, Reference, rationalize
+from .standard_lengths import Rationalized, Reference, rationalize
 from .struts import ModuleStruts, module_struts
 
 DEFAULT_TOLERANCE = 0.01

@@ -7,7 +7,7 @@ into each other along the strut, and the two circles interlock when they are lin
 crosses the first's plane once inside it and once outside.  As grown they mostly do not
 (docs/fabrication.md).  The optimization alternates the ring radii of each class (a weighted
 linear least-squares fit of ``r_i + r_j = l + overlap``) and the particles' positions in the surface
-(rationalize.LengthFit towards the lengths ``r_i + r_j - overlap``), and the shares before and
+(standard_lengths.LengthFit towards the lengths ``r_i + r_j - overlap``), and the shares before and
 after are reported as measured.
 """
 
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .rationalize import fit_rounds, solved_part
+from .standard_lengths import fit_rounds, solved_part
 
 VALENCE_CLASSES = (6, 5, 4)  # ring class a: valence >= 6, b: 5, c: 4 or less
 DEFAULT_RADII = (0.5, 0.3, 0.2)  # thesis 4.3, times the mean strut length

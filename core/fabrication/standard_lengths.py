@@ -49,10 +49,10 @@ START_JITTER = 0.15  # random starts: moves in the surface of up to this fractio
 
 # the Cauchy loss's scale, relative to the tolerance: wide in the first round (every strut pulls
 # towards its class), narrowing by DECAY per round to FINAL_SCALE (the struts that cannot reach a
-# class give up); measured on default P, K = 6: one fixed scale of 1-3 gives 88 % within +-1 %, the
-# schedule 93-94 %
-START_SCALE, DECAY, FINAL_SCALE = 10.0, 0.7, 1.5
-ROUNDS = 12  # a step may not turn a triangle's normal by more than 60 degrees
+# class give up).  Measured on default P, K = 6 (share within +-1 % / +-3 %): one fixed scale of 1.5,
+# 88 / 95 %; from 10 by 0.7 to 1.5, 93.4 / 96.8 %; from 10 by 0.8 to 2 (these), 91.8 / 97.2 %
+START_SCALE, DECAY, FINAL_SCALE = 10.0, 0.8, 2.0
+ROUNDS = 16  # a step may not turn a triangle's normal by more than 60 degrees
 
 
 @dataclass
