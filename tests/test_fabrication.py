@@ -1,0 +1,337 @@
+"""Parts: standard strut lengths on the surface, joints, rings and the cut list (core/fabrication)."""
+
+import csv
+import itertools
+import json
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from tpms_grower.core.fabrication import FabricationSettings, make_kit, reference_surface
+from tpms_grower.core.fabrication.classes import coverage_classes, nearest_class
+from tpms_grower.core.fabrication.joints import star_types
+from tpms_grower.core.fabrication.rings import linked, make_rings, pair_figures, ring_classes
+from tpms_grower.core.fabrication.standard_lengths import Reference, reference_distance
+from tpms_grower.core.fabrication.struts import check_struts, module_struts
+from tpms_grower.core.cells import FACE
+from tpms_grower.core.io import read_obj
+from tpms_grower.core.mesh import edge_incidence
+from tpms_grower.core.settings import load_preset
+from tpms_grower.core.simulation import Simulation
+from tpms_grower.core.symmetry import reflect, symmetry_group
+
+
+def run_cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "tpms_grower", *args], capture_output=True, text=True, cwd=cwd)
+
+
+@pytest.fixture(scope="module")
+def grown_p():
+    sim = Simulation(load_preset("P")[1])
+    sim.run()
+    return sim
+
+
+@pytest.fixture(scope="module")
+def kit_p(grown_p):
+    return make_kit(grown_p, FabricationSettings(classes=6))
+
+
+@pytest.fixture(scope="module")
+def cli_run(tmp_path_factory):
+    cwd = tmp_path_factory.mktemp("parts")
+    result = run_cli("grow", "--standard-lengths", "6", "--rings", "--out", "out", cwd=cwd)
+    assert result.returncode == 0, result.stderr
+    return cwd / "out"
+
+
+# --- length classes --------------------------------------------------------------------------
+def brute_force_coverage(x, w, k, tol):
+    best = 0.0
+    ratio = (1 + tol) / (1 - tol)
+    for starts in itertools.combinations_with_replacement(sorted(x), k):
+        covered = np.zeros(len(x), bool)
+        for s in starts:
+            covered |= (x >= s) & (x <= s * ratio * (1 + 1e-15))
+        best = max(best, w[covered].sum())
+    return best / w.sum()
+
+
+def test_coverage_classes_are_the_exact_optimum_and_every_covered_length_is_near_its_class():
+    rng = np.random.default_rng(3)
+    for _ in range(150):
+        n, k = int(rng.integers(1, 9)), int(rng.integers(1, 4))
+        x, w = rng.uniform(1.0, 1.3, n), rng.integers(1, 4, n).astype(float)
+        classes = coverage_classes(x, w, k, 0.03)
+        assert classes.covered == pytest.approx(brute_force_coverage(x, w, k, 0.03), abs=1e-12)
+        _, deviation = nearest_class(x, classes.nominal)
+        assert w[np.abs(deviation) <= 0.03 * (1 + 1e-12)].sum() / w.sum() >= classes.covered - 1e-12
+        assert len(classes.nominal) <= k
+
+
+def test_coverage_beats_k_means_on_the_grown_lengths(grown_p, kit_p):
+    lengths, w = kit_p.rationalized.lengths_before, kit_p.rationalized.weights
+    dp = coverage_classes(lengths, w, 6, 0.01).covered
+    centres = np.quantile(lengths, np.linspace(0.1, 0.9, 6))  # Lloyd's 1-D k-means from quantiles
+    for _ in range(50):
+        label = np.argmin(np.abs(lengths[:, None] - centres[None]), axis=1)
+        centres = np.array([np.average(lengths[label == c], weights=w[label == c]) for c in range(6)])
+    _, dev = nearest_class(lengths, centres)
+    k_means = w[np.abs(dev) <= 0.01].sum() / w.sum()
+    assert dp > k_means + 0.2 and 0.6 < dp < 0.7, (dp, k_means)
+
+
+# --- the module's struts ---------------------------------------------------------------------
+def test_every_module_strut_is_one_patch_spring_copy_and_seams_count_once(grown_p):
+    st, cell = grown_p.state, grown_p.cell
+    module = reflect(cell, st, grown_p.size)
+    struts = module_struts(cell, symmetry_group(cell), module, st.springs, st.triangles, st.on_faces, st.on_segments)
+    check_struts(struts)
+    edges, counts, _ = edge_incidence(st.triangles)
+    common = st.on_faces[edges[:, 0]] & st.on_faces[edges[:, 1]]
+    cube_face = 1 << cell.face_index("FEV")
+    # a spring on a mirror inside the module is its own mirror image there: 24 struts; one on the
+    # cube face FEV has its image in the next module: 48 in this one (the module's boundary loops)
+    inner_mirror = (counts == 1) & (common & ~cube_face != 0)
+    on_cube_face = (counts == 1) & (common == cube_face)
+    assert (inner_mirror | on_cube_face)[counts == 1].all() and on_cube_face.any()
+    assert set(struts.weights[inner_mirror]) == {24} and set(struts.weights[~inner_mirror]) == {48}
+    assert struts.weights.sum() == len(struts.edges) == 326664
+    labels = struts.strut_labels()
+    assert len(set(labels)) == len(labels) and labels[0] == "s00000.g00.m000"
+    v = module.vertices
+    length = np.linalg.norm(v[struts.edges[:, 1]] - v[struts.edges[:, 0]], axis=1)
+    patch = np.linalg.norm(st.positions[st.springs[struts.spring, 1]] - st.positions[st.springs[struts.spring, 0]], axis=1)
+    assert np.abs(length - patch).max() <= 1e-12 * grown_p.size
+
+
+# --- rationalization: the acceptance figures --------------------------------------------------
+def test_reference_distance_is_the_distance_to_the_triangles():
+    grid = np.stack(np.meshgrid(np.arange(4.0), np.arange(4.0), indexing="ij"), -1).reshape(-1, 2)
+    P = np.column_stack([grid, np.zeros(len(grid))])
+    idx = np.arange(16).reshape(4, 4)
+    T = np.concatenate([np.stack([idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:]], -1).reshape(-1, 3),
+                        np.stack([idx[:-1, :-1], idx[1:, 1:], idx[:-1, 1:]], -1).reshape(-1, 3)])
+    ref = Reference(P, T, np.zeros(16, np.int64), "plane")
+    points = np.array([[1.2, 1.7, 0.3], [0.5, 0.5, -2e-6], [-1.0, 1.0, 0.0], [3.0, 3.0, 4.0]])
+    assert reference_distance(ref, points) == pytest.approx([0.3, 2e-6, 1.0, 4.0], abs=1e-15)
+
+
+def test_default_p_six_standard_lengths_on_the_held_surface(grown_p, kit_p):
+    f = kit_p.figures()
+    assert f["classes"] == 6 and len(f["standard_lengths"]) == 6
+    assert f["share_within_1pct"] >= 0.90 and f["share_within_3pct"] >= 0.97, f
+    assert f["share_before_within_tolerance"] < 0.7  # it was the rationalization
+    # the surface held: every particle within 1e-5 a of the P-fine surface (itself within ~2e-6 a of
+    # the exact one) and of the net as grown (a flat triangle misses the surface by up to ~1e-5 a)
+    assert f["reference_surface"].startswith("preset P-fine grown")
+    assert f["surface_distance_max_a"] <= 1e-5 and f["grown_distance_max_a"] <= 3e-5
+    a = grown_p.size
+    ref = kit_p.reference
+    assert reference_distance(ref, kit_p.state.positions).max() <= 1e-5 * a
+    assert abs(f["area_change"]) <= 1e-5
+    assert grown_p.constraints.residuals(kit_p.state).max() <= 1e-12 * a
+    assert f["module_manifold"] and f["module_euler_characteristic"] == -4 and f["module_boundary_loops"] == 6
+    # the half-turn kept exactly: the second part of the state is the image of the first
+    unfold = kit_p.unfold
+    image = unfold.topology["image"]
+    X = kit_p.state.positions
+    half = len(X) - len(image)
+    assert np.abs(X[half:] - (X[image] @ unfold.rotation.T + unfold.shift)).max() <= 1e-12 * a
+    # struts outside the tolerance are specials; the rest are within it of their class
+    r = kit_p.rationalized
+    assert f["special_struts"] == int(r.weights[np.abs(r.deviation) > 0.01].sum()) > 0
+    # the grown simulation was not changed
+    assert not np.shares_memory(grown_p.state.positions, X) and np.abs(grown_p.state.positions - X).max() > 0
+
+
+def test_coverage_search_finds_the_fewest_lengths(grown_p):
+    kit = make_kit(grown_p, FabricationSettings(classes=None, coverage=0.95, tolerance=0.01))
+    f = kit.figures()
+    assert f["classes"] <= 12 and f["share_within_1pct"] >= 0.95
+    assert f["surface_distance_max_a"] <= 1e-5 and abs(f["area_change"]) <= 1e-5
+    tried = {s["classes"]: s["share_within_tolerance"] for s in f["search"]}
+    assert tried[f["classes"]] >= 0.95 and tried.get(f["classes"] - 1, 0.0) < 0.95
+
+
+def test_p_build_six_lengths_within_one_percent():
+    name, settings = load_preset("P-build")
+    assert (settings.size, settings.levels()[-1], settings.standard_lengths) == (2000.0, 0.096, 6)
+    sim = Simulation(settings)
+    sim.run()
+    assert sim.state.particle_count == 20
+    kit = make_kit(sim, FabricationSettings(classes=settings.standard_lengths, starts=settings.fabrication_starts))
+    f = kit.figures()
+    assert f["struts"] == 1800 and f["joints"] == 644
+    assert f["share_within_1pct"] >= 0.85 and f["surface_distance_max_a"] <= 1e-5, f
+    assert sim.constraints.residuals(kit.state).max() <= 1e-12 * sim.size
+    assert f["module_manifold"] and f["module_euler_characteristic"] == -4
+
+
+def test_bad_fabrication_settings_are_one_line_errors():
+    from tpms_grower.core.errors import SettingsError
+
+    for kw, text in [({"classes": 0}, "from 1 to 64, got 0"), ({"classes": None, "coverage": 1.5}, "(0, 1]"),
+                     ({"classes": None, "coverage": 0.0}, "(0, 1]"), ({"tolerance": 0.0}, "(0, 0.5]"),
+                     ({"tolerance": -0.1}, "(0, 0.5]"), ({"surface_tolerance": 0.5}, "[0, 0.01]"),
+                     ({"classes": 3, "coverage": 0.9}, "not both")]:
+        with pytest.raises(SettingsError) as info:
+            FabricationSettings(**kw).validated()
+        assert text in str(info.value) and "\n" not in str(info.value)
+
+
+# --- joints ----------------------------------------------------------------------------------
+def chiral_star():
+    angles = np.radians([0, 50, 130, 200, 260, 310])
+    heights = np.array([0.3, -0.1, 0.2, -0.4, 0.1, -0.2])
+    d = np.column_stack([np.cos(angles), np.sin(angles), heights])
+    return d / np.linalg.norm(d, axis=1)[:, None]
+
+
+def rotation(axis, angle):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def test_joint_types_are_up_to_rotation_with_mirror_images_apart():
+    star = chiral_star()
+    turned = star @ rotation([1, 2, 3], 1.1).T
+    bent = star.copy()
+    bent[0] = (bent[0] + [0, 0, 0.1]) / np.linalg.norm(bent[0] + [0, 0, 0.1])  # about 5 degrees off
+    types, valence = star_types([star, turned, bent], 2.0)
+    # a star and its rotation are one type, its mirror images (the second half) another
+    assert types[0] == types[1] and types[3] == types[4] and types[0] != types[3]
+    assert types[2] not in (types[0], types[3])
+    loose, _ = star_types([star, turned, bent], 10.0)
+    assert loose[2] == loose[0]
+    assert set(valence) == {6}
+
+
+def test_joint_types_counted_in_the_report(cli_run):
+    f = json.loads((cli_run / "report.json").read_text())["fabrication"]
+    counts = f["joint_types"]
+    assert set(counts) == {"1", "2", "5"} and counts["1"] > counts["2"] > counts["5"] >= 10
+    assert f["joints"] == 109508
+
+
+# --- rings -----------------------------------------------------------------------------------
+def test_linked_and_overlap_on_hand_built_rings():
+    z, x = np.array([[0.0, 0, 1]]), np.array([[1.0, 0, 0]])
+    one = np.array([1.0])
+    origin = np.zeros((1, 3))
+    # a ring through the other's disk once (a chain link), one beside it, one through it twice
+    assert linked(origin, z, one, np.array([[1.0, 0, 0]]), np.array([[0.0, 1, 0]]), one)[0]
+    assert not linked(origin, z, one, np.array([[2.5, 0, 0]]), np.array([[0.0, 1, 0]]), one)[0]
+    assert not linked(origin, z, one, np.array([[0.0, 0, 0]]), x, np.array([0.5]))[0]
+    # two rings of radius 0.6 and 0.5 on a strut of length 1: overlap 0.1, linked when turned
+    positions = np.array([[0.0, 0, 0], [1.0, 0, 0]])
+    normals = np.array([[0.0, 0, 1], [0.0, 1, 0]])
+    f = pair_figures(positions, np.array([[0, 1]]), np.ones(1), np.array([0, 1]), np.array([0.6, 0.5, 0.2]),
+                     normals, 0.1)
+    assert f["overlap_mean"] == pytest.approx(0.1) and f["linked_share"] == 1.0 and f["overlapping_share"] == 1.0
+    assert f["length_error_rms"] == pytest.approx(0.0, abs=1e-15)
+
+
+def test_ring_classes_use_the_module_valence(kit_p):
+    st = kit_p.grown
+    patch_valence = np.bincount(st.springs.ravel(), minlength=st.particle_count)
+    module_valence = np.array([len(s) for s in kit_p.stars])
+    mirror = np.flatnonzero(st.kind == FACE)
+    # a mirror particle has half its struts in the patch: valence 4 there, 6 in the module
+    assert (patch_valence[mirror] < module_valence[mirror]).all()
+    assert ((patch_valence[mirror] == 4) & (module_valence[mirror] == 6)).sum() > 100
+    cls = ring_classes(module_valence)
+    assert (cls[mirror][module_valence[mirror] == 6] == 0).all()
+    assert (ring_classes(np.array([3, 4, 5, 6, 7, 12])) == [2, 2, 1, 0, 0, 0]).all()
+
+
+def test_ring_optimization_reports_shares_before_and_after(kit_p):
+    rings = make_rings(kit_p)
+    f = rings.figures
+    before, after = f["before"], f["after"]
+    assert 0.3 < before["linked_share"] < 0.6 and after["linked_share"] > before["linked_share"] + 0.3
+    assert after["length_error_rms"] < before["length_error_rms"]
+    assert sum(f["rings_per_class"]) == 109508 and f["patch_valence_differs"] > 0
+    assert len(f["radii_after"]) == 3 and f["radii_after"][0] > f["radii_after"][1] > f["radii_after"][2]
+
+
+# --- the files -------------------------------------------------------------------------------
+def test_cutlist_lengths_are_the_module_obj_edges(cli_run):
+    vertices, faces = read_obj(cli_run / "module.obj")
+    edges, _, _ = edge_incidence(faces)
+    obj = np.sort(np.linalg.norm(vertices[edges[:, 1]] - vertices[edges[:, 0]], axis=1))
+    with open(cli_run / "cutlist.csv") as f:
+        rows = list(csv.DictReader(f))
+    actual = np.sort([float(r["actual_length"]) for r in rows])
+    assert len(rows) == len(edges) == 326664
+    assert np.abs(actual / obj - 1).max() <= 1e-9
+    labels = [r["label"] for r in rows]
+    assert len(set(labels)) == len(labels)
+    for r in rows[:2000]:
+        deviation = float(r["actual_length"]) / float(r["nominal_length"]) - 1
+        assert deviation == pytest.approx(float(r["deviation"]), rel=1e-5, abs=1e-9)
+        assert (abs(deviation) <= 0.01 + 1e-9) == (r["class"] != "special")
+    with open(cli_run / "cutlist_summary.csv") as f:
+        summary = list(csv.DictReader(f))
+    assert sum(int(s["count"]) for s in summary) == len(rows)
+    by_class = {s["class"]: int(s["count"]) for s in summary}
+    assert set(by_class) == {"A", "B", "C", "D", "E", "F", "special"}
+    assert by_class == {c: sum(r["class"] == c for r in rows) for c in by_class}
+    joints = {r["joint_a"] for r in rows} | {r["joint_b"] for r in rows}
+    with open(cli_run / "joints.csv") as f:
+        joint_rows = list(csv.DictReader(f))
+    assert len(joint_rows) == len(vertices) == 109508 and joints == {r["label"] for r in joint_rows}
+    first = joint_rows[0]
+    directions = np.array(first["directions"].split(), float).reshape(-1, 3)
+    assert len(directions) == int(first["valence"]) and np.allclose(np.linalg.norm(directions, axis=1), 1, atol=1e-4)
+
+
+def test_svg_and_rings_csv_parse(cli_run):
+    root = ET.parse(cli_run / "cutlist.svg").getroot()
+    texts = [t.text for t in root.iter("{http://www.w3.org/2000/svg}text")]
+    assert any(t and t.startswith("A ") for t in texts) and any(t == "p0" for t in texts)
+    assert len(list(root.iter("{http://www.w3.org/2000/svg}rect"))) == 40  # the histogram's bins
+    with open(cli_run / "rings.csv") as f:
+        rings = list(csv.DictReader(f))
+    assert len(rings) == 109508 and {r["class"] for r in rings} == {"a", "b", "c"}
+    report = json.loads((cli_run / "report.json").read_text())["fabrication"]
+    assert "before" in report["rings"] and "after" in report["rings"]
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--standard-lengths", "0"], "from 1 to 64, got 0"),
+    (["--standard-lengths", "abc"], "invalid int value"),
+    (["--coverage", "1.5"], "the coverage must be a share in (0, 1], got 1.5"),
+    (["--coverage", "0"], "the coverage must be a share in (0, 1], got 0.0"),
+    (["--standard-lengths", "6", "--tolerance", "0"], "the length tolerance must be in (0, 0.5]"),
+    (["--standard-lengths", "6", "--tolerance", "-0.01"], "the length tolerance must be in (0, 0.5]"),
+    (["--standard-lengths", "6", "--coverage", "0.9"], "not both"),
+    (["--tolerance", "0.01"], "--tolerance needs --standard-lengths K or --coverage C"),
+    (["--standard-lengths", "6", "--surface-tolerance", "1"], "the surface tolerance must be in [0, 0.01]"),
+])
+def test_bad_parts_input_gets_one_line_and_exit_2(tmp_path, args, message):
+    result = run_cli("grow", "--preset", "P-thesis-draft", *args, "--out", str(tmp_path / "out"))
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("tpms_grower: error: ") and message in lines[0], result.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_unwritable_parts_folder_leaves_nothing(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    result = run_cli("grow", "--preset", "P-thesis-draft", "--standard-lengths", "2", "--out", str(blocker / "out"))
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+def test_thesis_nets_are_held_to_themselves(grown_thesis):
+    kit = make_kit(grown_thesis, FabricationSettings(classes=3))
+    f = kit.figures()
+    assert f["reference_surface"] == "the grown net" and reference_surface(grown_thesis).name == "the grown net"
+    assert f["share_within_1pct"] > f["share_before_within_tolerance"]
+    assert f["module_manifold"] and f["constraint_residual_max_a"] <= 1e-12
