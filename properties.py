@@ -182,6 +182,21 @@ class TPMS_ObjectSettings(bpy.types.PropertyGroup):
                               description="Thesis mode: ticks between recorded stages (ticks)")
 
     # --- status (written by the operators) -----------------------------------------------------
+    # Fabrication (operators/fabricate.py): what tpms.rationalize uses when it is not told
+    parts_lengths: IntProperty(name="Standard Lengths", default=6, min=1, max=64,
+                               description="Standard strut lengths to rationalize to")
+    parts_coverage: FloatProperty(name="Coverage", default=0.0, min=0.0, max=1.0,
+                                  description="When above 0: the fewest lengths that put this share of the struts "
+                                              "within the tolerance")
+    parts_tolerance: FloatProperty(name="Tolerance", default=0.01, min=1e-4, max=0.5, precision=4,
+                                   description="A strut within this share of its class length is standard")
+    parts_surface_tolerance: FloatProperty(name="Surface Tolerance", default=0.0, min=0.0, max=0.01, precision=6,
+                                           description="How far a particle may leave the surface, times the size")
+    parts_starts: IntProperty(name="Starts", default=1, min=1, max=200,
+                              description="Starts of the fit (more tries random ones: worth it on coarse nets)")
+    parts_tube_radius: FloatProperty(name="Tube Radius", default=0.04, min=0.001, max=0.5,
+                                     description="Baked strut tubes' radius, times the mean strut length")
+    parts_status: StringProperty(name="Parts", default="", description="What the last rationalization found")
     status: StringProperty(name="Status", default="", description="What the last operation reported (text)")
 
 

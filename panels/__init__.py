@@ -2,9 +2,9 @@
 
 import bpy
 
-from . import sidebar
+from . import fabrication, sidebar
 
-classes: tuple = sidebar.classes
+classes: tuple = (*sidebar.classes, *fabrication.classes)
 
 
 register, unregister = bpy.utils.register_classes_factory(classes)

@@ -1,0 +1,131 @@
+"""Parts in Blender: tpms.rationalize, tpms.export_parts, tpms.bake_parts and the Fabrication panel."""
+
+import csv
+
+import bpy  # noqa: I001 -- bpy first: it puts Blender's own modules on the path
+import numpy as np
+import pytest
+
+from blender_helpers import add_surface, ext, extension, scene  # noqa: F401 -- fixtures
+
+FILES = {"module.obj", "cutlist.csv", "cutlist_summary.csv", "joints.csv", "cutlist.svg", "tpms_parts.json"}
+
+
+def built_surface():
+    """A P-build surface grown to the end (20 particles: rationalized in well under a second)."""
+    obj = add_surface(mode="SOAP")
+    assert bpy.ops.tpms.preset_apply(name="P-build") == {'FINISHED'}
+    assert bpy.ops.tpms.grow(steps=400) == {'FINISHED'}
+    assert ext("operators.registry").cached(obj).finished
+    return obj
+
+
+def labels(folder):
+    with open(folder / "cutlist.csv") as f:
+        return [(r["label"], r["class"], r["actual_length"]) for r in csv.DictReader(f)]
+
+
+def test_the_operators_and_the_panel_are_registered(scene):
+    for name in ("TPMS_OT_rationalize", "TPMS_OT_export_parts", "TPMS_OT_bake_parts", "TPMS_PT_fabrication"):
+        assert hasattr(bpy.types, name), name
+
+
+def test_rationalize_stores_its_settings_and_reports_the_figures(scene):
+    obj = built_surface()
+    assert bpy.ops.tpms.rationalize(standard_lengths=6, starts=10) == {'FINISHED'}
+    props = obj.tpms
+    assert (props.parts_lengths, props.parts_starts) == (6, 10)
+    assert props.parts_status.startswith("6 lengths: ") and "of 1,800 struts within +-1 %" in props.parts_status
+    kit, _ = ext("operators.fabricate").surface_kit(obj)
+    f = kit.figures()
+    assert f["share_within_1pct"] >= 0.85 and f["surface_distance_max_a"] <= 1e-5
+    # the surface itself is not moved
+    sim = ext("operators.registry").cached(obj)
+    assert np.abs(sim.state.positions - kit.state.positions).max() > 0
+    assert np.array_equal(kit.grown.positions, sim.state.positions)
+
+
+@pytest.mark.parametrize("kw,message", [
+    ({"standard_lengths": 0}, "from 1 to 64, got 0"),
+    ({"tolerance": 0.0}, "the length tolerance must be in (0, 0.5]"),
+    ({"coverage": 1.5}, "the coverage must be a share in (0, 1], got 1.5"),
+])
+def test_bad_parts_input_is_one_line_and_changes_nothing(scene, kw, message):
+    obj = built_surface()
+    before = (obj.tpms.parts_lengths, obj.tpms.parts_tolerance, obj.tpms.parts_coverage)
+    with pytest.raises(RuntimeError) as info:
+        bpy.ops.tpms.rationalize(**kw)
+    assert message in str(info.value) and len(str(info.value).strip().splitlines()) == 1
+    assert (obj.tpms.parts_lengths, obj.tpms.parts_tolerance, obj.tpms.parts_coverage) == before
+    assert obj.tpms.parts_status == ""
+
+
+def test_exported_labels_are_stable_across_a_save_and_reload(scene, tmp_path):
+    obj = built_surface()
+    obj.tpms.parts_starts = 5
+    first, second = tmp_path / "first", tmp_path / "second"
+    first.mkdir()
+    second.mkdir()
+    assert bpy.ops.tpms.export_parts(directory=str(first)) == {'FINISHED'}
+    assert {p.name for p in first.iterdir()} == FILES
+    path = str(tmp_path / "parts.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    obj = bpy.data.objects["TPMS P"]
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.tpms.export_parts(directory=str(second), rings=True) == {'FINISHED'}
+    assert labels(first) == labels(second) and len(labels(first)) == 1800
+    assert len({label for label, _, _ in labels(first)}) == 1800
+    assert (second / "rings.csv").is_file()
+    # exporting again into the same folder replaces what the export wrote
+    assert bpy.ops.tpms.export_parts(directory=str(first)) == {'FINISHED'}
+
+
+def test_export_never_replaces_a_file_it_did_not_write(scene, tmp_path):
+    built_surface()
+    (tmp_path / "cutlist.csv").write_text("someone else's\n")
+    with pytest.raises(RuntimeError) as info:
+        bpy.ops.tpms.export_parts(directory=str(tmp_path))
+    assert "exists and was not written by an export of parts" in str(info.value)
+    assert (tmp_path / "cutlist.csv").read_text() == "someone else's\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["cutlist.csv"]
+    with pytest.raises(RuntimeError) as info:
+        bpy.ops.tpms.export_parts(directory=str(tmp_path / "missing"))
+    assert "does not exist" in str(info.value)
+
+
+def test_bake_makes_tubes_with_one_material_per_class(scene):
+    obj = built_surface()
+    obj.tpms.parts_starts = 5
+    assert bpy.ops.tpms.rationalize(standard_lengths=4) == {'FINISHED'}
+    assert bpy.ops.tpms.bake_parts() == {'FINISHED'}
+    tubes = bpy.data.objects[f"{obj.name} struts"]
+    mesh = tubes.data
+    names = [m.name for m in mesh.materials]
+    assert names == ["TPMS strut A", "TPMS strut B", "TPMS strut C", "TPMS strut D", "TPMS strut special"]
+    sides = ext("operators.fabricate").TUBE_SIDES
+    assert len(mesh.polygons) == 1800 * 2 * sides and len(mesh.vertices) == 1800 * 2 * sides
+    index = np.empty(len(mesh.polygons), np.int32)
+    mesh.polygons.foreach_get("material_index", index)
+    kit, _ = ext("operators.fabricate").surface_kit(obj)
+    cls = ext("core.fabrication.export").strut_table(kit)[0]
+    expected = np.where(cls < 0, 4, cls)
+    assert np.array_equal(np.bincount(index, minlength=5), 2 * sides * np.bincount(expected, minlength=5))
+    assert len(tubes.modifiers) == 0 and not tubes.tpms.is_surface
+
+
+def test_the_fabrication_panel_draws_its_settings_and_operators(scene):
+    from types import SimpleNamespace
+
+    from test_blender_extension import FakeLayout
+
+    obj = built_surface()
+    assert bpy.ops.tpms.rationalize(standard_lengths=3) == {'FINISHED'}
+    panel = ext("panels.fabrication").TPMS_PT_fabrication
+    ctx = SimpleNamespace(active_object=obj, object=obj)
+    assert panel.poll(ctx)
+    calls = []
+    panel.draw(SimpleNamespace(layout=FakeLayout(calls)), ctx)
+    assert {name for _, name in calls} == {"parts_lengths", "parts_coverage", "parts_tolerance",
+                                            "parts_surface_tolerance", "parts_starts", "parts_tube_radius"}
