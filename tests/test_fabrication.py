@@ -100,7 +100,7 @@ def test_every_module_strut_is_one_patch_spring_copy_and_seams_count_once(grown_
     assert (inner_mirror | on_cube_face)[counts == 1].all() and on_cube_face.any()
     assert set(struts.weights[inner_mirror]) == {24} and set(struts.weights[~inner_mirror]) == {48}
     assert struts.weights.sum() == len(struts.edges) == 326664
-    labels = struts.strut_labels()
+    labels = struts.strut_labels
     assert len(set(labels)) == len(labels) and labels[0] == "s00000.g00.m000"
     v = module.vertices
     length = np.linalg.norm(v[struts.edges[:, 1]] - v[struts.edges[:, 0]], axis=1)

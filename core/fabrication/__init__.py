@@ -26,7 +26,7 @@ from ..shape import ElementGeometry
 from ..symmetry import SymmetryGroup, reflect, symmetry_group
 from .classes import MAX_CLASSES
 from .joints import DEFAULT_JOINT_TOLERANCE_DEG, JOINT_TOLERANCES_DEG, JointTypes, full_stars, joint_types
-from .standard_lengths import Rationalized, Reference, rationalize
+from .standard_lengths import COVERAGE_FINAL_SCALE, FINAL_SCALE, Rationalized, Reference, rationalize
 from .struts import ModuleStruts, module_struts
 
 DEFAULT_TOLERANCE = 0.01
@@ -172,15 +172,15 @@ def make_kit(sim, settings: FabricationSettings) -> Kit:
 
     reference = reference_surface(sim)
 
-    def attempt(k):
+    def attempt(k, final_scale=FINAL_SCALE):
         return rationalize(geometry, state, weights, k, settings.tolerance, settings.surface_tolerance, unfold,
-                           reference, starts=settings.starts, seed=sim.settings.seed)
+                           reference, starts=settings.starts, seed=sim.settings.seed, final_scale=final_scale)
 
     searched = []
     if settings.classes is not None:
         result = attempt(settings.classes)
     else:
-        result, searched = fewest_classes(attempt, settings.coverage)
+        result, searched = fewest_classes(lambda k: attempt(k, COVERAGE_FINAL_SCALE), settings.coverage)
     seconds["rationalize"] = time.perf_counter() - started
     moved = state.copy()
     moved.positions = result.positions

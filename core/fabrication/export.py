@@ -76,12 +76,18 @@ def _rows(fmt: str, values: np.ndarray) -> list[str]:
 def write_cutlist(kit, path: Path, summary_path: Path) -> None:
     s = kit.struts
     cls, nominal, actual, deviation = strut_table(kit)
-    names = np.array(class_names(len(kit.rationalized.classes.nominal)) + [SPECIAL], object)
-    joint = np.array(s.joint_labels(), object)
-    strut = s.strut_labels()
-    lengths = _rows("%.12g,%.12g,%.6e", np.stack([nominal, actual, deviation], axis=1))
+    r = kit.rationalized
+    k = len(r.classes.nominal)
+    names = np.array(class_names(k) + [SPECIAL], object)
+    joint = np.array(s.joint_labels, object)
+    # the class and the nominal length: one of 2 K strings (a standard strut, or a special nearest that class)
+    nearest = r.spring_class[s.spring]
+    heads = np.array([f"{n},{x:.12g}" for n, x in zip(class_names(k), r.classes.nominal)]
+                     + [f"{SPECIAL},{x:.12g}" for x in r.classes.nominal], object)
+    head = heads[nearest + k * (cls < 0)]
+    lengths = _rows("%.12g,%.6e", np.stack([actual, deviation], axis=1))
     body = "".join([f"{a},{b},{c},{d},{e}\n" for a, b, c, d, e in zip(
-        strut, names[cls].tolist(), lengths, joint[s.edges[:, 0]].tolist(), joint[s.edges[:, 1]].tolist())])
+        s.strut_labels, head.tolist(), lengths, joint[s.edges[:, 0]].tolist(), joint[s.edges[:, 1]].tolist())])
     Path(path).write_text(",".join(CUTLIST_COLUMNS) + "\n" + body)
     rows = []
     for c, name in enumerate(names):
@@ -100,7 +106,7 @@ def write_joints(kit, path: Path) -> None:
     mesh = s.mesh
     rank, names = type_names(kit.joints[kit.settings.joint_tolerance_deg].counts)
     joint_names = np.array(names, object)[rank[kit.joint_type]]
-    labels_ = s.joint_labels()
+    labels_ = s.joint_labels
     m, g, v = mesh.source.T
     rot = kit.group.matrices[:, :3, :3]
     valence = np.array([len(st) for st in kit.stars])[v]

@@ -156,6 +156,6 @@ def write_rings(kit, rings: RingSet, path) -> None:
     numbers = _rows("%.9g,%.9g,%.9g %.9g %.9g,%.6f %.6f %.6f",
                     np.column_stack([radius, 2 * np.pi * radius + rings.splice, centre, normal]))
     names = np.array(["a", "b", "c"], object)[rings.ring_class[v]].tolist()
-    labels = kit.struts.joint_labels()
+    labels = kit.struts.joint_labels
     body = "".join([f"{a},{b},{c}\n" for a, b, c in zip(labels, names, numbers)])
     Path(path).write_text(",".join(RING_COLUMNS) + "\n" + body)

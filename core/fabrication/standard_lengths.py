@@ -1,34 +1,39 @@
 """Standard strut lengths on the surface: the particles move within the surface (and their
 constraints) until the struts take their class's length.
 
-**Where a particle may go.**  Each particle of the solved part gets a chart of the surface around
-where it was grown: a frame (T1, T2, N) and a height function
-``h(u, v) = a1 u + a2 v + A u^2/2 + B u v + C v^2/2`` fitted by least squares to its 2-ring (and
-the 2-ring's mirror images across the mirrors it touches, so a chart near a mirror sees the surface
-on both sides), and moves as ``x = x0 + u T1 + v T2 + (h(u, v) + w) N``:
+**The surface held.**  A reference net of the surface (core.fabrication.reference_surface: for a
+soap net the cell's finest soap preset grown at the same size, the true minimal surface to about
+2e-6 a; else the net itself).  Every round, each particle of the solved part gets a chart of the
+reference where it is now: a frame (T1, T2, N) and a height function
+``h(u, v) = a0 + a1 u + a2 v + A u^2/2 + B u v + C v^2/2`` fitted by least squares to the
+reference's nearest particles (and their mirror images across the mirrors they lie on, so a chart
+near a mirror sees the surface on both sides), and it moves as
+``x = x0 + u T1 + v T2 + (h(u, v) + w) N``:
 
 - a free particle: (u, v) in its tangent plane, N its vertex normal;
 - a mirror particle: u along its boundary curve only (T1 = the curve's tangent, T2 the mirror's
   normal, N the surface normal in the mirror; h even in v), so it stays in its mirror;
 - a particle on a straight line of the surface (P's b-c): u along the line, h = 0;
-- fixed particles and those where a segment crosses the surface: not at all.
+- fixed particles and those where a segment crosses the surface: not at all (the latter are put
+  where the reference's particle on that segment is).
 
-``w``, the distance from the grown surface along N, is a variable only when a surface tolerance
-is allowed; it is penalized and clamped to that tolerance.  With none (the default) the particles
-stay on the fitted surface, whose error at the tiny moves involved (a few per cent of an edge) is
-third order: measured against the unrationalized net's own triangles, 1e-7 a.
+``w``, the distance from the reference along N, is a variable only when a surface tolerance is
+allowed; it is penalized and clamped to that tolerance.  With none (the default) the particles
+stay on the charts, whose error over the moves of one round (a few per cent of an edge) is third
+order; the distance from the reference's triangles is measured and reported.
 
 **The half-turn.**  The soap mode's P state is the triangle b-c-d's particles followed by their
 images under the half-turn about b-c (soap.HalfTurnUnfold); only the first part has variables, the
 images are moved by the same rotation, so the symmetry stays exact.
 
 **The fit.**  Levenberg-Marquardt on the relative length residuals ``(l - L_c)/L_c`` of the patch's
-springs, each weighted by the module struts it stands for (48, or 24 on a mirror), with a Cauchy
-loss of scale ``tolerance`` (IRLS) so that the struts that cannot reach a class (at the corners and
-the irregular vertices) give up instead of pulling the rest off their length.  The normal
-equations are sparse (one row per spring, at most six columns), solved by SuperLU.  Between rounds
-the classes are chosen again on the current lengths (classes.coverage_classes) and each spring
-aims at its nearest class.
+springs, each weighted by the module struts it stands for (48, or 24 on a mirror inside the
+module), with a Cauchy loss (IRLS) whose scale narrows round by round to about the tolerance, so
+that the struts that cannot reach a class (at the corners and the irregular vertices) give up
+instead of pulling the rest off their length; a step that would turn a triangle by more than 60
+degrees is refused.  The normal equations are sparse (one row per spring, at most six columns),
+solved by SuperLU.  Between rounds the classes are chosen again on the current lengths
+(classes.coverage_classes) and each spring aims at its nearest class.
 """
 
 from __future__ import annotations
@@ -41,18 +46,21 @@ from ..cells import FACE, FREE, SEGMENT
 from ..mesh import cross_rows, dot_rows, total_area, triangle_cross, vertex_normals
 from .classes import LengthClasses, coverage_classes, nearest_class, weighted_share_within
 
-ITERATIONS = 6  # LM steps per class choice
-FOLD_COS = 0.5
-NEAREST_FOR_DISTANCE = 6
-FIT_POINTS = 16
-START_JITTER = 0.15  # random starts: moves in the surface of up to this fraction of the mean spring  # reference particles a chart is fitted to (about the 2-ring of a net of the same spacing)
+ROUNDS = 16  # class choices, each with new charts
+ITERATIONS = 6  # LM steps per round
+FOLD_COS = 0.5  # a step may not turn a triangle's normal by more than 60 degrees
+FIT_POINTS = 16  # reference particles a chart is fitted to (about the 2-ring of a net of the same spacing)
+NEAREST_FOR_DISTANCE = 6  # reference particles whose triangles a distance is measured to
+START_JITTER = 0.15  # random starts: moves in the surface of up to this fraction of the mean spring
+W_PENALTY = 1e-6  # the weight of (w / surface tolerance)^2 against the (normalized) length loss
 
 # the Cauchy loss's scale, relative to the tolerance: wide in the first round (every strut pulls
 # towards its class), narrowing by DECAY per round to FINAL_SCALE (the struts that cannot reach a
 # class give up).  Measured on default P, K = 6 (share within +-1 % / +-3 %): one fixed scale of 1.5,
-# 88 / 95 %; from 10 by 0.7 to 1.5, 93.4 / 96.8 %; from 10 by 0.8 to 2 (these), 91.8 / 97.2 %
+# 88 / 95 %; from 10 by 0.7 to 1.5, 93.4 / 96.8 %; from 10 by 0.8 to 2 (these), 91.8 / 97.2 %.  The
+# coverage search, which asks for the +-T share alone, narrows to COVERAGE_FINAL_SCALE.
 START_SCALE, DECAY, FINAL_SCALE = 10.0, 0.8, 2.0
-ROUNDS = 16  # a step may not turn a triangle's normal by more than 60 degrees
+COVERAGE_FINAL_SCALE = 1.5
 
 
 @dataclass
@@ -246,7 +254,7 @@ class LengthFit:
         c = self.charts
         if not len(c.w_dofs):
             return 0.0
-        return float(((q[c.w_dofs] / c.surface_tolerance) ** 2).sum()) * 1e-6
+        return float(((q[c.w_dofs] / c.surface_tolerance) ** 2).sum()) * W_PENALTY
 
     def cost(self, X, target, q):
         e = X[self.springs[:, 1]] - X[self.springs[:, 0]]
@@ -290,7 +298,7 @@ class LengthFit:
             g = JW @ (length - target)
             if len(c.w_dofs):
                 pen = np.zeros(m)
-                pen[c.w_dofs] = 1e-6 / c.surface_tolerance**2
+                pen[c.w_dofs] = W_PENALTY / c.surface_tolerance**2
                 H = H + sp.diags(pen, format="csc")
                 g = g + pen * self.q
             diag = H.diagonal()
@@ -361,7 +369,7 @@ def _on_reference_segments(state, solved: Solved, reference: Reference) -> np.nd
 
 def rationalize(geometry, state, weights: np.ndarray, k: int, tolerance: float, surface_tolerance: float = 0.0,
                 unfold=None, reference: Reference | None = None, starts: int = 1, seed: int = 0,
-                rounds: int = ROUNDS, iterations: int = ITERATIONS) -> Rationalized:
+                final_scale: float = FINAL_SCALE, rounds: int = ROUNDS, iterations: int = ITERATIONS) -> Rationalized:
     """Move the particles of ``state`` (the whole patch) so that its springs take ``k`` standard
     lengths; ``weights``: module struts per spring (struts.ModuleStruts.weights); ``reference``:
     the surface to hold (default: the net itself).  Tolerances are relative to the length
@@ -382,7 +390,7 @@ def rationalize(geometry, state, weights: np.ndarray, k: int, tolerance: float, 
         return classes.nominal[nearest_class(lengths, classes.nominal)[0]]
 
     def scale(rnd):  # graduated: a wide loss first (every strut pulls), narrowing to the tolerance
-        return tolerance * max(FINAL_SCALE, START_SCALE * DECAY**rnd)
+        return tolerance * max(final_scale, START_SCALE * DECAY**rnd)
 
     before = lengths_of(state.positions)
     w = np.asarray(weights, float)

@@ -13,6 +13,7 @@ deterministic): a strut is ``s<spring>.g<copy>.m<module>`` with its lowest copy,
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -29,9 +30,11 @@ class ModuleStruts:
     module: np.ndarray  # (E,) the lattice module it belongs to (that of its lowest copy)
     weights: np.ndarray  # (S,) module struts per patch spring
 
+    @cached_property
     def strut_labels(self) -> list[str]:
         return labels("s", self.spring, self.copy, self.module)
 
+    @cached_property
     def joint_labels(self) -> list[str]:
         m, g, v = self.mesh.source.T
         return labels("p", v, g, m)

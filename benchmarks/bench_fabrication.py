@@ -1,0 +1,94 @@
+"""Parts: the rationalization's speed and figures, the joint typing and the exports.  Prints Markdown.
+
+    .venv/bin/python benchmarks/bench_fabrication.py [--quick]
+
+Each case runs in a fresh interpreter (its peak RSS is the process's): the preset is grown first
+(not timed), then ``core.fabrication.standard_lengths.rationalize`` (best of 3; the reference
+surface, P-fine grown, is made once before), the joint types at 1, 2 and 5 degrees, and
+``export.write_parts`` into a temporary folder (best of 3).  ``--quick`` leaves out P-fine.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+QUICK = "--quick" in sys.argv
+
+CASE = r'''
+import json, resource, sys, tempfile, time
+from pathlib import Path
+from tpms_grower.core.fabrication import FabricationSettings, half_turn_unfold, make_kit, reference_surface
+from tpms_grower.core.fabrication.export import write_parts
+from tpms_grower.core.fabrication.joints import JOINT_TOLERANCES_DEG, full_stars, joint_types
+from tpms_grower.core.fabrication.standard_lengths import rationalize
+from tpms_grower.core.settings import load_preset
+from tpms_grower.core.simulation import Simulation
+
+preset, k, coverage, starts, repeat = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
+sim = Simulation(load_preset(preset)[1])
+sim.run()
+settings = FabricationSettings(classes=None if coverage else k, coverage=coverage or None, starts=starts)
+kit = make_kit(sim, settings)  # also warms the reference surface's cache
+reference = reference_surface(sim)
+weights = kit.rationalized.weights
+best = float("inf")
+for _ in range(repeat):
+    t = time.perf_counter()
+    if coverage:
+        make_kit(sim, settings)
+    else:
+        rationalize(kit.geometry, sim.state, weights, k, settings.tolerance, 0.0, half_turn_unfold(sim), reference,
+                    starts=starts, seed=sim.settings.seed)
+    best = min(best, time.perf_counter() - t)
+t = time.perf_counter()
+stars = full_stars(sim.cell, kit.state.positions, kit.state.springs, kit.state.on_faces)
+for tol in JOINT_TOLERANCES_DEG:
+    joint_types(stars, kit.struts.mesh.source, kit.group.matrices, tol)
+joints_s = time.perf_counter() - t
+export = float("inf")
+for _ in range(repeat):
+    with tempfile.TemporaryDirectory() as d:
+        t = time.perf_counter()
+        write_parts(kit, Path(d), "benchmark")
+        export = min(export, time.perf_counter() - t)
+f = kit.figures()
+print(json.dumps(dict(preset=preset, springs=sim.state.spring_count, struts=f["struts"], joints=f["joints"],
+                      classes=f["classes"], within1=f["share_within_1pct"], within3=f["share_within_3pct"],
+                      before=f["share_before_within_tolerance"], worst=f["worst_deviation"],
+                      distance=f["surface_distance_max_a"], area=f["area_change"], types=f["joint_types"],
+                      seconds=best, joints_s=joints_s, export=export,
+                      rss=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)))
+'''
+
+
+def run(preset, k=6, coverage=0.0, starts=1, repeat=3) -> dict:
+    out = subprocess.run([sys.executable, "-c", CASE, preset, str(k), str(coverage), str(starts), str(repeat)],
+                         capture_output=True, text=True, cwd=ROOT, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    cases = [("default P, K = 6", run("P")), ("default P, coverage 0.95 at +-1 %", run("P", coverage=0.95, repeat=1)),
+             ("P-build, K = 6, 40 starts", run("P-build", starts=40))]
+    if not QUICK:
+        cases.append(("P-fine, K = 6", run("P-fine", repeat=1)))
+    print(f"Machine: {platform.machine()}, {platform.system()}, Python {platform.python_version()}\n")
+    print("| case | patch springs | module struts / joints | K | within +-1 % (before) | within +-3 % | worst | "
+          "max distance from the surface / a | area change | rationalize s | joint types 1/2/5 deg (s) | "
+          "exports s | peak RSS MB |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for name, r in cases:
+        t = r["types"]
+        print(f"| {name} | {r['springs']:,} | {r['struts']:,} / {r['joints']:,} | {r['classes']} | "
+              f"{100 * r['within1']:.1f} % ({100 * r['before']:.1f} %) | {100 * r['within3']:.1f} % | "
+              f"{100 * r['worst']:.0f} % | {r['distance']:.1e} | {r['area']:+.1e} | {r['seconds']:.2f} | "
+              f"{t['1']} / {t['2']} / {t['5']} ({r['joints_s']:.1f}) | {r['export']:.2f} | {r['rss']:.0f} |")
+
+
+if __name__ == "__main__":
+    main()
