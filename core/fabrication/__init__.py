@@ -26,7 +26,7 @@ from ..shape import ElementGeometry
 from ..symmetry import SymmetryGroup, reflect, symmetry_group
 from .classes import MAX_CLASSES
 from .joints import DEFAULT_JOINT_TOLERANCE_DEG, JOINT_TOLERANCES_DEG, JointTypes, full_stars, joint_types
-from .standard_lengths import COVERAGE_FINAL_SCALE, FINAL_SCALE, Rationalized, Reference, rationalize
+from .standard_lengths import COVERAGE_FINAL_SCALE, FINAL_SCALE, Rationalized, Reference, rationalize, solved_part
 from .struts import ModuleStruts, module_struts
 
 DEFAULT_TOLERANCE = 0.01
@@ -191,10 +191,11 @@ def make_kit(sim, settings: FabricationSettings) -> Kit:
     seconds["module"] = time.perf_counter() - started
     started = time.perf_counter()
     stars = full_stars(cell, moved.positions, moved.springs, moved.on_faces)
+    owner = solved_part(moved, unfold).owner  # a half-turn image's star is its owner's, turned
     tolerances = sorted(set(JOINT_TOLERANCES_DEG) | {settings.joint_tolerance_deg})
     joints, joint_type = {}, None
     for t in tolerances:
-        joints[t], per_joint = joint_types(stars, module.source, group.matrices, t)
+        joints[t], per_joint = joint_types(stars, module.source, group.matrices, t, owner)
         if t == settings.joint_tolerance_deg:
             joint_type = per_joint
     seconds["joints"] = time.perf_counter() - started

@@ -108,18 +108,28 @@ def _deviation_deg(reps: np.ndarray, candidates: np.ndarray) -> np.ndarray:
     return angle.max(-1).min(-1)
 
 
-def star_types(stars: list[np.ndarray], tolerance_deg: float) -> tuple[np.ndarray, np.ndarray]:
-    """Greedy types of the stars and their mirror images: (type per star (2V,), valence per type)."""
+def star_types(stars: list[np.ndarray], tolerance_deg: float, owner: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Greedy types of the stars and their mirror images: (type per star (2V,), valence per type).
+    ``owner``: per star, a star it is a rotated copy of (the soap P state's half-turn images): such
+    stars take their owner's type without being compared."""
     V = len(stars)
-    locals_ = [_canonical(s) for s in stars] + [_canonical(s * [-1.0, 1.0, 1.0]) for s in stars]
-    signatures = [_angle_signature(s) for s in stars] * 2  # a mirror image has the same angles
-    valence = np.array([len(s) for s in locals_])
+    owner = np.arange(V) if owner is None else np.asarray(owner)
+    copied = np.concatenate([owner, owner + V])
+    keep = owner == np.arange(V)
+    locals_ = [_canonical(s) if k else None for s, k in zip(stars, keep)]
+    locals_ += [_canonical(s * [-1.0, 1.0, 1.0]) if k else None for s, k in zip(stars, keep)]
+    # a mirror image has the same angles as its star
+    signatures = [_angle_signature(s) if k else None for s, k in zip(stars, keep)] * 2
+    valence = np.array([len(s) for s in stars] * 2)
     out = np.empty(2 * V, np.int64)
     type_valence = []
     reps: dict[int, list[np.ndarray]] = {}
     rep_signatures: dict[int, list[np.ndarray]] = {}
     ids: dict[int, list[int]] = {}
     for i, local in enumerate(locals_):
+        if copied[i] != i:
+            continue
         k = int(valence[i])
         group = reps.setdefault(k, [])
         sigs = rep_signatures.setdefault(k, [])
@@ -138,14 +148,16 @@ def star_types(stars: list[np.ndarray], tolerance_deg: float) -> tuple[np.ndarra
         ids.setdefault(k, []).append(len(type_valence))
         out[i] = len(type_valence)
         type_valence.append(k)
+    copy = copied != np.arange(2 * V)
+    out[copy] = out[copied[copy]]
     return out, np.array(type_valence, np.int64)
 
 
 def joint_types(stars: list[np.ndarray], source: np.ndarray, group_matrices: np.ndarray,
-                tolerance_deg: float) -> tuple[JointTypes, np.ndarray]:
+                tolerance_deg: float, owner: np.ndarray | None = None) -> tuple[JointTypes, np.ndarray]:
     """The types at one tolerance and the type of every module joint (``source``: the welded
-    mesh's (module, copy, particle) rows)."""
-    star_type, valence = star_types(stars, tolerance_deg)
+    mesh's (module, copy, particle) rows; ``owner``: see :func:`star_types`)."""
+    star_type, valence = star_types(stars, tolerance_deg, owner)
     mirrored = np.linalg.det(group_matrices[:, :3, :3]) < 0
     _, g, v = source.T
     joint = star_type[v + len(stars) * mirrored[g]]
