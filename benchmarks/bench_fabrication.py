@@ -25,7 +25,7 @@ from pathlib import Path
 from tpms_grower.core.fabrication import FabricationSettings, half_turn_unfold, make_kit, reference_surface
 from tpms_grower.core.fabrication.export import write_parts
 from tpms_grower.core.fabrication.joints import JOINT_TOLERANCES_DEG, full_stars, joint_types
-from tpms_grower.core.fabrication.standard_lengths import rationalize
+from tpms_grower.core.fabrication.standard_lengths import rationalize, solved_part
 from tpms_grower.core.settings import load_preset
 from tpms_grower.core.simulation import Simulation
 
@@ -47,8 +47,9 @@ for _ in range(repeat):
     best = min(best, time.perf_counter() - t)
 t = time.perf_counter()
 stars = full_stars(sim.cell, kit.state.positions, kit.state.springs, kit.state.on_faces)
+owner = solved_part(kit.state, half_turn_unfold(sim)).owner
 for tol in JOINT_TOLERANCES_DEG:
-    joint_types(stars, kit.struts.mesh.source, kit.group.matrices, tol)
+    joint_types(stars, kit.struts.mesh.source, kit.group.matrices, tol, owner)
 joints_s = time.perf_counter() - t
 export = float("inf")
 for _ in range(repeat):
