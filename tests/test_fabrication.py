@@ -329,9 +329,21 @@ def test_unwritable_parts_folder_leaves_nothing(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
 
 
-def test_thesis_nets_are_held_to_themselves(grown_thesis):
+def test_a_thesis_net_is_put_on_the_minimal_surface(grown_thesis):
     kit = make_kit(grown_thesis, FabricationSettings(classes=3))
     f = kit.figures()
-    assert f["reference_surface"] == "the grown net" and reference_surface(grown_thesis).name == "the grown net"
+    assert f["reference_surface"].startswith("preset P-fine grown")
+    assert f["surface_distance_max_a"] <= 1e-5 and f["grown_distance_max_a"] > 1e-3  # the springs' error
+    assert f["area_change"] < 0  # towards the minimal surface's area
     assert f["share_within_1pct"] > f["share_before_within_tolerance"]
     assert f["module_manifold"] and f["constraint_residual_max_a"] <= 1e-12
+
+
+def test_schwarz_d_six_standard_lengths():
+    sim = Simulation(load_preset("D")[1])
+    sim.run()
+    f = make_kit(sim, FabricationSettings(classes=6)).figures()
+    assert f["reference_surface"].startswith("preset D-fine grown")
+    assert f["share_within_1pct"] >= 0.85 and f["share_within_3pct"] >= 0.95, f
+    assert f["surface_distance_max_a"] <= 1e-5 and abs(f["area_change"]) <= 1e-5
+    assert f["module_manifold"] and f["module_euler_characteristic"] == 1 and f["constraint_residual_max_a"] <= 1e-12

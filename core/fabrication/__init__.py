@@ -127,13 +127,11 @@ def half_turn_unfold(sim):
 
 
 def reference_surface(sim) -> Reference:
-    """The surface to hold: for a soap net, the cell's finest soap preset grown at the same size
-    when it is finer than the net (the true minimal surface, to its own 1e-6 a or so), else the net
-    itself; a thesis net is held to itself (it is not a minimal surface)."""
+    """The surface to hold: the cell's finest soap preset grown at the same size (the true minimal
+    surface, to about 2e-6 a) when it is finer than the net, else the net itself.  A thesis net is
+    put on it too: its parts are made for the minimal surface, not for the springs' error."""
     st = sim.state
     own = Reference(st.positions, st.triangles, st.on_faces, "the grown net", st.kind, st.constraint)
-    if sim.settings.mode != "soap":
-        return own
     fine = _fine_surface(sim.cell.name)
     if fine is None or len(fine[0]) <= st.particle_count:
         return own

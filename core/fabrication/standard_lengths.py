@@ -140,7 +140,8 @@ class SurfaceCharts:
         kind_s, cid_s = kind[:count], cid[:count]
         free = kind_s == FREE
         face = kind_s == FACE
-        line = (kind_s == SEGMENT) & geometry.surface_line[np.maximum(cid_s, 0)]
+        line = kind_s == SEGMENT
+        line[line] = geometry.surface_line[cid_s[line]]
         N = np.zeros((count, 3))
         T1 = np.zeros((count, 3))
         T2 = np.zeros((count, 3))
