@@ -15,12 +15,13 @@ import sys
 import tempfile
 import time
 import traceback
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 EXIT_BAD_INPUT = 2
 EXIT_GROWTH_FAILED = 1
-VALUE_OPTIONS = ("--size", "--length", "--k", "--seed", "--max-particles", "--time-limit")
+VALUE_OPTIONS = ("--size", "--length", "--k", "--seed", "--max-particles", "--time-limit", "--standard-lengths",
+                 "--coverage", "--tolerance", "--surface-tolerance")
 
 
 class InputError(Exception):
@@ -62,6 +63,14 @@ def build_parser() -> argparse.ArgumentParser:
     grow.add_argument("--time-limit", type=float, help="stop the growth after this many seconds (its last good "
                                                         "state is written)")
     grow.add_argument("--out", type=Path, help="output folder (default ./tpms_out/<preset>/)")
+    parts = grow.add_argument_group("parts", "rationalize the module into standard struts and write a cut list")
+    parts.add_argument("--standard-lengths", type=int, metavar="K", help="K standard strut lengths")
+    parts.add_argument("--coverage", type=float, metavar="C", help="the fewest standard lengths that put a share C "
+                                                                   "of the struts within the tolerance")
+    parts.add_argument("--tolerance", type=float, metavar="T", help="relative length tolerance (default 0.01)")
+    parts.add_argument("--surface-tolerance", type=float, metavar="S",
+                       help="how far a particle may leave the surface, as a fraction of a (default 0)")
+    parts.add_argument("--rings", action="store_true", help="also the rings of thesis 4.3: rings.csv")
     return parser
 
 
@@ -103,12 +112,32 @@ def resolve_settings(args):
     return name, settings.validated()
 
 
+def resolve_fabrication(args, settings):
+    """The parts settings asked for on the command line or by the preset (``standard_lengths``), or None."""
+    from .core.fabrication import DEFAULT_TOLERANCE, FabricationSettings
+
+    if args.standard_lengths is None and args.coverage is None and settings.standard_lengths:
+        args.standard_lengths = settings.standard_lengths
+    if args.standard_lengths is None and args.coverage is None:
+        given = [flag for flag, value in (("--tolerance", args.tolerance), ("--surface-tolerance", args.surface_tolerance),
+                                          ("--rings", args.rings or None)) if value is not None]
+        if given:
+            raise InputError(f"{given[0]} needs --standard-lengths K or --coverage C")
+        return None
+    return FabricationSettings(
+        classes=args.standard_lengths, coverage=args.coverage,
+        tolerance=DEFAULT_TOLERANCE if args.tolerance is None else args.tolerance,
+        surface_tolerance=0.0 if args.surface_tolerance is None else args.surface_tolerance,
+        starts=settings.fabrication_starts).validated()
+
+
 def grow(args) -> int:
     from . import outputs
     from .core.errors import SettingsError
 
     try:
         name, settings = resolve_settings(args)
+        fabrication = resolve_fabrication(args, settings)
         out = outputs.target_folder(args.out if args.out is not None else outputs.default_folder(name))
         partial = outputs.partial_folder(out)
     except (SettingsError, outputs.OutputError) as exc:
@@ -116,9 +145,9 @@ def grow(args) -> int:
     try:
         if args.time_limit is not None and not 0 < args.time_limit <= 1e6:  # also NaN
             raise InputError(f"--time-limit must be a number of seconds in (0, 1e6], got {args.time_limit!r}")
-        report = run_growth(name, settings, partial, args.time_limit)
+        report = run_growth(name, settings, partial, args.time_limit, fabrication, args.rings)
         outputs.publish(partial, out)
-    except outputs.OutputError as exc:
+    except (outputs.OutputError, SettingsError) as exc:  # SettingsError: a coverage no K reaches
         raise InputError(str(exc)) from None
     finally:
         if partial.exists():
@@ -131,8 +160,11 @@ def grow(args) -> int:
     return 0
 
 
-def run_growth(preset_name: str, settings, folder: Path, time_limit: float | None = None) -> dict:
-    """Grow, reflect and write every output file into ``folder``; report.json is written last."""
+def run_growth(preset_name: str, settings, folder: Path, time_limit: float | None = None, fabrication=None,
+               rings: bool = False) -> dict:
+    """Grow, reflect and write every output file into ``folder``; report.json is written last.
+    With ``fabrication`` (core.fabrication.FabricationSettings) the patch and the module are
+    written as rationalized, with the parts' files beside them."""
     from .core import io
     from .core.metrics import mesh_topology
     from .core.simulation import HISTORY_COLUMNS, Simulation
@@ -156,10 +188,27 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
     seconds = time.perf_counter() - started
 
     st = sim.state
-    module = reflect(sim.cell, st, sim.size)
     header = f"TPMS Grower, cell {sim.cell.name}, preset {preset_name}, cube edge {sim.size:g}; Z up"
-    io.write_obj(folder / "patch.obj", st.positions, st.triangles, header + "\nfundamental patch")
-    io.write_obj(folder / "module.obj", module.vertices, module.faces, header + "\nwelded module")
+    kit = None
+    if fabrication is not None:
+        from .core.fabrication import make_kit
+        from .core.fabrication.export import write_parts
+
+        kit = make_kit(sim, fabrication)
+        ring_set = None
+        if rings:
+            from .core.fabrication.rings import make_rings
+
+            ring_set = make_rings(kit)
+        started_export = time.perf_counter()
+        write_parts(kit, folder, header, ring_set)
+        kit.seconds["export"] = time.perf_counter() - started_export
+        io.write_obj(folder / "patch.obj", kit.state.positions, st.triangles, header + "\nfundamental patch, rationalized")
+        module = kit.struts.mesh
+    else:
+        module = reflect(sim.cell, st, sim.size)
+        io.write_obj(folder / "patch.obj", st.positions, st.triangles, header + "\nfundamental patch")
+        io.write_obj(folder / "module.obj", module.vertices, module.faces, header + "\nwelded module")
     io.write_csv(folder / "growth.csv", HISTORY_COLUMNS, sim.history)
 
     m = sim.metrics()
@@ -184,6 +233,10 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
         levels=sim.level_rows(),
         settings=settings.to_json_dict(),
     )
+    if kit is not None:
+        report["fabrication"] = {**kit.figures(), "settings": asdict(kit.settings)}
+        if rings:
+            report["fabrication"]["rings"] = ring_set.figures
     io.write_json(folder / "report.json", report)
     return report
 

@@ -25,6 +25,8 @@ MAX_LENGTH = 0.5  # L/a; longer springs do not fit the cell (the thesis's solver
 MAX_LEVELS = 64
 MAX_ITERATIONS = 1_000_000  # levels times level_step_cap: the most iterations a growth may run
 MAX_DESCRIPTION = 2000  # characters
+MAX_STANDARD_LENGTHS = 64
+MAX_FABRICATION_STARTS = 200
 
 # The settings each mode reads (the others it ignores): the panel shows a mode's own only.
 MODE_FIELDS = {
@@ -63,6 +65,8 @@ BOUNDS = {
     "spacing_band": (1.01, 1.99),
     "max_particles": (1, 100_000_000),
     "saddle_levels": (0, 64),
+    "standard_lengths": (0, MAX_STANDARD_LENGTHS),
+    "fabrication_starts": (1, MAX_FABRICATION_STARTS),
 }
 
 
@@ -100,6 +104,10 @@ class Settings:
     max_particles: int = 1_000_000  # the patch may not grow larger (estimated before, checked every iteration)
     saddle_levels: int = 0  # the last levels whose Newton steps take the Hessian as it is, the full (capped)
     # step (a saddle: the batwing); the others shift an indefinite Hessian and halve steps that raise the area
+    # parts (core/fabrication): standard strut lengths to rationalize to after the growth (0: none)
+    # and the fit's starts (more than one tries random ones: worth it on coarse nets)
+    standard_lengths: int = 0
+    fabrication_starts: int = 1
     description: str = ""
 
     def levels(self) -> tuple[float, ...]:
