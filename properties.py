@@ -184,19 +184,19 @@ class TPMS_ObjectSettings(bpy.types.PropertyGroup):
     # --- status (written by the operators) -----------------------------------------------------
     # Fabrication (operators/fabricate.py): what tpms.rationalize uses when it is not told
     parts_lengths: IntProperty(name="Standard Lengths", default=6, min=1, max=64,
-                               description="Standard strut lengths to rationalize to")
+                               description="Standard strut lengths to rationalize to (a count, 1 to 64)")
     parts_coverage: FloatProperty(name="Coverage", default=0.0, min=0.0, max=1.0,
                                   description="When above 0: the fewest lengths that put this share of the struts "
-                                              "within the tolerance")
+                                              "within the tolerance (a share, 0 to 1; 0: off)")
     parts_tolerance: FloatProperty(name="Tolerance", default=0.01, min=1e-4, max=0.5, precision=4,
-                                   description="A strut within this share of its class length is standard")
+                                   description="A strut within this share of its class length is standard (relative)")
     parts_surface_tolerance: FloatProperty(name="Surface Tolerance", default=0.0, min=0.0, max=0.01, precision=6,
-                                           description="How far a particle may leave the surface, times the size")
+                                           description="How far a particle may leave the surface (a fraction of the size)")
     parts_starts: IntProperty(name="Starts", default=1, min=1, max=200,
-                              description="Starts of the fit (more tries random ones: worth it on coarse nets)")
+                              description="Starts of the fit; more try random ones, worth it on coarse nets (a count)")
     parts_tube_radius: FloatProperty(name="Tube Radius", default=0.04, min=0.001, max=0.5,
-                                     description="Baked strut tubes' radius, times the mean strut length")
-    parts_status: StringProperty(name="Parts", default="", description="What the last rationalization found")
+                                     description="Baked strut tubes' radius (a fraction of the mean strut length)")
+    parts_status: StringProperty(name="Parts", default="", description="What the last rationalization found (text)")
     status: StringProperty(name="Status", default="", description="What the last operation reported (text)")
 
 
