@@ -21,7 +21,7 @@ from pathlib import Path
 EXIT_BAD_INPUT = 2
 EXIT_GROWTH_FAILED = 1
 VALUE_OPTIONS = ("--size", "--length", "--k", "--seed", "--max-particles", "--time-limit", "--standard-lengths",
-                 "--coverage", "--tolerance", "--surface-tolerance")
+                 "--coverage", "--tolerance", "--surface-tolerance", "--hubs")
 
 
 class InputError(Exception):
@@ -71,6 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
     parts.add_argument("--surface-tolerance", type=float, metavar="S",
                        help="how far a particle may leave the surface, as a fraction of a (default 0)")
     parts.add_argument("--rings", action="store_true", help="also the rings of thesis 4.3: rings.csv")
+    parts.add_argument("--hubs", type=float, metavar="D", help="also a printable hub per joint type for struts of "
+                                                               "diameter D (scene units): hubs/J001.stl ...")
     return parser
 
 
@@ -120,10 +122,13 @@ def resolve_fabrication(args, settings):
         args.standard_lengths = settings.standard_lengths
     if args.standard_lengths is None and args.coverage is None:
         given = [flag for flag, value in (("--tolerance", args.tolerance), ("--surface-tolerance", args.surface_tolerance),
-                                          ("--rings", args.rings or None)) if value is not None]
+                                          ("--rings", args.rings or None), ("--hubs", args.hubs))
+                 if value is not None]
         if given:
             raise InputError(f"{given[0]} needs --standard-lengths K or --coverage C")
         return None
+    if args.hubs is not None and not 0 < args.hubs <= settings.size:
+        raise InputError(f"--hubs must be a strut diameter in (0, a = {settings.size:g}], got {args.hubs!r}")
     return FabricationSettings(
         classes=args.standard_lengths, coverage=args.coverage,
         tolerance=DEFAULT_TOLERANCE if args.tolerance is None else args.tolerance,
@@ -145,7 +150,7 @@ def grow(args) -> int:
     try:
         if args.time_limit is not None and not 0 < args.time_limit <= 1e6:  # also NaN
             raise InputError(f"--time-limit must be a number of seconds in (0, 1e6], got {args.time_limit!r}")
-        report = run_growth(name, settings, partial, args.time_limit, fabrication, args.rings)
+        report = run_growth(name, settings, partial, args.time_limit, fabrication, args.rings, args.hubs)
         outputs.publish(partial, out)
     except (outputs.OutputError, SettingsError) as exc:  # SettingsError: a coverage no K reaches
         raise InputError(str(exc)) from None
@@ -161,7 +166,7 @@ def grow(args) -> int:
 
 
 def run_growth(preset_name: str, settings, folder: Path, time_limit: float | None = None, fabrication=None,
-               rings: bool = False) -> dict:
+               rings: bool = False, hub_diameter: float | None = None) -> dict:
     """Grow, reflect and write every output file into ``folder``; report.json is written last.
     With ``fabrication`` (core.fabrication.FabricationSettings) the patch and the module are
     written as rationalized, with the parts' files beside them."""
@@ -201,7 +206,7 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
 
             ring_set = make_rings(kit)
         started_export = time.perf_counter()
-        write_parts(kit, folder, header, ring_set)
+        write_parts(kit, folder, header, ring_set, hub_diameter)
         kit.seconds["export"] = time.perf_counter() - started_export
         io.write_obj(folder / "patch.obj", kit.state.positions, st.triangles, header + "\nfundamental patch, rationalized")
         module = kit.struts.mesh

@@ -43,7 +43,7 @@ def kit_p(grown_p):
 @pytest.fixture(scope="module")
 def cli_run(tmp_path_factory):
     cwd = tmp_path_factory.mktemp("parts")
-    result = run_cli("grow", "--standard-lengths", "6", "--rings", "--out", "out", cwd=cwd)
+    result = run_cli("grow", "--standard-lengths", "6", "--rings", "--hubs", "1.5", "--out", "out", cwd=cwd)
     assert result.returncode == 0, result.stderr
     return cwd / "out"
 
@@ -302,8 +302,32 @@ def test_svg_and_rings_csv_parse(cli_run):
     assert "before" in report["rings"] and "after" in report["rings"]
 
 
+def read_stl(path):
+    lines = path.read_text().splitlines()
+    assert lines[0] == f"solid {path.stem}" and lines[-1] == f"endsolid {path.stem}"
+    return np.array([[float(v) for v in l.split()[1:]] for l in lines if l.strip().startswith("vertex")]).reshape(-1, 3, 3)
+
+
+def test_a_printable_hub_per_joint_type(cli_run):
+    report = json.loads((cli_run / "report.json").read_text())["fabrication"]
+    hubs = sorted((cli_run / "hubs").iterdir())
+    assert [h.name for h in hubs] == [f"J{i + 1:03d}.stl" for i in range(report["joint_types"]["2"])]
+    with open(cli_run / "joints.csv") as f:
+        valence = {r["type"]: int(r["valence"]) for r in csv.DictReader(f)}
+    for hub in hubs[:3] + hubs[-2:]:
+        tris = read_stl(hub)
+        k = valence[hub.stem]
+        assert len(tris) == 20 + 32 * k  # the core and one closed 8-sided socket per strut
+        sockets = tris[20:].reshape(k, 32, 3, 3)
+        volume = np.einsum("sfi,sfi->sf", sockets[:, :, 0], np.cross(sockets[:, :, 1], sockets[:, :, 2])).sum(1) / 6
+        # each socket: an octagon of diameter 1.5 (area 2 sqrt(2) r^2) 3.75 long, wound outwards
+        assert volume == pytest.approx(np.full(k, 2 * np.sqrt(2) * 0.75**2 * 3.75), rel=1e-6)
+
+
 @pytest.mark.parametrize("args,message", [
     (["--standard-lengths", "0"], "from 1 to 64, got 0"),
+    (["--standard-lengths", "6", "--hubs", "0"], "--hubs must be a strut diameter in (0, a = 650], got 0.0"),
+    (["--hubs", "5"], "--hubs needs --standard-lengths K or --coverage C"),
     (["--standard-lengths", "abc"], "invalid int value"),
     (["--coverage", "1.5"], "the coverage must be a share in (0, 1], got 1.5"),
     (["--coverage", "0"], "the coverage must be a share in (0, 1], got 0.0"),

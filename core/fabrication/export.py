@@ -51,8 +51,9 @@ def type_names(counts: np.ndarray) -> tuple[np.ndarray, list[str]]:
     return rank, [f"J{i + 1:03d}" for i in range(len(counts))]
 
 
-def write_parts(kit, folder: Path, header: str, rings=None) -> list[str]:
-    """Every file of the kit into ``folder`` (which exists); returns the names written."""
+def write_parts(kit, folder: Path, header: str, rings=None, hub_diameter: float | None = None) -> list[str]:
+    """Every file of the kit into ``folder`` (which exists); returns the names written (``hubs/``
+    with one STL per joint type when a strut diameter is given)."""
     folder = Path(folder)
     mesh = kit.struts.mesh
     io.write_obj(folder / "module.obj", mesh.vertices, mesh.faces, header + "\nrationalized module: its edges are the struts")
@@ -65,7 +66,23 @@ def write_parts(kit, folder: Path, header: str, rings=None) -> list[str]:
 
         write_rings(kit, rings, folder / "rings.csv")
         written.append("rings.csv")
+    if hub_diameter:
+        write_hubs(kit, folder / "hubs", hub_diameter)
+        written.append("hubs")
     return written
+
+
+def write_hubs(kit, folder: Path, diameter: float) -> None:
+    """One printable hub per joint type (at the default tolerance), ``hubs/J001.stl`` ...: a core
+    and a socket per strut direction, sized by the strut ``diameter`` (joints.hub_solid)."""
+    from .joints import hub_solid, type_stars, write_stl
+
+    types = kit.joints[kit.settings.joint_tolerance_deg]
+    rank, names = type_names(types.counts)
+    folder.mkdir()
+    for t, star in enumerate(type_stars(kit.stars, types)):
+        name = names[rank[t]]
+        write_stl(folder / f"{name}.stl", hub_solid(star, diameter), name)
 
 
 def _rows(fmt: str, values: np.ndarray) -> list[str]:

@@ -170,3 +170,60 @@ def joint_directions(stars: list[np.ndarray], source: np.ndarray, group_matrices
     _, g, v = source.T
     rot = group_matrices[:, :3, :3]
     return [stars[vi] @ rot[gi].T for gi, vi in zip(g.tolist(), v.tolist())]
+
+
+def type_stars(stars: list[np.ndarray], types: JointTypes) -> list[np.ndarray]:
+    """Per type, the star that started it (as it is, or its mirror image)."""
+    V = len(stars)
+    first = np.full(len(types.valence), -1, np.int64)
+    order = np.arange(2 * V)[::-1]
+    first[types.star_type[order]] = order  # the lowest index of each type wins
+    return [stars[i] if i < V else stars[i - V] * [-1.0, 1.0, 1.0] for i in first.tolist()]
+
+
+def _icosahedron() -> tuple[np.ndarray, np.ndarray]:
+    t = (1 + 5 ** 0.5) / 2
+    v = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t], [0, -1, -t], [0, 1, -t],
+                  [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], float)
+    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2],
+                  [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5],
+                  [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]])
+    return v / np.linalg.norm(v, axis=1)[:, None], f
+
+
+HUB_SIDES = 8
+
+
+def hub_solid(star: np.ndarray, diameter: float) -> np.ndarray:
+    """A printable hub for one joint type: a core (an icosahedron of radius ``diameter``) and one
+    socket per strut, a closed prism of the strut's diameter reaching 2.5 diameters out (each a
+    closed, outward-wound shell; a slicer unions them).  Returns (t, 3, 3) triangles."""
+    core_v, core_f = _icosahedron()
+    shells = [core_v[core_f] * diameter]
+    r = 0.5 * diameter
+    angle = 2 * np.pi * np.arange(HUB_SIDES) / HUB_SIDES
+    for d in star:
+        helper = np.array([1.0, 0, 0]) if abs(d[0]) < 0.9 else np.array([0, 1.0, 0])
+        u = np.cross(d, helper)
+        u /= np.linalg.norm(u)
+        v = np.cross(d, u)
+        ring = r * (np.cos(angle)[:, None] * u + np.sin(angle)[:, None] * v)
+        inner, outer = ring, ring + 2.5 * diameter * d
+        tris = []
+        for k in range(HUB_SIDES):
+            k1 = (k + 1) % HUB_SIDES
+            tris += [[inner[k], inner[k1], outer[k1]], [inner[k], outer[k1], outer[k]]]
+            tris += [[np.zeros(3), inner[k1], inner[k]], [2.5 * diameter * d, outer[k], outer[k1]]]
+        shells.append(np.array(tris))
+    return np.concatenate(shells)
+
+
+def write_stl(path, triangles: np.ndarray, name: str) -> None:
+    """ASCII STL of (t, 3, 3) triangles (normals from the winding)."""
+    from pathlib import Path
+
+    n = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
+    facet = "facet normal %.6e %.6e %.6e\n outer loop\n" + "  vertex %.9e %.9e %.9e\n" * 3 + " endloop\nendfacet\n"
+    body = (facet * len(triangles)) % tuple(np.concatenate([n[:, None], triangles], axis=1).ravel().tolist())
+    Path(path).write_text(f"solid {name}\n{body}endsolid {name}\n")
