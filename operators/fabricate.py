@@ -19,7 +19,7 @@ import bpy
 import numpy as np
 from bpy.props import FloatProperty, IntProperty, StringProperty
 
-from ..core.errors import SettingsError
+from ..core.errors import GROWTH_ERRORS, SettingsError
 from ..core.fabrication import FabricationSettings, make_kit
 from ..core.fabrication.export import SPECIAL, class_names, strut_table, write_parts
 from . import cache, registry
@@ -96,7 +96,7 @@ class TPMS_OT_rationalize(SurfaceOperator, bpy.types.Operator):
             for target, value in given.items():
                 setattr(props, target, value)
             kit, message = surface_kit(obj, refresh=True)
-        except SettingsError as exc:
+        except GROWTH_ERRORS as exc:
             return self.refuse(exc, obj)
         if message:
             self.report({'WARNING'}, message)
@@ -133,7 +133,7 @@ class TPMS_OT_export_parts(SurfaceOperator, bpy.types.Operator):
                 ring_set = make_rings(kit)
             written = export_into(kit, folder, f"TPMS Grower, surface {obj.name}, cube edge {kit.size:g}; Z up",
                                   ring_set)
-        except SettingsError as exc:
+        except GROWTH_ERRORS as exc:
             return self.refuse(exc, obj)
         if message:
             self.report({'WARNING'}, message)
@@ -221,7 +221,7 @@ class TPMS_OT_bake_parts(SurfaceOperator, bpy.types.Operator):
             if faces > BAKE_FACE_LIMIT:
                 raise SettingsError(f"the struts as tubes would make {faces:,} faces, more than the limit of "
                                     f"{BAKE_FACE_LIMIT:,}: rationalize a coarser net")
-        except SettingsError as exc:
+        except GROWTH_ERRORS as exc:
             return self.refuse(exc, obj)
         cls, _, actual, _ = strut_table(kit)
         radius = obj.tpms.parts_tube_radius * float(np.mean(actual))
