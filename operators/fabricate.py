@@ -114,6 +114,9 @@ class TPMS_OT_export_parts(SurfaceOperator, bpy.types.Operator):
 
     directory: StringProperty(name="Folder", subtype='DIR_PATH', default="")
     rings: bpy.props.BoolProperty(name="Rings", default=False, description="Also rings.csv (thesis 4.3)")
+    hub_diameter: FloatProperty(name="Hub Strut Diameter", default=0.0, soft_min=0.0,
+                                description="When above 0: also hubs/J001.stl ..., a printable hub per joint type "
+                                            "for struts of this diameter (scene length units)")
 
     def invoke(self, context, event):
         context.window_manager.fileselect_add(self)
@@ -131,8 +134,10 @@ class TPMS_OT_export_parts(SurfaceOperator, bpy.types.Operator):
                 from ..core.fabrication.rings import make_rings
 
                 ring_set = make_rings(kit)
+            if not 0 <= self.hub_diameter <= kit.size:
+                raise SettingsError(f"the hubs' strut diameter must be in [0, {kit.size:g}] (0: no hubs), got {self.hub_diameter!r}")
             written = export_into(kit, folder, f"TPMS Grower, surface {obj.name}, cube edge {kit.size:g}; Z up",
-                                  ring_set)
+                                  ring_set, self.hub_diameter or None)
         except GROWTH_ERRORS as exc:
             return self.refuse(exc, obj)
         if message:
@@ -141,7 +146,7 @@ class TPMS_OT_export_parts(SurfaceOperator, bpy.types.Operator):
         return {'FINISHED'}
 
 
-def export_into(kit, folder: Path, header: str, rings=None) -> list[str]:
+def export_into(kit, folder: Path, header: str, rings=None, hub_diameter=None) -> list[str]:
     """The kit's files into ``folder``: written beside it first, then moved in; a file of the same
     name that an earlier export did not write (it is not in the folder's manifest) is never
     replaced: then nothing is written."""
@@ -157,13 +162,15 @@ def export_into(kit, folder: Path, header: str, rings=None) -> list[str]:
     except OSError as exc:
         raise SettingsError(f"cannot write to {folder}: {exc.strerror or exc}") from None
     try:
-        written = write_parts(kit, tmp, header, rings)
+        written = write_parts(kit, tmp, header, rings, hub_diameter)
         clash = [name for name in written if (folder / name).exists() and name not in ours]
         if clash:
             raise SettingsError(f"{folder / clash[0]} exists and was not written by an export of parts: "
                                 f"choose another folder")
         (tmp / MANIFEST).write_text(json.dumps({"files": sorted(set(written) | ours)}) + "\n")
         for name in written + [MANIFEST]:
+            if (folder / name).is_dir() and not (folder / name).is_symlink():  # an earlier export's hubs/
+                shutil.rmtree(folder / name)
             (tmp / name).replace(folder / name)
     except OSError as exc:
         raise SettingsError(f"cannot write to {folder}: {exc.strerror or exc}") from None

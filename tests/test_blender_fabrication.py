@@ -78,8 +78,15 @@ def test_exported_labels_are_stable_across_a_save_and_reload(scene, tmp_path):
     assert labels(first) == labels(second) and len(labels(first)) == 1800
     assert len({label for label, _, _ in labels(first)}) == 1800
     assert (second / "rings.csv").is_file()
-    # exporting again into the same folder replaces what the export wrote
-    assert bpy.ops.tpms.export_parts(directory=str(first)) == {'FINISHED'}
+    # exporting again into the same folder replaces what the export wrote (with hubs, twice)
+    for _ in range(2):
+        assert bpy.ops.tpms.export_parts(directory=str(first), hub_diameter=0.01) == {'FINISHED'}
+    types = ext("operators.fabricate").surface_kit(obj)[0].figures()["joint_types"]["2"]
+    assert len(list((first / "hubs").iterdir())) == types
+    assert {p.name for p in first.iterdir()} == FILES | {"hubs"}
+    with pytest.raises(RuntimeError) as info:
+        bpy.ops.tpms.export_parts(directory=str(first), hub_diameter=-1.0)
+    assert "strut diameter" in str(info.value)
 
 
 def test_export_never_replaces_a_file_it_did_not_write(scene, tmp_path):
