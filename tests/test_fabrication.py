@@ -10,18 +10,18 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from tpms_grower.core.fabrication import FabricationSettings, make_kit, reference_surface
+from tpms_grower.core.fabrication import FabricationSettings, make_kit
 from tpms_grower.core.fabrication.classes import coverage_classes, nearest_class
 from tpms_grower.core.fabrication.joints import star_types
 from tpms_grower.core.fabrication.rings import linked, make_rings, pair_figures, ring_classes
 from tpms_grower.core.fabrication.standard_lengths import Reference, reference_distance
-from tpms_grower.core.fabrication.struts import check_struts, module_struts
+from tpms_grower.core.fabrication.struts import module_struts
 from tpms_grower.core.cells import FACE
 from tpms_grower.core.io import read_obj
 from tpms_grower.core.mesh import edge_incidence
 from tpms_grower.core.settings import load_preset
 from tpms_grower.core.simulation import Simulation
-from tpms_grower.core.symmetry import reflect, symmetry_group
+from tpms_grower.core.symmetry import reflect
 
 
 def run_cli(*args, cwd=None):
@@ -88,8 +88,9 @@ def test_coverage_beats_k_means_on_the_grown_lengths(grown_p, kit_p):
 def test_every_module_strut_is_one_patch_spring_copy_and_seams_count_once(grown_p):
     st, cell = grown_p.state, grown_p.cell
     module = reflect(cell, st, grown_p.size)
-    struts = module_struts(cell, symmetry_group(cell), module, st.springs, st.triangles, st.on_faces, st.on_segments)
-    check_struts(struts)
+    struts = module_struts(cell, st, module)
+    module_edges, _, _ = edge_incidence(module.faces)  # the struts are exactly the module's edges
+    assert np.array_equal(module_edges, struts.edges)
     edges, counts, _ = edge_incidence(st.triangles)
     common = st.on_faces[edges[:, 0]] & st.on_faces[edges[:, 1]]
     cube_face = 1 << cell.face_index("FEV")

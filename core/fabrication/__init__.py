@@ -19,13 +19,12 @@ from functools import lru_cache
 
 import numpy as np
 
-from ..metrics import MeshTopology, mesh_topology
 from ..errors import SettingsError
-from ..settings import MAX_FABRICATION_STARTS
+from ..metrics import MeshTopology, mesh_topology
+from ..settings import MAX_FABRICATION_STARTS, MAX_STANDARD_LENGTHS as MAX_CLASSES
 from ..shape import ElementGeometry
 from ..symmetry import SymmetryGroup, reflect, symmetry_group
-from .classes import MAX_CLASSES
-from .joints import DEFAULT_JOINT_TOLERANCE_DEG, JOINT_TOLERANCES_DEG, JointTypes, full_stars, joint_types
+from .joints import DEFAULT_JOINT_TOLERANCE_DEG, JOINT_TOLERANCES_DEG, full_stars, joint_types
 from .standard_lengths import COVERAGE_FINAL_SCALE, FINAL_SCALE, Rationalized, Reference, rationalize, solved_part
 from .struts import ModuleStruts, module_struts
 
@@ -165,8 +164,7 @@ def make_kit(sim, settings: FabricationSettings) -> Kit:
     seconds = {}
     started = time.perf_counter()
     grown_module = reflect(cell, state, size)
-    weights = module_struts(cell, group, grown_module, state.springs, state.triangles, state.on_faces,
-                            state.on_segments).weights
+    weights = module_struts(cell, state, grown_module).weights
 
     reference = reference_surface(sim)
 
@@ -184,7 +182,7 @@ def make_kit(sim, settings: FabricationSettings) -> Kit:
     moved.positions = result.positions
     started = time.perf_counter()
     module = reflect(cell, moved, size)
-    struts = module_struts(cell, group, module, moved.springs, moved.triangles, moved.on_faces, moved.on_segments)
+    struts = module_struts(cell, moved, module)
     topology = mesh_topology(len(module.vertices), module.faces)
     seconds["module"] = time.perf_counter() - started
     started = time.perf_counter()

@@ -16,8 +16,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..settings import MAX_STANDARD_LENGTHS as MAX_CLASSES
-
 
 @dataclass(frozen=True)
 class LengthClasses:

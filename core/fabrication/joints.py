@@ -165,13 +165,6 @@ def joint_types(stars: list[np.ndarray], source: np.ndarray, group_matrices: np.
     return JointTypes(float(tolerance_deg), star_type, counts, valence), joint
 
 
-def joint_directions(stars: list[np.ndarray], source: np.ndarray, group_matrices: np.ndarray) -> list[np.ndarray]:
-    """Every module joint's strut directions in the module frame (its star mapped by its copy)."""
-    _, g, v = source.T
-    rot = group_matrices[:, :3, :3]
-    return [stars[vi] @ rot[gi].T for gi, vi in zip(g.tolist(), v.tolist())]
-
-
 def type_stars(stars: list[np.ndarray], types: JointTypes) -> list[np.ndarray]:
     """Per type, the star that started it (as it is, or its mirror image)."""
     V = len(stars)

@@ -17,8 +17,7 @@ from functools import cached_property
 
 import numpy as np
 
-from ..mesh import edge_incidence
-from ..symmetry import WeldedMesh, module_flips
+from ..symmetry import WeldedMesh, module_flips, symmetry_group
 
 
 @dataclass(frozen=True)
@@ -45,13 +44,15 @@ def labels(prefix: str, index: np.ndarray, copy: np.ndarray, module: np.ndarray)
     return (fmt % tuple(np.stack([index, copy, module], axis=1).ravel().tolist())).split("\n")[:-1]
 
 
-def module_struts(cell, group, mesh: WeldedMesh, springs: np.ndarray, triangles: np.ndarray,
-                  on_faces: np.ndarray, on_segments: np.ndarray, counts=(1, 1, 1)) -> ModuleStruts:
-    """Map the welded ``mesh`` (symmetry.reflect of the patch) back to the patch's springs."""
-    V, G, t = int(max(springs.max(), triangles.max())) + 1, group.order, len(triangles)
+def module_struts(cell, state, mesh: WeldedMesh, counts=(1, 1, 1)) -> ModuleStruts:
+    """Map the welded ``mesh`` (``symmetry.reflect(cell, state, size, counts)``) back to the
+    patch's springs."""
+    springs, triangles = state.springs, state.triangles
+    group = symmetry_group(cell)
+    V, G, t = state.particle_count, group.order, len(triangles)
     modules = np.stack(np.unravel_index(np.arange(int(np.prod(counts))), counts), axis=1).astype(np.int64)
     copies = len(modules) * G
-    flip = module_flips(cell, group, on_faces, on_segments, modules)
+    flip = module_flips(cell, group, state.on_faces, state.on_segments, modules)
     reverse = (group.parity[np.arange(copies) % G] ^ flip[np.arange(copies) // G]).astype(bool)
     # the module vertex of patch vertex v in copy c, read back from the faces reflect wrote
     faces = mesh.faces.reshape(copies, t, 3)
@@ -69,10 +70,3 @@ def module_struts(cell, group, mesh: WeldedMesh, springs: np.ndarray, triangles:
     c, s = np.divmod(pick, len(springs))
     edges = np.stack([key[pick] // n, key[pick] % n], axis=1)
     return ModuleStruts(mesh, edges, s, c % G, c // G, np.bincount(s, minlength=len(springs)))
-
-
-def check_struts(struts: ModuleStruts) -> None:
-    """The struts are exactly the welded mesh's edges (a guard on the map above)."""
-    edges, _, _ = edge_incidence(struts.mesh.faces)
-    if len(edges) != len(struts.edges) or not np.array_equal(edges, struts.edges):
-        raise ValueError("the module's struts do not match its edges")
