@@ -301,6 +301,17 @@ def test_svg_and_rings_csv_parse(cli_run):
     assert len(rings) == 109508 and {r["class"] for r in rings} == {"a", "b", "c"}
     report = json.loads((cli_run / "report.json").read_text())["fabrication"]
     assert "before" in report["rings"] and "after" in report["rings"]
+    with open(cli_run / "ring_pairs.csv") as f:
+        pairs = list(csv.DictReader(f))
+    with open(cli_run / "cutlist.csv") as f:
+        struts = [r["label"] for r in csv.DictReader(f)]
+    assert [p["strut"] for p in pairs] == struts
+    # the report's linked share is the share of these rows (of the module's struts)
+    assert np.mean([p["linked"] == "1" for p in pairs]) == pytest.approx(report["rings"]["after"]["linked_share"],
+                                                                          abs=1e-12)
+    radius = {r["label"]: float(r["radius"]) for r in rings}
+    first = pairs[0]
+    assert float(first["overlap"]) < radius[first["ring_a"]] + radius[first["ring_b"]]
 
 
 def read_stl(path):

@@ -64,8 +64,8 @@ def write_parts(kit, folder: Path, header: str, rings=None, hub_diameter: float 
     if rings is not None:
         from .rings import write_rings
 
-        write_rings(kit, rings, folder / "rings.csv")
-        written.append("rings.csv")
+        write_rings(kit, rings, folder / "rings.csv", folder / "ring_pairs.csv")
+        written += ["rings.csv", "ring_pairs.csv"]
     if hub_diameter:
         write_hubs(kit, folder / "hubs", hub_diameter)
         written.append("hubs")

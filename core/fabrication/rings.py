@@ -69,12 +69,18 @@ def linked(ca, na, ra, cb, nb, rb) -> np.ndarray:
     return meets & (inside[0] != inside[1])
 
 
-def pair_figures(positions, springs, weights, ring_class, radii, normals, overlap) -> dict:
+def pair_states(positions, springs, ring_class, radii, normals):
+    """Per spring (a neighbour pair): its length, the overlap r_i + r_j - l, whether the rings link."""
     i, j = springs[:, 0], springs[:, 1]
     length = np.linalg.norm(positions[j] - positions[i], axis=1)
     r = radii[ring_class]
-    o = r[i] + r[j] - length
-    link = linked(positions[i], normals[i], r[i], positions[j], normals[j], r[j])
+    return length, r[i] + r[j] - length, linked(positions[i], normals[i], r[i], positions[j], normals[j], r[j])
+
+
+def pair_figures(positions, springs, weights, ring_class, radii, normals, overlap) -> dict:
+    length, o, link = pair_states(positions, springs, ring_class, radii, normals)
+    r = radii[ring_class]
+    i, j = springs[:, 0], springs[:, 1]
     w = weights / weights.sum()
     aim = r[i] + r[j] - overlap
     return dict(
@@ -139,11 +145,14 @@ def make_rings(kit, radii=DEFAULT_RADII, overlap=OVERLAP, splice=SPLICE, rounds=
 
 
 RING_COLUMNS = ("label", "class", "radius", "rod_length", "centre", "normal")
+PAIR_COLUMNS = ("strut", "ring_a", "ring_b", "overlap", "linked")
 
 
-def write_rings(kit, rings: RingSet, path) -> None:
+def write_rings(kit, rings: RingSet, path, pairs_path) -> None:
     """One row per module ring: its joint's label, class, radius, rod length (2 pi r + splice),
-    centre and normal in the module frame."""
+    centre and normal in the module frame; and one per neighbour pair (a strut): the two rings, the
+    overlap r_a + r_b - l and whether they link (1) or not (0), as the rings were optimized (the
+    same for every copy of a patch spring: a symmetry operation changes neither)."""
     from pathlib import Path
 
     from .export import _rows
@@ -159,3 +168,10 @@ def write_rings(kit, rings: RingSet, path) -> None:
     labels = kit.struts.joint_labels
     body = "".join([f"{a},{b},{c}\n" for a, b, c in zip(labels, names, numbers)])
     Path(path).write_text(",".join(RING_COLUMNS) + "\n" + body)
+    s = kit.struts
+    _, overlap, link = pair_states(rings.positions, kit.state.springs, rings.ring_class, rings.radii, rings.normals)
+    joint = np.array(labels, object)
+    values = _rows("%.9g,%d", np.column_stack([overlap[s.spring], link[s.spring]]))
+    body = "".join([f"{a},{b},{c},{d}\n" for a, b, c, d in zip(
+        s.strut_labels, joint[s.edges[:, 0]].tolist(), joint[s.edges[:, 1]].tolist(), values)])
+    Path(pairs_path).write_text(",".join(PAIR_COLUMNS) + "\n" + body)
