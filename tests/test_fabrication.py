@@ -145,6 +145,9 @@ def test_default_p_six_standard_lengths_on_the_held_surface(grown_p, kit_p):
     # struts outside the tolerance are specials; the rest are within it of their class
     r = kit_p.rationalized
     assert f["special_struts"] == int(r.weights[np.abs(r.deviation) > 0.01].sum()) > 0
+    # even a special stays within about 1.5 times its grown length either way (no collapsing triangle)
+    ratio = r.lengths / r.lengths_before
+    assert 0.6 < ratio.min() and ratio.max() < 1.6
     # the grown simulation was not changed
     assert not np.shares_memory(grown_p.state.positions, X) and np.abs(grown_p.state.positions - X).max() > 0
 

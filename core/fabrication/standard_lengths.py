@@ -30,10 +30,11 @@ images are moved by the same rotation, so the symmetry stays exact.
 springs, each weighted by the module struts it stands for (48, or 24 on a mirror inside the
 module), with a Cauchy loss (IRLS) whose scale narrows round by round to about the tolerance, so
 that the struts that cannot reach a class (at the corners and the irregular vertices) give up
-instead of pulling the rest off their length; a step that would turn a triangle by more than 60
-degrees is refused.  The normal equations are sparse (one row per spring, at most six columns),
-solved by SuperLU.  Between rounds the classes are chosen again on the current lengths
-(classes.coverage_classes) and each spring aims at its nearest class.
+instead of pulling the rest off their length, though one given up is held within STRETCH of its
+grown length by a hinge term; a step that would turn a triangle by more than 60 degrees is refused.
+The normal equations are sparse (one row per spring, at most six columns), solved by SuperLU.
+Between rounds the classes are chosen again on the current lengths (classes.coverage_classes) and
+each spring aims at its nearest class.
 """
 
 from __future__ import annotations
@@ -52,6 +53,11 @@ FOLD_COS = 0.5  # a step may not turn a triangle's normal by more than 60 degree
 FIT_POINTS = 16  # reference particles a chart is fitted to (about the 2-ring of a net of the same spacing)
 NEAREST_FOR_DISTANCE = 6  # reference particles whose triangles a distance is measured to
 START_JITTER = 0.15  # random starts: moves in the surface of up to this fraction of the mean spring
+# a strut given up by the loss may still not be stretched beyond STRETCH times its grown length, or
+# shrunk below its inverse, without a quadratic cost of weight HOLD in log units: without it, P-fine
+# had a strut shrunk to 3.5 % of its length (a collapsing triangle) and one stretched 2.4 times;
+# with it every strut stays within 0.66-1.54 times its grown length, for 0.8 % of the +-1 % share
+STRETCH, HOLD = 1.5, 1.0
 W_PENALTY = 1e-6  # the weight of (w / surface tolerance)^2 against the (normalized) length loss
 
 # the Cauchy loss's scale, relative to the tolerance: wide in the first round (every strut pulls
@@ -225,8 +231,10 @@ def _fit_heights(geometry, reference: Reference, x0, N, T1, T2, face):
 class LengthFit:
     """Levenberg-Marquardt on the weighted, robust relative length residuals (module docstring)."""
 
-    def __init__(self, solved: Solved, springs: np.ndarray, triangles: np.ndarray, weights: np.ndarray):
+    def __init__(self, solved: Solved, springs: np.ndarray, triangles: np.ndarray, weights: np.ndarray,
+                 grown: np.ndarray):
         self.solved, self.springs, self.triangles = solved, springs, triangles
+        self.grown = grown  # the springs' lengths as grown
         self.weights = weights / weights.sum()
         self.scale = 1.0  # of the Cauchy loss, relative
         self.charts = None
@@ -259,8 +267,15 @@ class LengthFit:
 
     def cost(self, X, target, q):
         e = X[self.springs[:, 1]] - X[self.springs[:, 0]]
-        r = (np.sqrt(np.einsum("ij,ij->i", e, e)) - target) / target
-        return float((self.weights * self.loss(r)[0]).sum()) + self._penalty(q)
+        length = np.sqrt(np.einsum("ij,ij->i", e, e))
+        r = (length - target) / target
+        return (float((self.weights * self.loss(r)[0]).sum()) + self._penalty(q)
+                + float((self.weights * self.stretch(length) ** 2).sum()) * HOLD)
+
+    def stretch(self, length):
+        """How far beyond STRETCH times its grown length (or its inverse) a strut is, in log units."""
+        lr = np.log(length / self.grown)
+        return np.sign(lr) * np.maximum(np.abs(lr) - np.log(STRETCH), 0.0)
 
     def loss(self, r):
         """(the Cauchy loss of each relative residual, its IRLS weight loss' / (2 r))."""
@@ -286,6 +301,8 @@ class LengthFit:
             r = (length - target) / target
             irls = self.loss(r)[1]
             wt = self.weights * irls / target**2  # on the residual l - L
+            over = self.stretch(length)
+            hold = self.weights * HOLD / length**2 * (over != 0)  # on the residual over * l
             # d l / d q = unit . (D_j - D_i) over each end's variables
             dj = np.einsum("ej,ekj->ek", unit, Dw[S[:, 1]])
             di = -np.einsum("ej,ekj->ek", unit, Dw[S[:, 0]])
@@ -294,9 +311,9 @@ class LengthFit:
             rows = np.repeat(np.arange(len(S)), 6).reshape(len(S), 6)
             ok = cols >= 0
             J = sp.csr_matrix((vals[ok], (rows[ok], cols[ok])), shape=(len(S), m))
-            JW = J.T.multiply(wt[None, :]).tocsr()
+            JW = J.T.multiply((wt + hold)[None, :]).tocsr()
             H = (JW @ J).tocsc()
-            g = JW @ (length - target)
+            g = J.T @ (wt * (length - target) + hold * over * length)
             if len(c.w_dofs):
                 pen = np.zeros(m)
                 pen[c.w_dofs] = W_PENALTY / c.surface_tolerance**2
@@ -337,7 +354,8 @@ def fit_rounds(geometry, state, solved: Solved, reference: Reference, weights, t
     START_JITTER of the mean spring.  Returns the whole patch's positions."""
     S = state.springs
     X = _on_reference_segments(state, solved, reference)
-    fit = LengthFit(solved, S, state.triangles, np.asarray(weights, float))
+    fit = LengthFit(solved, S, state.triangles, np.asarray(weights, float),
+                    np.linalg.norm(state.positions[S[:, 1]] - state.positions[S[:, 0]], axis=1))
     lam = 1e-3
     for rnd in range(rounds):
         fit.anchor(SurfaceCharts(geometry, state, X, solved, surface_tolerance, reference))
