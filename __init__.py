@@ -11,7 +11,7 @@ _handlers: list = []
 def _make_handlers():
     import bpy
 
-    from .operators import cache, converted, grow, surface
+    from .operators import cache, converted, display, grow, surface
 
     @bpy.app.handlers.persistent
     def tpms_load_pre(*_args):
@@ -43,9 +43,17 @@ def _make_handlers():
         """A surface that lost its TPMS modifier (Convert, Apply): repaired, what it showed baked."""
         converted.repair_converted()
 
+    @bpy.app.handlers.persistent
+    def tpms_render_pre(scene, *_args):
+        """Before a render: one line when its TPMS surfaces would need more memory than there is."""
+        message = display.render_memory_message(scene)
+        if message:
+            print(f"TPMS: {message}")
+
     return [(bpy.app.handlers.load_pre, tpms_load_pre), (bpy.app.handlers.save_pre, tpms_save_pre),
             (bpy.app.handlers.load_post, tpms_load_post),
-            (bpy.app.handlers.depsgraph_update_post, tpms_depsgraph_update_post)]
+            (bpy.app.handlers.depsgraph_update_post, tpms_depsgraph_update_post),
+            (bpy.app.handlers.render_init, tpms_render_pre)]
 
 
 def _menu(self, context):

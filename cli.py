@@ -73,6 +73,18 @@ def build_parser() -> argparse.ArgumentParser:
     parts.add_argument("--rings", action="store_true", help="also the rings of thesis 4.3: rings.csv")
     parts.add_argument("--hubs", type=float, metavar="D", help="also a printable hub per joint type for struts of "
                                                                "diameter D (scene units): hubs/J001.stl ...")
+    render = grow.add_argument_group("presentation render (headless Blender: the bpy module)")
+    render.add_argument("--render", type=Path, metavar="FILE.png", help="also render a presentation picture")
+    render.add_argument("--engine", type=_lower, default="cycles", choices=("cycles", "eevee", "workbench"),
+                        help="render engine (default cycles)")
+    render.add_argument("--resolution", default="800x600", help="picture size WxH in pixels (default 800x600)")
+    render.add_argument("--samples", type=int, default=12, help="samples per pixel (default 12)")
+    render.add_argument("--display", type=_lower, default="module", choices=("patch", "module", "lattice"),
+                        help="what the picture shows (default module)")
+    render.add_argument("--lattice", type=int, default=2, help="modules along each axis of the lattice (1-10)")
+    render.add_argument("--thickness", type=float, default=0.0,
+                        help="show the surface as a shell this thick, in scene units (default 0: bare)")
+    render.add_argument("--struts", action="store_true", help="show the springs as tubes")
     return parser
 
 
@@ -86,6 +98,36 @@ def _joined_values(argv: list[str]) -> list[str]:
         else:
             out.append(arg)
     return out
+
+
+def render_options(args, size: float) -> dict | None:
+    """The checked render options (None without --render); InputError for any that cannot be used."""
+    if args.render is None:
+        return None
+    from .headless import bpy_available
+
+    path = args.render.resolve()
+    if path.suffix.lower() != ".png":
+        raise InputError(f"--render {args.render}: the picture is a PNG, its name must end in .png")
+    if not path.parent.is_dir():
+        raise InputError(f"--render {args.render}: the folder {path.parent} does not exist")
+    try:
+        width, height = (int(v) for v in args.resolution.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--resolution {args.resolution}: expected WxH, e.g. 800x600") from None
+    if not (16 <= width <= 8192 and 16 <= height <= 8192):
+        raise InputError(f"--resolution {args.resolution}: each side must be 16 to 8192 pixels")
+    if not 1 <= args.samples <= 4096:
+        raise InputError(f"--samples {args.samples}: must be 1 to 4096")
+    if not 1 <= args.lattice <= 10:
+        raise InputError(f"--lattice {args.lattice}: must be 1 to 10")
+    if not (0.0 <= args.thickness < size):  # NaN fails too
+        raise InputError(f"--thickness {args.thickness}: must be at least 0 and less than the cell size {size:g}")
+    if not bpy_available():
+        raise InputError("--render needs Blender as a Python module (bpy) in this environment: ./tpms test sets it up")
+    return {"path": path, "engine": args.engine, "resolution": (width, height), "samples": args.samples,
+            "display": args.display, "counts": (args.lattice,) * 3, "thickness": args.thickness,
+            "struts": args.struts}
 
 
 def resolve_settings(args):
@@ -143,6 +185,7 @@ def grow(args) -> int:
     try:
         name, settings = resolve_settings(args)
         fabrication = resolve_fabrication(args, settings)
+        render = render_options(args, settings.size)  # before any folder is made
         out = outputs.target_folder(args.out if args.out is not None else outputs.default_folder(name))
         partial = outputs.partial_folder(out)
     except (SettingsError, outputs.OutputError) as exc:
@@ -150,7 +193,7 @@ def grow(args) -> int:
     try:
         if args.time_limit is not None and not 0 < args.time_limit <= 1e6:  # also NaN
             raise InputError(f"--time-limit must be a number of seconds in (0, 1e6], got {args.time_limit!r}")
-        report = run_growth(name, settings, partial, args.time_limit, fabrication, args.rings, args.hubs)
+        report, sim = run_growth(name, settings, partial, args.time_limit, fabrication, args.rings, args.hubs)
         outputs.publish(partial, out)
     except (outputs.OutputError, SettingsError) as exc:  # SettingsError: a coverage no K reaches
         raise InputError(str(exc)) from None
@@ -162,14 +205,24 @@ def grow(args) -> int:
               file=sys.stderr)
         return EXIT_GROWTH_FAILED
     print(f"wrote {out}/", file=sys.stderr)
+    if render is not None:
+        from .headless import render_grown
+
+        try:
+            written = render_grown(sim, **render)
+        except SettingsError as exc:
+            print(f"tpms_grower: the render failed: {exc}", file=sys.stderr)
+            return EXIT_GROWTH_FAILED
+        print(f"wrote {written}", file=sys.stderr)
     return 0
 
 
 def run_growth(preset_name: str, settings, folder: Path, time_limit: float | None = None, fabrication=None,
-               rings: bool = False, hub_diameter: float | None = None) -> dict:
+               rings: bool = False, hub_diameter: float | None = None) -> tuple[dict, object]:
     """Grow, reflect and write every output file into ``folder``; report.json is written last.
     With ``fabrication`` (core.fabrication.FabricationSettings) the patch and the module are
-    written as rationalized, with the parts' files beside them."""
+    written as rationalized, with the parts' files beside them.  Returns the report and the
+    Simulation (for a render)."""
     from .core import io
     from .core.metrics import mesh_topology
     from .core.simulation import HISTORY_COLUMNS, Simulation
@@ -243,7 +296,7 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
         if rings:
             report["fabrication"]["rings"] = ring_set.figures
     io.write_json(folder / "report.json", report)
-    return report
+    return report, sim
 
 
 def main(argv=None) -> int:

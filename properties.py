@@ -151,7 +151,8 @@ class TPMS_ObjectSettings(bpy.types.PropertyGroup):
 
     # --- reflect & lattice ----------------------------------------------------------------------
     display: EnumProperty(name="Display", items=DISPLAY_ITEMS, default="MODULE", update=_stack_update,
-                          description="What the viewport shows; falls back to a smaller level when it would be too heavy (choice)")
+                          description="What the viewport and renders show; the viewport falls back to a smaller "
+                                      "level when it would be too heavy, a render never does (choice)")
     lattice_x: IntProperty(name="X", default=2, min=1, max=10, update=_stack_update,
                            description="Modules along X in the lattice (cells)")
     lattice_y: IntProperty(name="Y", default=2, min=1, max=10, update=_stack_update,
@@ -162,10 +163,13 @@ class TPMS_ObjectSettings(bpy.types.PropertyGroup):
                        description="Realize the copies and join them at the seam vertices the solver knows "
                                    "(slower; the live view already matches normals across seams)")
     use_solidify: BoolProperty(name="Thickness", default=False, update=_stack_update,
-                               description="Give the surface a thickness (Solidify at the end of the stack), for printing")
+                               description="Show, render and bake the surface as a shell: two sheets offset by half "
+                                           "the thickness to each side, closed by rims where the module or lattice "
+                                           "ends (a bake is one closed solid, for printing)")
     thickness: FloatProperty(name="Thickness", default=0.02, min=0.0, soft_max=1.0, subtype='DISTANCE',
                              unit='LENGTH', update=_stack_update,
-                             description="Wall thickness of the solidified surface, in scene length units")
+                             description="Wall thickness of the shell, in scene length units; the panel states "
+                                         "the largest that cannot fold (from the patch's sharpest curvature)")
     display_effective: StringProperty(name="Shown", default="",
                                       description="The display level actually shown after the face-count fallback (read only, text)")
 

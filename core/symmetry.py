@@ -165,13 +165,82 @@ class WeldedMesh:
     vertices: np.ndarray  # (n, 3)
     faces: np.ndarray  # (f, 3)
     source: np.ndarray  # (n, 3) int: module index, group element, patch vertex of each vertex
+    index: np.ndarray | None = None  # (M*G, V) int: the vertex that copy m*G + g of patch vertex v became
 
 
 def reflect(cell: Cell, state: NetState, size: float, counts: tuple[int, int, int] = (1, 1, 1),
             periodic: bool = False) -> WeldedMesh:
     """The patch mapped into ``counts`` modules (a lattice of modules), welded by the seam map;
     ``periodic`` also welds across the lattice's outer faces (the surface on the 3-torus, whose
-    Euler characteristic gives the genus)."""
+    Euler characteristic gives the genus).
+
+    The module is welded copy by copy; a lattice is the module repeated and joined only at the
+    module's boundary vertices (a graph of those alone: a 3x3x3 lattice welds in a fraction of the
+    time a graph of every copy's every vertex takes)."""
+    if periodic:
+        return _weld_copies(cell, state, size, tuple(counts), periodic=True)
+    module = _weld_copies(cell, state, size, (1, 1, 1))
+    if tuple(counts) == (1, 1, 1):
+        return module
+    return _weld_modules(cell, state, size, module, tuple(counts))
+
+
+def _weld_modules(cell: Cell, state: NetState, size: float, module: WeldedMesh, counts) -> WeldedMesh:
+    """The welded lattice from the welded module: copy m of module vertex i is node m*n + i; the
+    module's own seam relations that leave it (a lattice translation T) join m to m + T."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    group = symmetry_group(cell)
+    G, V, n = group.order, state.particle_count, len(module.vertices)
+    shape = np.array(counts, np.int64)
+    modules = np.stack(np.unravel_index(np.arange(int(shape.prod())), counts), axis=1).astype(np.int64)
+    M = len(modules)
+    flip = module_flips(cell, group, state.on_faces, state.on_segments, modules).astype(bool)
+    rows, cols = [], []
+    for g, s, h, t in group.relations:
+        if t == 0:
+            continue
+        verts = np.flatnonzero(fixed_vertex_mask(cell, state.on_faces, state.on_segments, s))
+        target = modules + group.translations[t]
+        inside = ((target >= 0) & (target < shape)).all(axis=1)
+        if not len(verts) or not inside.any():
+            continue
+        m_from = np.flatnonzero(inside)
+        m_to = np.ravel_multi_index(target[inside].T, counts)
+        rows.append((m_from[:, None] * n + module.index[g, verts]).ravel())
+        cols.append((m_to[:, None] * n + module.index[h, verts]).ravel())
+    keep = np.ones(M * n, bool)
+    representative = np.arange(M * n)
+    if rows:
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
+        nodes, pairs = np.unique(np.concatenate([rows, cols]), return_inverse=True)
+        k = len(nodes)
+        graph = coo_matrix((np.ones(len(rows)), (pairs[:len(rows)], pairs[len(rows):])), shape=(k, k))
+        _, labels = connected_components(graph, directed=False)
+        lowest = np.full(labels.max() + 1, M * n, np.int64)
+        np.minimum.at(lowest, labels, nodes)  # each joined set keeps its lowest node
+        representative[nodes] = lowest[labels]
+        keep[nodes] = lowest[labels] == nodes
+    compact = np.cumsum(keep) - 1
+    compact = compact[representative]
+
+    period = cell.lattice_period * size
+    vertices = (module.vertices[None] + modules[:, None] * period).reshape(-1, 3)[keep]
+    source = np.concatenate([np.repeat(np.arange(M), n)[:, None], np.tile(module.source[:, 1:], (M, 1))],
+                            axis=1)[keep]
+    faces = np.empty((M, len(module.faces), 3), np.int64)  # module by module: no lattice-sized temporaries
+    index = np.empty((M, G, V), np.int64)
+    for m in range(M):
+        faces[m] = compact[(module.faces[:, ::-1] if flip[m] else module.faces) + m * n]
+        index[m] = compact[module.index + m * n]
+    faces, index = faces.reshape(-1, 3), index.reshape(M * G, V)
+    return WeldedMesh(vertices, faces, source, index)
+
+
+def _weld_copies(cell: Cell, state: NetState, size: float, counts: tuple[int, int, int],
+                 periodic: bool = False) -> WeldedMesh:
+    """Every copy of every module joined at the seam vertices (a graph of all copies' vertices)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -216,7 +285,7 @@ def reflect(cell: Cell, state: NetState, size: float, counts: tuple[int, int, in
     tris = np.where(reverse[:, None, None], triangles[None, :, ::-1], triangles[None])  # (M*G, t, 3)
     faces = compact[copy[:, None, None] * V + tris].reshape(-1, 3)
     source = np.stack([m_of, g_of, v_of], axis=1)
-    return WeldedMesh(vertices, faces.astype(np.int64), source)
+    return WeldedMesh(vertices, faces.astype(np.int64, copy=False), source, compact.reshape(M * G, V))
 
 
 def copy_orientation(cell: Cell) -> tuple[np.ndarray, np.ndarray, tuple[bool, bool, bool]]:

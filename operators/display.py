@@ -1,7 +1,10 @@
-"""What a surface displays: the level shown (the fallback above a face count) and whether its
-mesh needs seam normals.  Decided from the properties alone, below the stack and the registry."""
+"""What a surface displays: the level shown (the fallback above a face count, for the viewport only:
+a render shows the level asked for) and whether its mesh needs seam normals; the memory a render or
+a bake of it would need.  Decided from the properties alone, below the stack and the registry."""
 
 from __future__ import annotations
+
+import os
 
 from ..core.cells import load_cell
 
@@ -25,3 +28,44 @@ def effective_display(props, triangles: int) -> str:
 def needs_seam_normals(props, triangles: int) -> bool:
     """Custom normals matter only where copies meet on screen: the live (unwelded) module or lattice."""
     return not props.weld and effective_display(props, triangles) != "PATCH"
+
+
+# Memory per face that Blender needs to render realized geometry (mesh, BVH, shading data), about;
+# a render over the available memory is announced in one line before it starts.
+RENDER_BYTES_PER_FACE = 400
+FALLBACK_MEMORY = 8 << 30  # where the available memory cannot be read
+
+
+def available_memory() -> int:
+    """Bytes of memory available now (Linux: MemAvailable; elsewhere the free physical pages, or a fallback)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return FALLBACK_MEMORY
+
+
+def render_faces(props, triangles: int) -> int:
+    """Faces a render of the surface realizes: its asked-for level, both sheets with a thickness."""
+    copies = load_cell(props.cell).group_order
+    faces = {"PATCH": triangles, "MODULE": triangles * copies,
+             "LATTICE": triangles * copies * props.lattice_x * props.lattice_y * props.lattice_z}[props.display]
+    return 2 * faces if props.use_solidify and props.thickness > 0 else faces
+
+
+def render_memory_message(scene) -> str:
+    """One line when the surfaces a render of ``scene`` shows would need more memory than is available."""
+    faces = sum(render_faces(obj.tpms, len(obj.data.polygons)) for obj in scene.objects
+                if obj.type == 'MESH' and (obj.tpms.is_surface or obj.modifiers.get("TPMS Reflect"))
+                and not obj.hide_render)
+    need, have = faces * RENDER_BYTES_PER_FACE, available_memory()
+    if need <= have:
+        return ""
+    return (f"this render realizes {faces:,} faces of TPMS surfaces, about {need / 2**30:.1f} GB, more than the "
+            f"{have / 2**30:.1f} GB of memory available: it may fail; a smaller lattice or the module renders safely")

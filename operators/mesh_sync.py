@@ -3,13 +3,16 @@
 Vertices are particles, edges springs, faces triangles.  Point attributes ``tpms_kind``,
 ``tpms_constraint`` and ``tpms_seam`` (on a mirror or half-turn line: a seam of the module), edge
 attribute ``tpms_rest_length``.  Positions go through the attribute API as float32 buffers;
-topology is rebuilt only when it changed.
+topology is rebuilt only when it changed.  Also the writing of whole structures (bakes, the welded
+helper) from their arrays, edges and corner edges included.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..core.shell import SIDE_RIM
+from ..core.structure import StructureMesh
 from ..core.symmetry import seam_normals, seam_vertex_mask
 from .compat import FREE_NORMALS
 
@@ -115,3 +118,28 @@ def set_normals(mesh, normals: np.ndarray) -> None:
         mesh.normals_split_custom_set_from_vertices(normals)
 
 
+def write_structure(mesh, vertices: np.ndarray, edges: np.ndarray, faces: np.ndarray | None = None,
+                    corner_edges: np.ndarray | None = None):
+    """Arrays into an empty mesh through the attribute API (float32/int32 buffers, no edge search)."""
+    mesh.vertices.add(len(vertices))
+    mesh.attributes["position"].data.foreach_set("vector", np.ascontiguousarray(vertices, np.float32).ravel())
+    mesh.edges.add(len(edges))
+    mesh.attributes[".edge_verts"].data.foreach_set("value", np.ascontiguousarray(edges, np.int32).ravel())
+    if faces is not None and len(faces):
+        mesh.loops.add(faces.size)
+        mesh.polygons.add(len(faces))
+        mesh.attributes[".corner_vert"].data.foreach_set("value", np.ascontiguousarray(faces, np.int32).ravel())
+        mesh.attributes[".corner_edge"].data.foreach_set("value", np.ascontiguousarray(corner_edges, np.int32).ravel())
+        mesh.polygons.foreach_set("loop_start", np.arange(0, faces.size, 3, dtype=np.int32))
+    mesh.update()
+    return mesh
+
+
+def plain_mesh_attributes(mesh, structure: StructureMesh) -> None:
+    """A solid's face attributes: ``tpms_side`` (which labyrinth a face looks into, 2 on rims) and flat rims."""
+    for name in ("tpms_side", "sharp_face"):
+        if name in mesh.attributes:
+            mesh.attributes.remove(mesh.attributes[name])
+    if structure.side is not None:
+        mesh.attributes.new("tpms_side", 'FLOAT', 'FACE').data.foreach_set("value", structure.side.astype(np.float32))
+        mesh.attributes.new("sharp_face", 'BOOLEAN', 'FACE').data.foreach_set("value", structure.side == SIDE_RIM)

@@ -44,15 +44,15 @@ import numpy as np
 
 from ..core.cells import load_cell
 from ..core.symmetry import copy_orientation, symmetry_group
-from . import registry, weld
+from . import registry, thickness, weld
 from .compat import FREE_NORMALS  # custom normals a free attribute, which Flip Faces keeps (4.5+)
 from .display import effective_display
 from .props_settings import settings_from_props
 
 GROUP_NAME = "TPMS Reflect"
-GROUP_VERSION = 4  # a group of another version is rebuilt
+GROUP_VERSION = 5  # a group of another version is rebuilt
 MODIFIER_NAME = "TPMS Reflect"
-SOLIDIFY_NAME = "TPMS Thickness"
+SOLIDIFY_NAME = "TPMS Thickness"  # the Solidify modifier earlier versions added (removed: it skipped instances)
 # Attributes of the operation points that instancing carries onto the copies; removed once used.
 OPERATION_ATTRIBUTES = ("tpms_matrix", "tpms_turn", "tpms_mirror")
 
@@ -69,6 +69,15 @@ INPUTS = (
     ("Flip X", "NodeSocketBool", False),
     ("Flip Y", "NodeSocketBool", False),
     ("Flip Z", "NodeSocketBool", False),
+    ("Render Module", "NodeSocketBool", False),
+    ("Render Lattice", "NodeSocketBool", False),
+    ("Render Weld", "NodeSocketBool", False),
+    ("Thickness", "NodeSocketBool", False),
+    ("Shell", "NodeSocketObject", None),
+    ("Rims", "NodeSocketObject", None),
+    ("Render Rims", "NodeSocketObject", None),
+    ("Use Material", "NodeSocketBool", False),
+    ("Material", "NodeSocketMaterial", None),
 )
 
 
@@ -142,6 +151,20 @@ def _build_group() -> bpy.types.NodeTree:
                      negated.outputs["Vector"], 'VECTOR'), store.inputs["Value"])
         turned = store.outputs[0]
 
+    # Thickness: the copies are made of the shell (both sheets, normals outwards on each); the
+    # turned shell is the same geometry with its sides swapped (a solid is not turned inside out).
+    shell = node("GeometryNodeObjectInfo")
+    L.new(gi.outputs["Shell"], shell.inputs["Object"])
+    swapped = node("ShaderNodeMath", operation='MULTIPLY')
+    L.new(named("tpms_side", 'FLOAT'), swapped.inputs[0])
+    swapped.inputs[1].default_value = -1.0
+    shell_turned = node("GeometryNodeStoreNamedAttribute", data_type='FLOAT', domain='FACE')
+    shell_turned.inputs["Name"].default_value = "tpms_side"
+    L.new(shell.outputs["Geometry"], shell_turned.inputs["Geometry"])
+    L.new(swapped.outputs[0], shell_turned.inputs["Value"])
+    patch = switch(gi.outputs["Thickness"], patch, shell.outputs["Geometry"])
+    turned = switch(gi.outputs["Thickness"], turned, shell_turned.outputs[0])
+
     info = node("GeometryNodeObjectInfo")
     L.new(gi.outputs["Operations"], info.inputs["Object"])
     turn = named("tpms_turn", 'BOOLEAN')
@@ -173,14 +196,29 @@ def _build_group() -> bpy.types.NodeTree:
 
     welded = node("GeometryNodeObjectInfo")  # the helper mesh that weld.py keeps welded (original space)
     L.new(gi.outputs["Welded"], welded.inputs["Object"])
-    module_out = switch(gi.outputs["Weld"], module, welded.outputs["Geometry"])
-    lattice_out = switch(gi.outputs["Weld"], lattice, welded.outputs["Geometry"])
-    shown = switch(gi.outputs["Lattice"], switch(gi.outputs["Module"], patch, module_out), lattice_out)
+
+    def level(module_flag, lattice_flag, weld_flag, rims):
+        """The shown level, and the rims where it ends (a helper in the surface's space)."""
+        module_out = switch(gi.outputs[weld_flag], module, welded.outputs["Geometry"])
+        lattice_out = switch(gi.outputs[weld_flag], lattice, welded.outputs["Geometry"])
+        join = node("GeometryNodeJoinGeometry")
+        rim = node("GeometryNodeObjectInfo")
+        L.new(gi.outputs[rims], rim.inputs["Object"])
+        nothing = node("GeometryNodeMeshLine")  # no rims without a thickness
+        nothing.inputs["Count"].default_value = 0
+        L.new(switch(gi.outputs["Thickness"], nothing.outputs[0], rim.outputs["Geometry"]), join.inputs["Geometry"])
+        L.new(switch(gi.outputs[lattice_flag], switch(gi.outputs[module_flag], patch, module_out), lattice_out),
+              join.inputs["Geometry"])
+        return join.outputs[0]
+
+    # The viewport shows its level (which may fall back); a render always the level asked for.
+    shown = level("Module", "Lattice", "Weld", "Rims")
+    shown_render = level("Render Module", "Render Lattice", "Render Weld", "Render Rims")
 
     # Render: realized, the mirrored copies' faces flipped back to agree with their normals.
     viewport = node("GeometryNodeIsViewport")
     render = node("GeometryNodeRealizeInstances")
-    L.new(shown, render.inputs[0])
+    L.new(shown_render, render.inputs[0])
     unmirror = node("GeometryNodeFlipFaces")
     L.new(render.outputs[0], unmirror.inputs["Mesh"])
     L.new(named("tpms_mirror", 'BOOLEAN'), unmirror.inputs["Selection"])
@@ -190,7 +228,11 @@ def _build_group() -> bpy.types.NodeTree:
         L.new(realized, remove.inputs["Geometry"])
         remove.inputs["Name"].default_value = name
         realized = remove.outputs[0]
-    L.new(switch(viewport.outputs[0], realized, shown), go.inputs[0])
+    out = switch(viewport.outputs[0], realized, shown)
+    material = node("GeometryNodeSetMaterial")  # the presentation render's material, on its own copy
+    L.new(out, material.inputs["Geometry"])
+    L.new(gi.outputs["Material"], material.inputs["Material"])
+    L.new(switch(gi.outputs["Use Material"], out, material.outputs[0]), go.inputs[0])
     for i, n in enumerate(N):
         n.location = (200 * (i % 8), -150 * (i // 8))
     return nt
@@ -245,12 +287,25 @@ def ensure_stack(obj) -> bpy.types.Modifier:
     nt = ensure_group()
     if mod.node_group is not nt:
         mod.node_group = nt
-    sol = obj.modifiers.get(SOLIDIFY_NAME)
-    if sol is None:
-        sol = obj.modifiers.new(SOLIDIFY_NAME, 'SOLIDIFY')
-        sol.offset = 0.0
-        sol.use_even_offset = True
+    old = obj.modifiers.get(SOLIDIFY_NAME)
+    if old is not None and old.type == 'SOLIDIFY':
+        obj.modifiers.remove(old)
     return mod
+
+
+def _simulation(obj):
+    """The surface's simulation for its helpers (None when its settings cannot be used)."""
+    sim = registry.cached(obj)
+    if sim is None:
+        try:
+            sim, _ = registry.load_simulation(obj, settings_from_props(obj.tpms))
+        except Exception:  # settings that cannot be used: no helpers
+            return None
+    return sim
+
+
+def _thickness(props) -> float:
+    return float(props.thickness) if props.use_solidify and props.thickness > 0 else 0.0
 
 
 def welded_object(obj, shown: str):
@@ -258,14 +313,26 @@ def welded_object(obj, shown: str):
     props = obj.tpms
     if not props.weld or shown == "PATCH" or not props.uid:
         return None
-    sim = registry.cached(obj)
+    sim = _simulation(obj)
     if sim is None:
-        try:
-            sim, _ = registry.load_simulation(obj, settings_from_props(props))
-        except Exception:  # settings that cannot be used: show nothing welded
-            return None
+        return None
     counts = (props.lattice_x, props.lattice_y, props.lattice_z) if shown == "LATTICE" else (1, 1, 1)
-    return weld.update_welded(props.uid, sim, counts)
+    return weld.update_welded(props.uid, sim, counts, _thickness(props))
+
+
+def thickness_objects(obj, shown: str, shown_render: str, welded_render: bool) -> dict:
+    """The shell and rim helpers for the node group's inputs (empty rims where none are needed)."""
+    props = obj.tpms
+    t = _thickness(props)
+    sim = _simulation(obj) if t > 0 and props.uid else None
+    if sim is None:
+        return {"Thickness": False}
+    counts = (props.lattice_x, props.lattice_y, props.lattice_z)
+    welded_view = props.weld and shown != "PATCH"  # the welded solid has its own rims
+    return {"Thickness": True, "Shell": thickness.update_shell(props.uid, sim, t),
+            "Rims": thickness.update_rims(props.uid, "Rims", sim, t, None if welded_view else shown, counts),
+            "Render Rims": thickness.update_rims(props.uid, "Render Rims", sim, t,
+                                                 None if welded_render else shown_render, counts)}
 
 
 def update_stack(obj, triangles: int | None = None) -> str:
@@ -276,9 +343,14 @@ def update_stack(obj, triangles: int | None = None) -> str:
     if triangles is None:
         triangles = len(obj.data.polygons)
     shown = effective_display(props, triangles)
+    shown_render = props.display  # a render never falls back
+    welded_render = bool(props.weld) and shown_render == shown and shown != "PATCH"
     size = float(props.size)
     cell = load_cell(props.cell)
     values = {
+        "Render Module": shown_render in ("MODULE", "LATTICE"),
+        "Render Lattice": shown_render == "LATTICE",
+        "Render Weld": welded_render,
         "Operations": operations_object(props.cell, size),
         "Module": shown in ("MODULE", "LATTICE"),
         "Lattice": shown == "LATTICE",
@@ -290,6 +362,7 @@ def update_stack(obj, triangles: int | None = None) -> str:
         "Count Z": int(props.lattice_z),
     }
     values.update(zip(("Flip X", "Flip Y", "Flip Z"), copy_orientation(load_cell(props.cell))[2]))
+    values.update(thickness_objects(obj, shown, shown_render, welded_render))
     changed = False
     for name, value in values.items():
         key = ids[name]
@@ -303,11 +376,6 @@ def update_stack(obj, triangles: int | None = None) -> str:
         if not same:
             mod[key] = value
             changed = True
-    sol = obj.modifiers[SOLIDIFY_NAME]
-    if sol.show_viewport != props.use_solidify or sol.show_render != props.use_solidify:
-        sol.show_viewport = sol.show_render = props.use_solidify
-    if abs(sol.thickness - props.thickness) > 1e-12:
-        sol.thickness = props.thickness
     seams = not props.weld and shown != "PATCH"
     if seams != ("custom_normal" in obj.data.attributes):
         sim = registry.cached(obj)

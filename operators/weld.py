@@ -2,9 +2,11 @@
 
 ``core.symmetry.reflect`` gives the welded faces and, for every welded vertex, which copy of which
 patch vertex it is (module, group element, patch vertex).  That map only changes with the patch's
-topology (or its seam masks, or the lattice counts); each tick only moves vertices:
-``R_g p_v + t_g + m * period``, one gather and one einsum, written through the attribute API into a
-helper mesh that the node group shows through Object Info.  No Merge by Distance anywhere.
+topology (or its seam masks, the lattice counts, or thickness on/off); each tick only moves
+vertices: ``R_g p_v + t_g + m * period``, one gather and one einsum, written through the attribute
+API into a helper mesh that the node group shows through Object Info.  No Merge by Distance
+anywhere.  With a thickness the helper is the closed solid (``core.structure.structure_mesh``):
+each tick moves its sheets to ``x ± (t/2)·sign·R_g n_v`` with the patch's seam normals ``n``.
 """
 
 from __future__ import annotations
@@ -15,8 +17,9 @@ import numpy as np
 from . import cache
 
 
-def helper_object(uid: str) -> bpy.types.Object:
-    name = f"TPMS Welded {uid[:8]}"
+def helper_object(uid: str, kind: str = "Welded") -> bpy.types.Object:
+    """A helper mesh object of a surface (never in a scene; the node group reads it by Object Info)."""
+    name = f"TPMS {kind} {uid[:8]}"
     obj = bpy.data.objects.get(name)
     if obj is None or obj.type != 'MESH':
         obj = bpy.data.objects.new(name, bpy.data.meshes.new(name))
@@ -24,48 +27,51 @@ def helper_object(uid: str) -> bpy.types.Object:
     return obj
 
 
-def _same(entry, state, counts) -> bool:
-    return (entry is not None and entry["counts"] == counts
+def _same(entry, state, counts, thick) -> bool:
+    return (entry is not None and entry["counts"] == counts and entry["thick"] == thick
             and np.array_equal(entry["triangles"], state.triangles)
             and np.array_equal(entry["on_faces"], state.on_faces)
             and np.array_equal(entry["on_segments"], state.on_segments))
 
 
-def update_welded(uid: str, sim, counts: tuple[int, int, int]) -> bpy.types.Object:
-    """The helper object with the welded module/lattice of the simulation's current state."""
-    from ..core.symmetry import reflect, symmetry_group
+def update_welded(uid: str, sim, counts: tuple[int, int, int], thickness: float = 0.0) -> bpy.types.Object:
+    """The helper object with the welded module/lattice (a solid with ``thickness`` > 0) of the current state."""
+    from ..core.shell import copy_signs
+    from ..core.structure import structure_mesh
+    from ..core.symmetry import reflect, seam_normals, symmetry_group
+    from .mesh_sync import plain_mesh_attributes, write_structure
 
     obj = helper_object(uid)
     mesh = obj.data
     state = sim.state
+    thick = thickness > 0
     entry = cache.get(uid, "welded")
     group = symmetry_group(sim.cell)
-    rebuild = not _same(entry, state, counts) or len(mesh.vertices) != len(entry["source"]) \
-        or len(mesh.polygons) != len(entry["faces"])
+    rebuild = not _same(entry, state, counts, thick) or len(mesh.vertices) != entry["vertices"] \
+        or len(mesh.polygons) != entry["faces"]
     if rebuild:
         welded = reflect(sim.cell, state, sim.size, counts)
+        structure = structure_mesh(sim.cell, state, sim.size, counts, thickness, welded)
         modules = np.stack(np.unravel_index(np.arange(counts[0] * counts[1] * counts[2]), counts), axis=1)
-        entry = {"counts": counts, "triangles": state.triangles.copy(), "on_faces": state.on_faces.copy(),
-                 "on_segments": state.on_segments.copy(), "faces": welded.faces.astype(np.int32),
-                 "source": welded.source,
-                 "offset": (modules[welded.source[:, 0]] * sim.cell.lattice_period * sim.size
-                            + group.matrices[welded.source[:, 1], :3, 3] * sim.size),
-                 "flat": welded.source[:, 1] * len(state.positions) + welded.source[:, 2]}
+        m, g, v = welded.source.T
+        entry = {"counts": counts, "thick": thick, "triangles": state.triangles.copy(),
+                 "on_faces": state.on_faces.copy(), "on_segments": state.on_segments.copy(),
+                 "vertices": len(structure.vertices), "faces": len(structure.faces),
+                 "offset": (modules[m] * sim.cell.lattice_period * sim.size + group.matrices[g, :3, 3] * sim.size),
+                 "flat": g * len(state.positions) + v,
+                 "sign": copy_signs(sim.cell, state, counts)[m * group.order + g]}
         cache.put(uid, "welded", entry)
-        faces = entry["faces"]
         mesh.clear_geometry()
-        mesh.vertices.add(len(welded.vertices))
-        mesh.loops.add(faces.size)
-        mesh.polygons.add(len(faces))
-        mesh.attributes["position"].data.foreach_set("vector", np.ascontiguousarray(welded.vertices, np.float32).ravel())
-        mesh.attributes[".corner_vert"].data.foreach_set("value", faces.ravel())
-        mesh.polygons.foreach_set("loop_start", np.arange(0, faces.size, 3, dtype=np.int32))
-        mesh.update(calc_edges=True)
+        write_structure(mesh, structure.vertices, structure.edges, structure.faces, structure.corner_edges)
+        plain_mesh_attributes(mesh, structure)
         return obj
     rot = group.matrices[:, :3, :3]
     copies = np.einsum("gij,vj->gvi", rot, state.positions).reshape(-1, 3)
     vertices = copies[entry["flat"]] + entry["offset"]
+    if thick:
+        normals = np.einsum("gij,vj->gvi", rot, seam_normals(sim.cell, state)).reshape(-1, 3)[entry["flat"]]
+        half = (0.5 * thickness * entry["sign"])[:, None] * normals
+        vertices = np.concatenate([vertices + half, vertices - half])
     mesh.attributes["position"].data.foreach_set("vector", np.ascontiguousarray(vertices, np.float32).ravel())
     mesh.update()
     return obj
-

@@ -8,7 +8,7 @@ from ..core import estimate
 from ..core.settings import MODE_FIELDS
 from ..core.errors import SettingsError
 from ..core.settings import mode_unavailable
-from ..operators import plots, registry
+from ..operators import plots, registry, thickness
 from ..operators.grow import running_session
 from ..operators.props_settings import settings_from_props
 from ..operators.surface import active_surface
@@ -155,8 +155,14 @@ class TPMS_PT_reflect(TPMS_PT_sub, bpy.types.Panel):
         col.prop(props, "lattice_z")
         layout.prop(props, "weld")
         toggled(layout, props, "use_solidify", "thickness", "Thickness", text="")
+        limit = thickness.bound(active_surface(context))
+        if props.use_solidify and limit is not None:
+            over = props.thickness > limit
+            layout.label(text=f"{'Over' if over else 'Within'} the fold bound: thickness ≤ {limit:.4g}",
+                         icon='ERROR' if over else 'CHECKMARK')
         if props.display_effective and props.display_effective != props.display:
-            layout.label(text=f"Showing {props.display_effective.lower()}: too many faces", icon='INFO')
+            layout.label(text=f"Viewport shows the {props.display_effective.lower()}: too many faces "
+                              f"(renders show the {props.display.lower()})", icon='INFO')
 
 
 class TPMS_PT_analysis(TPMS_PT_sub, bpy.types.Panel):
@@ -193,6 +199,7 @@ class TPMS_PT_bake(TPMS_PT_sub, bpy.types.Panel):
         layout.prop(props, "bake_struts")
         toggled(layout, props, "record_stages", "record_every", "Record Stages")
         layout.operator("tpms.bake", icon='MESH_DATA')
+        layout.operator("tpms.render_presentation", icon='RENDER_STILL')
 
 
 classes = (TPMS_PT_main, TPMS_PT_cell, TPMS_PT_growth, TPMS_PT_solver, TPMS_PT_reflect, TPMS_PT_analysis,

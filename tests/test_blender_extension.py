@@ -66,8 +66,7 @@ def test_add_surface_seeds_the_cell_at_the_cursor(scene):
     assert obj.tpms.is_surface and obj.tpms.cell == "P"
     assert len(obj.data.vertices) == 5 and len(obj.data.polygons) == 4
     assert tuple(obj.location) == (1.0, 2.0, 3.0)
-    assert [m.type for m in obj.modifiers] == ['NODES', 'SOLIDIFY']
-    assert not obj.modifiers["TPMS Thickness"].show_viewport
+    assert [m.type for m in obj.modifiers] == ['NODES']
 
 
 @pytest.mark.parametrize("cell", ["P", "D"])
@@ -161,18 +160,6 @@ def test_the_stack_works_in_the_objects_own_space(scene):
     obj.tpms.weld = True
     co = evaluated_positions(obj)
     assert len(co) and np.abs(co).max() <= a / 2 * (1 + 1e-6) and co.min(axis=0)[0] < -a / 4
-
-
-def test_thickness_is_an_optional_solidify_at_the_end(scene):
-    obj = grown_surface(steps=300)
-    obj.tpms.weld = True
-    faces, _ = realized_faces(obj)
-    obj.tpms.use_solidify = True
-    obj.tpms.thickness = 0.05
-    assert obj.modifiers[-1].type == 'SOLIDIFY' and obj.modifiers[-1].show_viewport
-    assert abs(obj.modifiers[-1].thickness - 0.05) < 1e-7
-    thick, _ = realized_faces(obj)
-    assert thick >= 2 * faces
 
 
 def test_display_falls_back_when_the_face_count_is_too_high(scene, monkeypatch):
@@ -274,16 +261,18 @@ def test_bake_gives_plain_objects_with_the_expected_face_counts(scene):
     assert bpy.ops.tpms.bake() == {'FINISHED'}
     (lattice,) = set(bpy.data.objects) - before
     assert len(lattice.modifiers) == 0 and len(lattice.data.polygons) == 48 * T * 4
-    assert len(obj.data.polygons) == T and len(obj.modifiers) == 2  # the surface stays as it was
+    assert len(obj.data.polygons) == T and len(obj.modifiers) == 1  # the surface stays as it was
 
 
 def test_the_bake_cap_refuses_an_oversized_lattice(scene, monkeypatch):
     obj = grown_surface(steps=400)
-    monkeypatch.setattr(ext("operators.bake"), "BAKE_FACE_LIMIT", 48 * len(obj.data.polygons) * 7)
+    bake = ext("operators.bake")  # memory for 7 modules' faces: a 2x2x2 lattice does not fit
+    monkeypatch.setattr(bake, "available_memory", lambda: 48 * len(obj.data.polygons) * 7 * bake.BYTES_PER_FACE
+                        / bake.MEMORY_SHARE)
     obj.tpms.bake_what = 'LATTICE'
     obj.tpms.lattice_x = obj.tpms.lattice_y = obj.tpms.lattice_z = 2
     before = len(bpy.data.objects)
-    with pytest.raises(RuntimeError, match="more than the limit"):
+    with pytest.raises(RuntimeError, match="more than the .* the available memory allows"):
         bpy.ops.tpms.bake()
     assert len(bpy.data.objects) == before
 

@@ -156,3 +156,38 @@ def test_a_rerun_replaces_the_previous_output(tmp_path):
         assert run_cli("grow", "--mode", "thesis", "--quality", "draft", "--seed", seed, "--out", str(out)).returncode == 0
     assert json.loads((out / "report.json").read_text())["settings"]["seed"] == 2
     assert [p.name for p in tmp_path.iterdir()] == ["o"]
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--render", "{tmp}/x.jpg"], "the picture is a PNG, its name must end in .png"),
+    (["--render", "{tmp}/no/x.png"], "does not exist"),
+    (["--render", "{tmp}/x.png", "--resolution", "big"], "--resolution big: expected WxH"),
+    (["--render", "{tmp}/x.png", "--resolution", "8x8"], "each side must be 16 to 8192 pixels"),
+    (["--render", "{tmp}/x.png", "--samples", "0"], "--samples 0: must be 1 to 4096"),
+    (["--render", "{tmp}/x.png", "--lattice", "11"], "--lattice 11: must be 1 to 10"),
+    (["--render", "{tmp}/x.png", "--thickness", "nan"], "--thickness nan: must be at least 0"),
+    (["--render", "{tmp}/x.png", "--engine", "povray"], "argument --engine: invalid choice"),
+])
+def test_bad_render_options_get_one_line_and_exit_2_before_growing(tmp_path, args, message):
+    result = run_cli("grow", "--preset", "P-thesis-draft", *[a.format(tmp=tmp_path) for a in args],
+                     "--out", str(tmp_path / "out"))
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("tpms_grower: error: ") and message in lines[0], result.stderr
+    assert list(tmp_path.iterdir()) == [], "no output folder, no picture"
+
+
+def test_grow_render_writes_a_presentation_png_headless(tmp_path):
+    bpy = pytest.importorskip("bpy")
+    picture = tmp_path / "P.png"
+    result = run_cli("grow", "--preset", "P-thesis", "--render", str(picture), "--resolution", "160x120",
+                     "--samples", "4", "--out", str(tmp_path / "out"))
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert f"wrote {picture}" in result.stderr and (tmp_path / "out" / "report.json").exists()
+    img = bpy.data.images.load(str(picture))
+    assert tuple(img.size) == (160, 120)
+    px = np.empty(160 * 120 * 4, np.float32)
+    img.pixels.foreach_get(px)
+    rgb = px.reshape(120, 160, 4)[..., :3]
+    structure = np.abs(rgb - rgb[0, 0]).max(axis=2) > 0.1
+    assert 0.08 < structure.mean() < 0.9  # not blank, framed

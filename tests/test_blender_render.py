@@ -1,0 +1,196 @@
+"""Rendered pixels, headless (real bpy, small images): the thick live stack renders as its baked
+solid does (no black inner shell), a lattice renders whole (no fallback at render), and the
+presentation render writes a framed, non-blank PNG and leaves the user's scene as it was."""
+
+import numpy as np
+import pytest
+
+import bpy  # noqa: I001
+from blender_helpers import add_surface, ext, extension, scene  # noqa: F401
+from mathutils import Vector
+
+SIZE = (160, 120)
+
+
+def grown(cell="P", display="MODULE", **props):
+    obj = add_surface(cell=cell, mode="SOAP")
+    obj.tpms.display = display
+    for key, value in props.items():
+        setattr(obj.tpms, key, value)
+    assert bpy.ops.tpms.grow(steps=40) == {'FINISHED'}
+    return obj
+
+
+def load_png(path) -> np.ndarray:
+    """(h, w, 3) float RGB of a PNG, top row first."""
+    img = bpy.data.images.load(str(path))
+    w, h = img.size
+    px = np.empty(w * h * 4, np.float32)
+    img.pixels.foreach_get(px)
+    bpy.data.images.remove(img)
+    return px.reshape(h, w, 4)[::-1, :, :3]
+
+
+def frame(lo, hi, view=Vector((1.0, -1.35, 0.95)), ortho=False):
+    """A camera in the current scene framing the box (lo, hi) from ``view``; a sun light; a grey world."""
+    presentation = ext("operators.presentation")
+    sc = bpy.context.scene
+    data = bpy.data.cameras.new("test camera")
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    centre = Vector(((lo + hi) / 2).tolist())
+    view = view.normalized()
+    if ortho:
+        data.type, data.ortho_scale = 'ORTHO', float(np.max(hi - lo)) * 1.1
+        distance = float(np.linalg.norm(hi - lo)) * 2
+    else:
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        distance = presentation.framing_distance(corners, data, *SIZE)[0]
+    data.clip_start, data.clip_end = distance * 1e-3, distance * 10
+    cam = bpy.data.objects.new("test camera", data)
+    cam.matrix_world = presentation._look_at(centre + view * distance, centre)
+    sc.collection.objects.link(cam)
+    sc.camera = cam
+    sun = bpy.data.objects.new("test sun", bpy.data.lights.new("test sun", 'SUN'))
+    sun.data.energy = 3.0
+    sun.matrix_world = presentation._look_at(centre + Vector((0.4, -1.0, 1.3)) * distance, centre)
+    sc.collection.objects.link(sun)
+    sc.world = bpy.data.worlds.new("test world")
+    sc.world.color = (0.5, 0.5, 0.5)  # the world's colour without nodes (Workbench and Cycles)
+
+
+def render(tmp_path, engine, name, samples=4, size=SIZE) -> np.ndarray:
+    sc = bpy.context.scene
+    r = sc.render
+    r.engine = engine
+    r.resolution_x, r.resolution_y, r.resolution_percentage = *size, 100
+    r.image_settings.file_format = 'PNG'
+    r.filepath = str(tmp_path / f"{name}.png")
+    sc.view_settings.view_transform = 'Standard'
+    if engine == 'CYCLES':
+        sc.cycles.device, sc.cycles.samples, sc.cycles.use_denoising = 'CPU', samples, False
+        sc.cycles.seed = 1
+    else:
+        sc.display.shading.light, sc.display.shading.color_type = 'STUDIO', 'SINGLE'
+        sc.display.shading.background_type = 'WORLD'
+    assert bpy.ops.render.render(write_still=True) == {'FINISHED'}
+    return load_png(r.filepath)
+
+
+def background_mask(img: np.ndarray, tolerance=0.03) -> np.ndarray:
+    """Pixels of the background colour (the corner's)."""
+    return np.abs(img - img[0, 0]).max(axis=2) <= tolerance
+
+
+def luminance(img):
+    return img @ np.array([0.2126, 0.7152, 0.0722])
+
+
+@pytest.mark.parametrize("engine", ['BLENDER_WORKBENCH', 'CYCLES'])
+def test_the_thick_live_stack_renders_as_its_baked_solid_with_no_black_inner_shell(scene, tmp_path, engine):
+    obj = grown(use_solidify=True, thickness=0.04 * 2.0)
+    a = obj.tpms.size
+    obj.tpms.thickness = 0.04 * a
+    frame((-a / 2,) * 3, (a / 2,) * 3)
+    live = render(tmp_path, engine, "live")
+    assert bpy.ops.tpms.bake() == {'FINISHED'}
+    (solid,) = [o for o in bpy.data.objects if o.name.endswith("module solid")]
+    obj.hide_render = True
+    baked = render(tmp_path, engine, "baked")
+    structure = ~background_mask(baked)
+    assert 0.1 < structure.mean() < 0.9  # the module is in the picture
+    assert np.array_equal(structure, ~background_mask(live)) or \
+        (structure ^ ~background_mask(live)).mean() < 0.002  # the same silhouette
+    dark_live = (luminance(live) < 0.08) & structure
+    dark_baked = (luminance(baked) < 0.08) & structure
+    # no region renders near-black on the live stack where the baked solid does not
+    assert (dark_live & ~dark_baked).sum() <= 0.002 * structure.sum()
+    difference = np.abs(live - baked).mean()
+    assert difference < (0.01 if engine == 'BLENDER_WORKBENCH' else 0.03), difference
+    del solid
+
+
+def test_a_4x4x4_lattice_renders_whole_with_16_module_columns_in_an_axis_view(scene, tmp_path, monkeypatch):
+    """The render path never falls back: seen along z (orthographic, framing exactly the lattice's
+    4a x 4a), the 64 modules stand in 16 columns; every column's square is covered alike and at
+    least as much as the one module's square (more: the modules behind fill the corners a lone
+    module leaves open), so the lattice covers over 16 times the module's pixels.  (The thesis's
+    coarse net keeps the 64 modules quick to render.)"""
+    obj = add_surface(cell="P", mode="THESIS")
+    assert bpy.ops.tpms.grow(steps=1000) == {'FINISHED'}
+    obj.tpms.lattice_x = obj.tpms.lattice_y = obj.tpms.lattice_z = 4
+    a = obj.tpms.size
+    monkeypatch.setitem(ext("operators.display").VIEW_FACE_LIMIT, False, 48 * len(obj.data.polygons) * 2)
+    sc = bpy.context.scene
+    frame((-a / 2, -a / 2, -a / 2), (3.5 * a, 3.5 * a, 3.5 * a), view=Vector((0.0, 0.0, 1.0)), ortho=True)
+    sc.camera.data.ortho_scale = 4 * a
+    side = 256
+
+    def coverage(name):
+        sc.render.resolution_x = sc.render.resolution_y = side
+        img = render(tmp_path, 'BLENDER_WORKBENCH', name, size=(side, side))
+        covered = ~background_mask(img, 0.15)
+        return covered.reshape(4, side // 4, 4, side // 4).mean(axis=(1, 3))  # per module square
+
+    obj.tpms.display = 'MODULE'
+    one = coverage("module")
+    obj.tpms.display = 'LATTICE'
+    assert obj.tpms.display_effective == 'MODULE'  # the viewport shows one module ...
+    many = coverage("lattice")
+    module_square = one.max()
+    assert module_square > 0.3 and np.sort(one.ravel())[-2] < 0.05 * module_square  # one square only
+    assert many.min() >= module_square and many.max() - many.min() < 0.02 * many.max()  # ... a render all 16
+    assert many.sum() / one.sum() >= 16
+
+
+def scene_state():
+    sc = bpy.context.scene
+    return (sorted(o.name for o in bpy.data.objects), sorted(o.name for o in sc.objects), sc.camera,
+            sc.world, sorted(s.name for s in bpy.data.scenes), sorted(w.name for w in bpy.data.worlds),
+            sorted(c.name for c in bpy.data.cameras), sorted(m.name for m in bpy.data.materials),
+            sorted(lt.name for lt in bpy.data.lights), len(bpy.data.node_groups))
+
+
+@pytest.mark.parametrize("engine, cell, display, extra", [
+    ('CYCLES', "P", "MODULE", {}),
+    ('WORKBENCH', "D", "LATTICE", {"use_solidify": True}),
+    ('WORKBENCH', "P", "PATCH", {"struts": True}),
+])
+def test_the_presentation_render_writes_a_framed_png_and_leaves_the_scene_as_it_was(scene, tmp_path, engine,
+                                                                                     cell, display, extra):
+    struts = extra.pop("struts", False)
+    obj = grown(cell, display, **extra)
+    user_cam = bpy.data.objects.new("user camera", bpy.data.cameras.new("user camera"))
+    bpy.context.scene.collection.objects.link(user_cam)
+    bpy.context.scene.camera = user_cam
+    bpy.context.scene.world = bpy.data.worlds.new("user world")
+    before = scene_state()
+    path = tmp_path / "picture.png"
+    assert bpy.ops.tpms.render_presentation(filepath=str(path), engine=engine, resolution=SIZE, samples=4,
+                                            struts=struts) == {'FINISHED'}
+    assert scene_state() == before and bpy.context.scene.camera == user_cam
+    assert obj.tpms.is_surface and len(obj.modifiers) == 1
+    img = load_png(path)
+    assert img.shape == (SIZE[1], SIZE[0], 3)
+    structure = ~background_mask(img, 0.1)  # the world is uniform; 0.1 passes few-sample noise
+    rows, cols = np.flatnonzero(structure.any(axis=1)), np.flatnonzero(structure.any(axis=0))
+    # not blank, and framed: the structure spans most of the frame's height or width, touching no edge
+    assert structure.mean() > 0.08
+    assert max((rows[-1] - rows[0] + 1) / SIZE[1], (cols[-1] - cols[0] + 1) / SIZE[0]) > 0.6
+    assert rows[0] > 0 and cols[0] > 0 and rows[-1] < SIZE[1] - 1 and cols[-1] < SIZE[0] - 1
+    # the two labyrinths are coloured apart: both colours are on the picture
+    colours = img[structure]
+    warm = (colours[:, 0] > colours[:, 2] + 0.05).mean()
+    cool = (colours[:, 2] > colours[:, 0] + 0.05).mean()
+    if engine == 'CYCLES':  # (Workbench shows one colour)
+        assert warm > 0.05 and cool > 0.05, (warm, cool)
+
+
+def test_presentation_render_refuses_bad_input_in_one_line(scene, tmp_path, monkeypatch):
+    obj = grown()
+    before = scene_state()
+    with pytest.raises(RuntimeError, match="folder does not exist"):
+        bpy.ops.tpms.render_presentation(filepath=str(tmp_path / "no" / "x.png"))
+    monkeypatch.setattr(ext("operators.presentation"), "STRUT_FACE_LIMIT", 1000)
+    with pytest.raises(RuntimeError, match="struts .* as tubes"):
+        bpy.ops.tpms.render_presentation(filepath=str(tmp_path / "x.png"), struts=True)
+    assert scene_state() == before and "struts" in obj.tpms.status and not (tmp_path / "x.png").exists()
