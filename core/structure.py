@@ -45,6 +45,15 @@ def _patch_edges(triangles: np.ndarray):
     return edges, uses == 1, corner
 
 
+def patch_mesh(state: NetState) -> StructureMesh:
+    """The patch alone as mesh arrays (its own edges and corner edges)."""
+    tris = state.triangles.astype(np.int64)
+    edges, _, corner = _patch_edges(tris)
+    vertices = state.positions.astype(np.float32)
+    return StructureMesh(vertices, tris.astype(np.int32), edges.astype(np.int32), corner.astype(np.int32), None,
+                         len(edges), vertices)
+
+
 def structure_mesh(cell: Cell, state: NetState, size: float, counts=(1, 1, 1), thickness: float = 0.0,
                    welded: WeldedMesh | None = None) -> StructureMesh:
     """The welded module or lattice (``counts``), as a surface or (``thickness`` > 0) a closed solid."""

@@ -14,6 +14,7 @@ import bpy
 
 from ..core.errors import GROWTH_ERRORS
 from ..core.simulation import Simulation
+from ..core.structure import patch_mesh
 from . import registry, stack
 from .bake import bake_objects, plain_mesh
 from .props_settings import settings_from_props
@@ -47,12 +48,12 @@ def _repair(obj) -> list[str]:
         return []
     shown = obj.tpms.display_effective or obj.tpms.display
     if shown == 'PATCH':
-        made = [bpy.data.objects.new(f"{obj.name} patch", plain_mesh(f"{obj.name} patch", sim.state.positions,
-                                                                      sim.state.triangles))]
+        made = [bpy.data.objects.new(f"{obj.name} patch", plain_mesh(f"{obj.name} patch", patch_mesh(sim.state)))]
         made[0].matrix_world = obj.matrix_world.copy()
         (obj.users_collection[0] if obj.users_collection else bpy.context.scene.collection).objects.link(made[0])
     else:
-        made = bake_objects(obj, sim, shown, False)
+        thickness = float(obj.tpms.thickness) if obj.tpms.use_solidify else 0.0
+        made = bake_objects(obj, sim, shown, False, thickness)
     made[0].name = f"{obj.name} converted"
     registry.remember(registry.ensure_uid(obj), sim)
     registry.write(obj, sim, force_topology=True)

@@ -100,3 +100,11 @@ def test_the_patch_shell_and_its_rims_close_the_patch(grown):
     assert (uses == 2).all() and not repeated
     # the patch alone is open on every generator
     assert len(open_copies(sim.cell, (1, 1, 1), "PATCH")) == len(sim.cell.generators)
+
+
+def test_the_patch_mesh_has_the_patch_and_its_edges(grown):
+    from tpms_grower.core.structure import patch_mesh
+
+    mesh = patch_mesh(grown.state)
+    assert np.array_equal(mesh.faces, grown.state.triangles)
+    assert_edges_are_the_faces_edges(mesh)
