@@ -82,7 +82,7 @@ def main():
     stack = sys.modules[MODULE + ".operators.stack"]
     size = 2.0
     rows = []
-    weld = importlib.import_module(MODULE + ".operators.weld")
+    cache = importlib.import_module(MODULE + ".operators.cache")
     for label, n_side in (("1k", 32), ("2.6k", 51), ("10k", 100), ("100k", 316)):
         sim = synthetic_state(ext, n_side, size)
         mesh = bpy.data.meshes.new("bench")
@@ -110,7 +110,7 @@ def main():
                     evaluate(obj)
 
                 def topology():
-                    weld.forget(obj.tpms.uid)  # the seam map is rebuilt too (core.symmetry.reflect)
+                    cache.put(obj.tpms.uid, "welded", None)  # the seam map is rebuilt too (core.symmetry.reflect)
                     registry.write(obj, sim, force_topology=True)
                     stack.update_stack(obj, len(sim.state.triangles))
                     evaluate(obj)
