@@ -168,3 +168,17 @@ def test_a_modal_bake_runs_to_the_end_by_timer_events(scene):
         results.append(modal('TIMER', 'NOTHING'))
     assert results[-1] == {'FINISHED'} and len(results) == 5  # welding, arrays, mesh, objects, done
     assert len(bpy.data.objects) == objects + 1 and "baked" in op.report[-1][1]
+
+
+def test_a_render_over_the_memory_budget_is_announced_in_one_line(scene, monkeypatch, capsys):
+    obj = grown_p("LATTICE", lattice_x=3, lattice_y=3, lattice_z=3)
+    display = ext("operators.display")
+    faces = display.render_faces(obj.tpms, len(obj.data.polygons))
+    assert faces == 27 * 48 * len(obj.data.polygons)
+    monkeypatch.setattr(display, "available_memory", lambda: faces * display.RENDER_BYTES_PER_FACE)
+    assert display.render_memory_message(bpy.context.scene) == ""
+    monkeypatch.setattr(display, "available_memory", lambda: faces * display.RENDER_BYTES_PER_FACE // 2)
+    message = display.render_memory_message(bpy.context.scene)
+    assert f"{faces:,} faces" in message and "more than" in message and "\n" not in message
+    obj.tpms.use_solidify = True
+    assert display.render_faces(obj.tpms, len(obj.data.polygons)) == 2 * faces
