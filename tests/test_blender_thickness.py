@@ -30,18 +30,37 @@ def core_counts(obj, counts):
 
 
 class _Capture(bpy.types.RenderEngine):
-    """Counts the surface's faces in the render depsgraph; renders nothing."""
+    """Reads the surface's mesh from the render depsgraph (world positions, triangles, corner normals,
+    the side of each face); renders nothing."""
 
     bl_idname = "TPMS_TEST_FACES"
     bl_label = "TPMS test faces"
     target = ""
     faces = None
+    arrays = None
 
     def render(self, depsgraph):
         assert depsgraph.mode == 'RENDER'
         ev = bpy.data.objects[type(self).target].evaluated_get(depsgraph)
-        type(self).faces = len(ev.to_mesh().polygons)
+        mesh = ev.to_mesh()
+        type(self).faces = len(mesh.polygons)
+        co, tris, normals = mesh_arrays_with_normals(mesh)
+        world = np.array(ev.matrix_world)
+        type(self).arrays = (co @ world[:3, :3].T + world[:3, 3], tris, normals, face_side(mesh))
         ev.to_mesh_clear()
+
+
+def mesh_arrays_with_normals(mesh):
+    from test_blender_stack import mesh_arrays as stack_arrays
+
+    return stack_arrays(mesh)
+
+
+def face_side(mesh):
+    side = np.zeros(len(mesh.polygons), np.float32)
+    if "tpms_side" in mesh.attributes:
+        mesh.attributes["tpms_side"].data.foreach_get("value", side)
+    return side
 
 
 def render_faces(obj):
@@ -53,7 +72,7 @@ def render_faces(obj):
         sc.camera = cam
         sc.render.engine = _Capture.bl_idname
         sc.render.resolution_x = sc.render.resolution_y = 8
-        _Capture.target, _Capture.faces = obj.name, None
+        _Capture.target, _Capture.faces, _Capture.arrays = obj.name, None, None
         bpy.ops.render.render()
         return _Capture.faces
     finally:
@@ -182,3 +201,34 @@ def test_a_render_over_the_memory_budget_is_announced_in_one_line(scene, monkeyp
     assert f"{faces:,} faces" in message and "more than" in message and "\n" not in message
     obj.tpms.use_solidify = True
     assert display.render_faces(obj.tpms, len(obj.data.polygons)) == 2 * faces
+
+
+@pytest.mark.parametrize("cell, display, counts", [("P", "MODULE", (1, 1, 1)), ("D", "MODULE", (1, 1, 1)),
+                                                   ("D", "LATTICE", (2, 1, 1))])
+def test_the_thick_render_is_one_closed_solid_wound_outwards_and_smooth_across_seams(scene, cell, display, counts):
+    """Merged by distance, the realized thick stack closes into exactly the baked solid: every edge
+    once each way; every face wound as its normals point; the sheets' copies agree on each seam
+    vertex's normal (the rims are flat, apart)."""
+    from test_blender_stack import SEAM_DEGREES, edge_uses, merged, winding_normals
+
+    obj = grown_p(display, cell=cell, lattice_x=counts[0], lattice_y=counts[1], lattice_z=counts[2])
+    a = obj.tpms.size
+    obj.tpms.use_solidify, obj.tpms.thickness = True, 0.02 * a
+    render_faces(obj)
+    co, tris, normals, side = _Capture.arrays
+    wind = winding_normals(co, tris)
+    assert np.einsum("fk,fck->fc", wind, normals).min() > 0  # no face wound against its normals
+    sim = ext("operators.registry").cached(obj)
+    solid = ext("core.structure").structure_mesh(sim.cell, sim.state, a, counts, 0.02 * a)
+    faces, count = merged(co, tris, 1e-6 * a)
+    assert count == len(solid.vertices)  # the merge closes exactly the baked solid's welds
+    forward, backward = edge_uses(faces)
+    assert (forward == 1).all() and (backward == 1).all()  # closed, wound alike across every seam
+    sheet = np.repeat(np.abs(side) == 1, 3)
+    unit = normals.reshape(-1, 3)[sheet]
+    unit /= np.linalg.norm(unit, axis=1)[:, None]
+    at = faces.ravel()[sheet]
+    mean = np.zeros((count, 3))
+    np.add.at(mean, at, unit)
+    mean /= np.maximum(np.linalg.norm(mean, axis=1), 1e-300)[:, None]
+    assert np.degrees(np.arccos(np.clip((unit * mean[at]).sum(axis=1), -1, 1))).max() < SEAM_DEGREES
