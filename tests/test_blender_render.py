@@ -105,7 +105,7 @@ def test_the_thick_live_stack_renders_as_its_baked_solid_with_no_black_inner_she
     # no region renders near-black on the live stack where the baked solid does not
     assert (dark_live & ~dark_baked).sum() <= 0.002 * structure.sum()
     difference = np.abs(live - baked).mean()
-    assert difference < (0.01 if engine == 'BLENDER_WORKBENCH' else 0.03), difference
+    assert difference < (0.002 if engine == 'BLENDER_WORKBENCH' else 0.01), difference  # measured 1e-5, 5e-4
     del solid
 
 
