@@ -34,7 +34,7 @@ def render_grown(sim, path: Path, engine: str, resolution: tuple[int, int], samp
     (folder / "tpms_grower").symlink_to(Path(__file__).resolve().parent, target_is_directory=True)
     bpy.ops.wm.read_homefile(use_empty=True)
     prefs = bpy.context.preferences
-    repo = prefs.extensions.repos.new(name=REPO, module=REPO, custom_directory=str(folder), source='USER')
+    prefs.extensions.repos.new(name=REPO, module=REPO, custom_directory=str(folder), source='USER')
     try:
         addon_utils.enable(MODULE, default_set=True, handle_error=None)
         ext = sys.modules[MODULE]
@@ -71,6 +71,7 @@ def render_grown(sim, path: Path, engine: str, resolution: tuple[int, int], samp
         return Path(written)
     finally:
         addon_utils.disable(MODULE, default_set=True, handle_error=None)
-        prefs.extensions.repos.remove(repo)
+        # the repository entry stays (removing one crashes bpy 4.2 at exit); it lives in the temporary
+        # user folder, removed with it
         shutil.rmtree(folder, ignore_errors=True)
         shutil.rmtree(user, ignore_errors=True)
