@@ -26,6 +26,15 @@ normals in 4.2-4.4 (stored relative to the faces, to about a degree) and leaves 
 winding of a negative-determinant copy in both; 4.2 drops custom normals in Realize Instances, so
 there the realized copies shade with their own normals (within about a degree at the seams).
 
+Thickness (operators/thickness.py): with it on, the copies are made of the "Shell" helper instead of
+the patch (both offset sheets, outward custom normals, ``tpms_side`` per face); its turned variant only
+swaps the sides, since a solid is not turned inside out.  The rims where the shown level ends come from
+the "Rims" helper, already placed in the surface's space.
+
+Render-true display: the viewport shows the level after the face-count fallback (Module, Lattice,
+Weld, Rims), a render the level asked for (Render Module, Render Lattice, Render Weld, Render Rims),
+through the Is Viewport switch.
+
 Welding uses the seam map core knows (``core.symmetry.reflect``), never Merge by Distance: weld.py
 keeps a helper mesh welded live (topology only when the patch's changes, positions each tick) and
 the group shows it through a second Object Info when Weld is on.  The live, unwelded view
