@@ -108,3 +108,19 @@ def test_the_patch_mesh_has_the_patch_and_its_edges(grown):
     mesh = patch_mesh(grown.state)
     assert np.array_equal(mesh.faces, grown.state.triangles)
     assert_edges_are_the_faces_edges(mesh)
+
+
+@pytest.mark.parametrize("name", ["NEOVIUS", "BATWING"])
+def test_the_cells_of_k_thicken_into_closed_solids_too(name):
+    sim = Simulation(load_preset(name)[1])
+    sim.run()
+    a, t = sim.size, 1e-3 * sim.size
+    solid = structure_mesh(sim.cell, sim.state, a, (1, 1, 1), t)
+    welded = reflect(sim.cell, sim.state, a, (1, 1, 1))
+    _, uses, repeated = edge_incidence(solid.faces)
+    assert (uses == 2).all() and not repeated
+    chi = mesh_topology(len(welded.vertices), welded.faces).euler_characteristic
+    assert mesh_topology(len(solid.vertices), solid.faces).euler_characteristic == 2 * chi
+    assert abs(signed_volume(solid.vertices.astype(float), solid.faces) / (total_area(welded.vertices, welded.faces) * t)
+               - 1) < 0.01
+    assert 0 < thickness_bound(sim.cell, sim.state, a) < a
