@@ -43,7 +43,7 @@ def child(what: str, n: int, struts: bool, thick: bool) -> dict:
     enable()
     bpy.ops.tpms.add_surface(cell="P", mode="SOAP")
     obj = bpy.context.active_object
-    bpy.ops.tpms.grow(steps=40)
+    bpy.ops.tpms.grow(steps=200)
     assert sys.modules[MODULE + ".operators.registry"].cached(obj).finished
     props = obj.tpms
     props.bake_what, props.bake_struts = what, struts

@@ -31,7 +31,7 @@ def main():
         bpy.ops.wm.read_homefile(use_empty=True)
         bpy.ops.tpms.add_surface(cell=cell, mode="SOAP")
         obj = bpy.context.active_object
-        bpy.ops.tpms.grow(steps=40)
+        bpy.ops.tpms.grow(steps=200)
         for engine in ("CYCLES", "WORKBENCH"):
             started = time.perf_counter()
             assert bpy.ops.tpms.render_presentation(filepath=str(out / f"{cell}-{engine}.png"),

@@ -17,7 +17,7 @@ def grown(cell="P", display="MODULE", **props):
     obj.tpms.display = display
     for key, value in props.items():
         setattr(obj.tpms, key, value)
-    assert bpy.ops.tpms.grow(steps=40) == {'FINISHED'}
+    assert bpy.ops.tpms.grow(steps=200) == {'FINISHED'}
     return obj
 
 

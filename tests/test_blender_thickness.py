@@ -16,7 +16,7 @@ def grown_p(display="MODULE", cell="P", **props):
     for key, value in props.items():
         setattr(obj.tpms, key, value)
     obj.tpms.display = display
-    assert bpy.ops.tpms.grow(steps=40) == {'FINISHED'}
+    assert bpy.ops.tpms.grow(steps=200) == {'FINISHED'}
     assert ext("operators.registry").cached(obj).finished
     return obj
 
