@@ -45,13 +45,18 @@ def _patch_edges(triangles: np.ndarray):
     return edges, uses == 1, corner
 
 
-def patch_mesh(state: NetState) -> StructureMesh:
-    """The patch alone as mesh arrays (its own edges and corner edges)."""
-    tris = state.triangles.astype(np.int64)
+def triangle_mesh(vertices: np.ndarray, triangles: np.ndarray) -> StructureMesh:
+    """Any triangle mesh as mesh arrays, its edges and corner edges found from its triangles."""
+    tris = np.asarray(triangles, np.int64)
     edges, _, corner = _patch_edges(tris)
-    vertices = state.positions.astype(np.float32)
+    vertices = np.asarray(vertices, np.float32)
     return StructureMesh(vertices, tris.astype(np.int32), edges.astype(np.int32), corner.astype(np.int32), None,
                          len(edges), vertices)
+
+
+def patch_mesh(state: NetState) -> StructureMesh:
+    """The patch alone as mesh arrays (its own edges and corner edges)."""
+    return triangle_mesh(state.positions, state.triangles)
 
 
 def structure_mesh(cell: Cell, state: NetState, size: float, counts=(1, 1, 1), thickness: float = 0.0,

@@ -22,8 +22,9 @@ from bpy.props import FloatProperty, IntProperty, StringProperty
 from ..core.errors import GROWTH_ERRORS, SettingsError
 from ..core.fabrication import FabricationSettings, make_kit
 from ..core.fabrication.export import SPECIAL, class_names, strut_table, write_parts
+from ..core.structure import triangle_mesh
 from . import cache, registry
-from .bake import BAKE_FACE_LIMIT, plain_mesh
+from .bake import face_cap, plain_mesh
 from .props_settings import settings_from_props
 from .surface import SurfaceOperator, active_surface
 
@@ -224,16 +225,16 @@ class TPMS_OT_bake_parts(SurfaceOperator, bpy.types.Operator):
         try:
             kit, message = surface_kit(obj)
             edges = kit.struts.edges
-            faces = len(edges) * 2 * TUBE_SIDES
-            if faces > BAKE_FACE_LIMIT:
+            faces, cap = len(edges) * 2 * TUBE_SIDES, face_cap()
+            if faces > cap:
                 raise SettingsError(f"the struts as tubes would make {faces:,} faces, more than the limit of "
-                                    f"{BAKE_FACE_LIMIT:,}: rationalize a coarser net")
+                                    f"{cap:,} the available memory allows: rationalize a coarser net")
         except GROWTH_ERRORS as exc:
             return self.refuse(exc, obj)
         cls, _, actual, _ = strut_table(kit)
         radius = obj.tpms.parts_tube_radius * float(np.mean(actual))
         verts, tris, owner = strut_tubes(kit.struts.mesh.vertices, edges, radius)
-        mesh = plain_mesh(f"{obj.name} struts", verts, tris)
+        mesh = plain_mesh(f"{obj.name} struts", triangle_mesh(verts, tris))
         names = class_names(len(kit.rationalized.classes.nominal))
         for c, name in enumerate(names):
             mesh.materials.append(class_material(f"TPMS strut {name}", CLASS_COLOURS[c % len(CLASS_COLOURS)]))
