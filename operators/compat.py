@@ -1,8 +1,36 @@
-"""What differs between the Blender versions the extension supports (4.2 LTS to 5.x), in one place."""
+"""What differs between the Blender versions the extension supports (4.2 LTS to the newest), in one place.
+
+Each difference is a fact measured in those versions and tested in tests/test_blender_compat.py;
+the rest of the extension uses only these names, never ``bpy.app.version``.
+"""
+
+from __future__ import annotations
 
 import bpy
 
-FREE_NORMALS = bpy.app.version >= (4, 5, 0)  # custom normals as a float3 "custom_normal" point attribute
+# 4.5+: custom normals are a free float3 "custom_normal" point attribute, which Flip Faces keeps as
+# they are; 4.2-4.4 store them relative to the faces (set through normals_split_custom_set_*), so
+# Flip Faces negates them, and Realize Instances drops them in 4.2.
+FREE_NORMALS = bpy.app.version >= (4, 5, 0)
+
+# 5.3 (and later): a Geometry Nodes modifier's inputs are RNA properties under
+# ``modifier.properties.inputs.<identifier>.value``; before, ID properties ``modifier[identifier]``.
+MODIFIER_INPUTS_AS_RNA = "properties" in bpy.types.NodesModifier.bl_rna.properties
+
+
+def modifier_input(mod, identifier: str):
+    """The value of a Geometry Nodes modifier's input (None where it has none)."""
+    if MODIFIER_INPUTS_AS_RNA:
+        item = getattr(mod.properties.inputs, identifier, None)
+        return None if item is None else item.value
+    return mod.get(identifier)
+
+
+def set_modifier_input(mod, identifier: str, value) -> None:
+    if MODIFIER_INPUTS_AS_RNA:
+        getattr(mod.properties.inputs, identifier).value = value
+    else:
+        mod[identifier] = value
 
 
 def eevee_engine() -> str:

@@ -54,7 +54,7 @@ import numpy as np
 from ..core.cells import load_cell
 from ..core.symmetry import copy_orientation, symmetry_group
 from . import registry, thickness, weld
-from .compat import FREE_NORMALS  # custom normals a free attribute, which Flip Faces keeps (4.5+)
+from .compat import FREE_NORMALS, modifier_input, set_modifier_input
 from .display import effective_display
 from .props_settings import settings_from_props
 
@@ -377,13 +377,13 @@ def update_stack(obj, triangles: int | None = None) -> str:
         key = ids[name]
         if value is None:
             continue
-        current = mod.get(key)
+        current = modifier_input(mod, key)
         if isinstance(value, float):
             same = current is not None and abs(float(current) - value) <= 1e-12 * max(1.0, abs(value))
         else:
             same = current == value
         if not same:
-            mod[key] = value
+            set_modifier_input(mod, key, value)
             changed = True
     seams = not props.weld and shown != "PATCH"
     if seams != ("custom_normal" in obj.data.attributes):
