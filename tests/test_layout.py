@@ -7,8 +7,8 @@ import zipfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-BLENDER_EXT = Path(importlib.util.find_spec("bpy").submodule_search_locations[0]) / \
-    "5.0/scripts/addons_core/bl_pkg/cli/blender_ext.py"
+BLENDER_EXT = next(Path(importlib.util.find_spec("bpy").submodule_search_locations[0]).glob(
+    "*/scripts/addons_core/bl_pkg/cli/blender_ext.py"))  # under the bpy's own version folder
 
 
 def test_core_never_imports_blender_modules():

@@ -1,0 +1,122 @@
+"""The Linux zip installed as a user would: into a Blender whose Python has no scipy of its own.
+
+The Blender is a second virtual environment with only the running one's ``bpy`` and numpy (made once,
+beside it, as ``bpy-only/``); each step runs in its own process of it, with a temporary
+``BLENDER_USER_RESOURCES``: install the zip from disk and enable it, add a surface, grow, bake, save;
+reopen in a new process and grow on; uninstall.
+"""
+
+import importlib.metadata
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PY = f"python{sys.version_info.major}.{sys.version_info.minor}"
+MODULE = "bl_ext.user_default.tpms_grower"
+
+INSTALL_AND_GROW = """
+import json, sys
+import bpy, numpy
+zip_path, blend = sys.argv[1:]
+assert bpy.ops.extensions.package_install_files(filepath=zip_path, repo="user_default", enable_on_install=True) \\
+    == {'FINISHED'}
+import scipy, scipy.sparse.linalg, scipy.spatial
+assert bpy.ops.tpms.add_surface(cell='P', mode='SOAP') == {'FINISHED'}
+obj = bpy.context.active_object
+assert bpy.ops.tpms.grow(steps=3) == {'FINISHED'}
+before = set(bpy.data.objects)
+assert bpy.ops.tpms.bake(what='MODULE') == {'FINISHED'}
+(baked,) = set(bpy.data.objects) - before
+bpy.ops.wm.save_userpref()  # the preferences a user's Blender keeps: the extension enabled
+bpy.ops.wm.save_as_mainfile(filepath=blend)
+print("RESULT", json.dumps({"enabled": "%s" in bpy.context.preferences.addons, "scipy": scipy.__file__,
+                            "numpy": numpy.__file__, "vertices": len(obj.data.vertices),
+                            "triangles": len(obj.data.polygons), "baked": len(baked.data.polygons),
+                            "modifiers": len(baked.modifiers)}))
+""" % MODULE
+
+REOPEN_GROW_UNINSTALL = """
+import json, sys
+import bpy
+bpy.ops.wm.read_userpref()  # Blender reads them at start-up; bpy as a module starts with the defaults
+bpy.ops.wm.open_mainfile(filepath=sys.argv[1])
+enabled = "%s" in bpy.context.preferences.addons
+obj = bpy.data.objects["TPMS P"]
+bpy.context.view_layer.objects.active = obj
+glue = sys.modules["%s.operators.glue"]
+assert bpy.ops.tpms.grow(steps=2) == {'FINISHED'}
+iteration = glue.cached(obj).iteration
+import scipy
+scipy_file = scipy.__file__
+repos = bpy.context.preferences.extensions.repos
+index = next(i for i, r in enumerate(repos) if r.module == "user_default")
+assert bpy.ops.extensions.package_uninstall(repo_index=index, pkg_id="tpms_grower") == {'FINISHED'}
+print("RESULT", json.dumps({"enabled": enabled, "iteration": iteration, "vertices": len(obj.data.vertices),
+                            "scipy": scipy_file, "after": "%s" in bpy.context.preferences.addons}))
+""" % (MODULE, MODULE, MODULE)
+
+
+@pytest.fixture(scope="session")
+def bpy_only(tmp_path_factory):
+    """The python of an environment with this one's bpy and numpy and nothing else (made on first use)."""
+    bpy_version, numpy_version = importlib.metadata.version("bpy"), np.__version__
+    env = Path(sys.prefix) / "bpy-only"
+    stamp = env / f".tpms-bpy-{bpy_version}-numpy-{numpy_version}"
+    if not stamp.exists():
+        subprocess.run([sys.executable, "-m", "venv", "--clear", str(env)], check=True)
+        subprocess.run([env / "bin" / "python", "-m", "pip", "install", "--quiet", "--disable-pip-version-check",
+                        f"bpy=={bpy_version}", f"numpy=={numpy_version}"], check=True)
+        stamp.touch()
+    python = env / "bin" / "python"
+    probe = subprocess.run([python, "-c", "import scipy"], capture_output=True, text=True)
+    assert probe.returncode != 0 and "No module named 'scipy'" in probe.stderr  # no scipy of its own
+    return python
+
+
+@pytest.fixture(scope="session")
+def linux_zip(tmp_path_factory):
+    """The Linux zip as tools/build_extension.py builds it (the wheels cached in wheels/)."""
+    out = tmp_path_factory.mktemp("dist")
+    result = subprocess.run([sys.executable, str(ROOT / "tools" / "build_extension.py"), "--platform", "linux-x64",
+                             "--output-dir", str(out), "--staging-dir", str(tmp_path_factory.mktemp("stage"))],
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    (zip_path,) = out.glob("tpms_grower-*-linux_x64.zip")
+    return zip_path
+
+
+def in_blender(python, user: Path, script: str, *args) -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    env.update(HOME=str(user), BLENDER_USER_RESOURCES=str(user))
+    result = subprocess.run([python, "-c", script, *map(str, args)], capture_output=True, text=True, cwd=user, env=env)
+    lines = [line for line in result.stdout.splitlines() if line.startswith("RESULT ")]
+    assert result.returncode == 0 and lines, result.stdout[-3000:] + result.stderr[-3000:]
+    return json.loads(lines[-1].removeprefix("RESULT "))
+
+
+def test_the_linux_zip_installs_grows_reopens_and_uninstalls_in_a_blender_without_scipy(bpy_only, linux_zip,
+                                                                                        tmp_path):
+    user = tmp_path / "blender-user"
+    user.mkdir()
+    blend = tmp_path / "grown.blend"
+    first = in_blender(bpy_only, user, INSTALL_AND_GROW, linux_zip, blend)
+    site = user / "extensions" / ".local" / "lib" / PY / "site-packages"
+    assert first["enabled"]
+    assert Path(first["scipy"]).is_relative_to(site)  # the zip's own wheel, unpacked for this Python
+    assert Path(first["numpy"]).is_relative_to(bpy_only.parents[1])  # Blender's numpy, not bundled
+    assert first["vertices"] > 5 and first["baked"] == 48 * first["triangles"] and first["modifiers"] == 0
+
+    second = in_blender(bpy_only, user, REOPEN_GROW_UNINSTALL, blend)
+    assert second["enabled"] and Path(second["scipy"]).is_relative_to(site)
+    assert second["iteration"] == 5  # resumed where the saved file stopped, grown on by 2
+    assert second["vertices"] > 5
+    assert not second["after"]
+    left = sorted(str(p.relative_to(user)) for p in user.rglob("*") if "tpms" in p.name or "scipy" in p.name)
+    assert left == []
+    assert not (user / "extensions" / "user_default" / "tpms_grower").exists()
