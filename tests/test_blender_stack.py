@@ -10,7 +10,7 @@ Two views of the same stack, both evaluated headless in real bpy:
 For each: every face's winding normal agrees with its corner (custom) normals, and after merging
 coincident vertices (1e-6·a) every interior edge is used once in each direction -- the copies are
 wound alike across every seam, and the merge closes exactly the seams core's welded module closes --
-and the copies meeting at a seam vertex agree on its normal (exactly in 4.5+, see SEAM_DEGREES).
+and the copies meeting at a seam vertex agree on its normal (exactly in 4.5+, see seam_degrees).
 """
 
 import numpy as np
@@ -136,7 +136,8 @@ def edge_uses(tris):
 # custom normals are a free attribute (4.5+); 4.2-4.4 store them relative to the faces (Flip Faces, which
 # turns the half-turn copies of D over, moves them up to about 1.2 degrees) and Realize Instances drops
 # them (realized copies shade with their own normals, about 0.8 degrees off at the seams here).
-SEAM_DEGREES = 0.1 if bpy.app.version >= (4, 5, 0) else 2.0
+def seam_degrees() -> float:
+    return 0.1 if ext("operators.compat").FREE_NORMALS else 2.0
 
 
 def assert_consistently_oriented(obj, co, tris, normals, counts):
@@ -164,7 +165,7 @@ def assert_consistently_oriented(obj, co, tris, normals, counts):
     mean = np.zeros((count, 3))
     np.add.at(mean, faces.ravel(), unit)
     mean /= np.linalg.norm(mean, axis=1)[:, None]
-    assert np.degrees(np.arccos(np.clip((unit * mean[faces.ravel()]).sum(axis=1), -1, 1))).max() < SEAM_DEGREES
+    assert np.degrees(np.arccos(np.clip((unit * mean[faces.ravel()]).sum(axis=1), -1, 1))).max() < seam_degrees()
 
 
 CASES = [("P", "MODULE", (1, 1, 1)), ("D", "MODULE", (1, 1, 1)),

@@ -112,6 +112,8 @@ def test_the_bundled_scipy_is_the_one_pinned_for_each_python():
     dependencies = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
     assert f"scipy=={tool.SCIPY['3.11']}; python_version < '3.13'" in dependencies
     assert f"scipy=={tool.SCIPY['3.13']}; python_version >= '3.13'" in dependencies
+    # Blender 4.2.0 ignores the Python tag and unpacks the higher version: it must be the cp311 wheel
+    assert tuple(map(int, tool.SCIPY["3.11"].split("."))) > tuple(map(int, tool.SCIPY["3.13"].split(".")))
     for (python, _), name in tool.WHEELS.items():
         tag = "cp" + python.replace(".", "")
         assert name.startswith(f"scipy-{tool.SCIPY[python]}-{tag}-{tag}-")

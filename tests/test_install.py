@@ -9,8 +9,10 @@ reopen in a new process and grow on; uninstall.
 import importlib.metadata
 import json
 import os
+import signal
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +35,6 @@ assert bpy.ops.tpms.grow(steps=3) == {'FINISHED'}
 before = set(bpy.data.objects)
 assert bpy.ops.tpms.bake(what='MODULE') == {'FINISHED'}
 (baked,) = set(bpy.data.objects) - before
-bpy.ops.wm.save_userpref()  # the preferences a user's Blender keeps: the extension enabled
 bpy.ops.wm.save_as_mainfile(filepath=blend)
 print("RESULT", json.dumps({"enabled": "%s" in bpy.context.preferences.addons, "scipy": scipy.__file__,
                             "numpy": numpy.__file__, "vertices": len(obj.data.vertices),
@@ -43,10 +44,13 @@ print("RESULT", json.dumps({"enabled": "%s" in bpy.context.preferences.addons, "
 
 REOPEN_GROW_UNINSTALL = """
 import json, sys
-import bpy
-bpy.ops.wm.read_userpref()  # Blender reads them at start-up; bpy as a module starts with the defaults
+import bpy, addon_utils
+# Blender's start-up enables the add-ons its saved preferences list; bpy as a module starts with the
+# defaults (and 4.2.0's crashes in wm.read_userpref), so the installed extension is enabled by name.
+addon_utils.enable("%s", default_set=True, handle_error=None)
 bpy.ops.wm.open_mainfile(filepath=sys.argv[1])
 enabled = "%s" in bpy.context.preferences.addons
+where = sys.modules["%s"].__file__
 obj = bpy.data.objects["TPMS P"]
 bpy.context.view_layer.objects.active = obj
 glue = sys.modules["%s.operators.glue"]
@@ -57,9 +61,9 @@ scipy_file = scipy.__file__
 repos = bpy.context.preferences.extensions.repos
 index = next(i for i, r in enumerate(repos) if r.module == "user_default")
 assert bpy.ops.extensions.package_uninstall(repo_index=index, pkg_id="tpms_grower") == {'FINISHED'}
-print("RESULT", json.dumps({"enabled": enabled, "iteration": iteration, "vertices": len(obj.data.vertices),
+print("RESULT", json.dumps({"enabled": enabled, "where": where, "iteration": iteration, "vertices": len(obj.data.vertices),
                             "scipy": scipy_file, "after": "%s" in bpy.context.preferences.addons}))
-""" % (MODULE, MODULE, MODULE)
+""" % ((MODULE,) * 5)
 
 
 @pytest.fixture(scope="session")
@@ -91,32 +95,99 @@ def linux_zip(tmp_path_factory):
     return zip_path
 
 
-def in_blender(python, user: Path, script: str, *args) -> dict:
+MINIMAL_EXTENSION = {
+    "blender_manifest.toml": 'schema_version = "1.0.0"\nid = "minimal"\nversion = "1.0.0"\nname = "Minimal"\n'
+                             'tagline = "One property with an update callback"\nmaintainer = "TPMS Grower tests"\n'
+                             'type = "add-on"\nblender_version_min = "4.2.0"\nlicense = ["SPDX:GPL-3.0-or-later"]\n'
+                             'wheels = ["./wheels/minimalwheel-1.0-py3-none-any.whl"]\n',
+    "__init__.py": "import bpy\n\n\nclass MinimalSettings(bpy.types.PropertyGroup):\n"
+                   "    size: bpy.props.FloatProperty(update=lambda self, context: None)\n\n\n"
+                   "def register():\n    bpy.utils.register_class(MinimalSettings)\n\n\n"
+                   "def unregister():\n    bpy.utils.unregister_class(MinimalSettings)\n",
+}
+MINIMAL_WHEEL = {
+    "minimalwheel/__init__.py": "",
+    "minimalwheel-1.0.dist-info/METADATA": "Metadata-Version: 2.1\nName: minimalwheel\nVersion: 1.0\n",
+    "minimalwheel-1.0.dist-info/WHEEL": "Wheel-Version: 1.0\nRoot-Is-Purelib: true\nTag: py3-none-any\n",
+    "minimalwheel-1.0.dist-info/top_level.txt": "minimalwheel\n",
+    "minimalwheel-1.0.dist-info/RECORD": "",
+}
+INSTALL_AND_UNINSTALL = """
+import sys, bpy
+assert bpy.ops.extensions.package_install_files(filepath=sys.argv[1], repo="user_default", enable_on_install=True) \\
+    == {'FINISHED'}
+import minimalwheel
+index = next(i for i, r in enumerate(bpy.context.preferences.extensions.repos) if r.module == "user_default")
+assert bpy.ops.extensions.package_uninstall(repo_index=index, pkg_id="minimal") == {'FINISHED'}
+print("RESULT {}")
+"""
+
+
+def in_blender(python, user: Path, script: str, *args) -> tuple[int, dict]:
+    """Run ``script`` in a new process of that Blender: its exit code and what it printed after RESULT."""
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     env.update(HOME=str(user), BLENDER_USER_RESOURCES=str(user))
     result = subprocess.run([python, "-c", script, *map(str, args)], capture_output=True, text=True, cwd=user, env=env)
     lines = [line for line in result.stdout.splitlines() if line.startswith("RESULT ")]
-    assert result.returncode == 0 and lines, result.stdout[-3000:] + result.stderr[-3000:]
-    return json.loads(lines[-1].removeprefix("RESULT "))
+    assert lines, result.stdout[-3000:] + result.stderr[-3000:]
+    return result.returncode, json.loads(lines[-1].removeprefix("RESULT "))
+
+
+@pytest.fixture(scope="session")
+def blender_own_uninstall(bpy_only, tmp_path_factory):
+    """What this Blender does on uninstalling a minimal extension (one property with an update callback,
+    one pure-Python wheel): (exit code, paths left in its user folder).  bpy 4.2.0 segfaults at exit (in
+    bpy_class_free) and leaves the unpacked wheel; 5.0.1 and 5.3.1 exit 0 and leave nothing."""
+    from test_build_extension import tool
+
+    folder = tmp_path_factory.mktemp("minimal")
+    source = folder / "minimal"
+    (source / "wheels").mkdir(parents=True)
+    for name, text in MINIMAL_EXTENSION.items():
+        (source / name).write_text(text)
+    with zipfile.ZipFile(source / "wheels" / "minimalwheel-1.0-py3-none-any.whl", "w") as z:
+        for name, text in MINIMAL_WHEEL.items():
+            z.writestr(name, text)
+    subprocess.run([sys.executable, str(tool.blender_ext()), "build", "--source-dir", str(source), "--output-dir",
+                    str(folder)], check=True, capture_output=True)
+    user = folder / "user"
+    user.mkdir()
+    code, _ = in_blender(bpy_only, user, INSTALL_AND_UNINSTALL, folder / "minimal-1.0.0.zip")
+    return code, left_behind(user, "minimal")
+
+
+def left_behind(user: Path, *names) -> list[str]:
+    """The paths under the user folder named after the extension or its wheels."""
+    return sorted(str(p.relative_to(user)) for p in user.rglob("*") if any(n in p.name for n in names))
 
 
 def test_the_linux_zip_installs_grows_reopens_and_uninstalls_in_a_blender_without_scipy(bpy_only, linux_zip,
-                                                                                        tmp_path):
+                                                                                        tmp_path, request):
     user = tmp_path / "blender-user"
     user.mkdir()
     blend = tmp_path / "grown.blend"
-    first = in_blender(bpy_only, user, INSTALL_AND_GROW, linux_zip, blend)
+    code, first = in_blender(bpy_only, user, INSTALL_AND_GROW, linux_zip, blend)
+    assert code == 0
     site = user / "extensions" / ".local" / "lib" / PY / "site-packages"
     assert first["enabled"]
     assert Path(first["scipy"]).is_relative_to(site)  # the zip's own wheel, unpacked for this Python
     assert Path(first["numpy"]).is_relative_to(bpy_only.parents[1])  # Blender's numpy, not bundled
     assert first["vertices"] > 5 and first["baked"] == 48 * first["triangles"] and first["modifiers"] == 0
 
-    second = in_blender(bpy_only, user, REOPEN_GROW_UNINSTALL, blend)
+    code, second = in_blender(bpy_only, user, REOPEN_GROW_UNINSTALL, blend)
     assert second["enabled"] and Path(second["scipy"]).is_relative_to(site)
+    assert Path(second["where"]).is_relative_to(user / "extensions" / "user_default" / "tpms_grower")
     assert second["iteration"] == 5  # resumed where the saved file stopped, grown on by 2
     assert second["vertices"] > 5
     assert not second["after"]
-    left = sorted(str(p.relative_to(user)) for p in user.rglob("*") if "tpms" in p.name or "scipy" in p.name)
-    assert left == []
     assert not (user / "extensions" / "user_default" / "tpms_grower").exists()
+    left = left_behind(user, "tpms", "scipy")
+    if code == 0 and left == []:
+        return
+    # Every step was done and reported.  What remains may only be what Blender itself does for any
+    # extension: crash at exit, leave the unpacked wheels (never anything of the extension's own).
+    own_code, own_left = request.getfixturevalue("blender_own_uninstall")
+    assert code == 0 or code == own_code == -signal.SIGSEGV
+    own_leaves_its_wheel = any(p.startswith(f"extensions/.local/lib/{PY}/site-packages/minimalwheel") for p in own_left)
+    assert left == [] or (own_leaves_its_wheel and all(Path(user, p).is_relative_to(site) and "scipy" in p
+                                                       for p in left))

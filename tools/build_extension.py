@@ -5,9 +5,11 @@
 
 Blender ships numpy but not scipy.  Blender 4.2-5.0 run Python 3.11 with numpy 1.26.4; 5.1 and later
 run Python 3.13 (the ``bpy`` packages require numpy >=1.26,<2 for 5.1.0 and >=2.2,<3 from 5.1.1 on).
-So every zip carries two scipy wheels: 1.15.3 for cp311 (numpy >=1.23.5,<2.5) and 1.17.1 for cp313
-(numpy >=1.26.4,<2.7, the one release that covers both numpy lines of 5.1+).  Blender installs the
-wheel that matches its own Python and skips the other.
+So every zip carries two scipy wheels, both declaring numpy >=1.26.4,<2.7: 1.17.1 for cp311 and
+1.17.0 for cp313.  Blender 5.0 installs the wheel that matches its own Python and skips the other;
+Blender 4.2.0 matches wheels by platform only ("TODO: Match Python & ABI tags" in its bl_pkg) and
+of two wheels of one name unpacks the higher version, so the cp311 wheel must be the newer release
+(a zip with cp311 1.15.3 and cp313 1.17.1 installed the cp313 scipy on 4.2.0, which could not load).
 
 1. ``pip download`` the pinned wheels (``WHEELS``) into ``--wheel-dir`` (default ``wheels/``,
    git-ignored; files already there are reused);
@@ -36,17 +38,18 @@ import zipfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-# scipy per Python of Blender: the version and the exact wheel for each Blender platform.
-SCIPY = {"3.11": "1.15.3", "3.13": "1.17.1"}
+# scipy per Python of Blender: the version and the exact wheel for each Blender platform.  The cp311
+# release must stay above the cp313 one (Blender 4.2.0 unpacks the higher version of the two).
+SCIPY = {"3.11": "1.17.1", "3.13": "1.17.0"}
 WHEELS = {
-    ("3.11", "linux-x64"): "scipy-1.15.3-cp311-cp311-manylinux_2_17_x86_64.manylinux2014_x86_64.whl",
-    ("3.11", "windows-x64"): "scipy-1.15.3-cp311-cp311-win_amd64.whl",
-    ("3.11", "macos-arm64"): "scipy-1.15.3-cp311-cp311-macosx_12_0_arm64.whl",
-    ("3.11", "macos-x64"): "scipy-1.15.3-cp311-cp311-macosx_10_13_x86_64.whl",
-    ("3.13", "linux-x64"): "scipy-1.17.1-cp313-cp313-manylinux_2_27_x86_64.manylinux_2_28_x86_64.whl",
-    ("3.13", "windows-x64"): "scipy-1.17.1-cp313-cp313-win_amd64.whl",
-    ("3.13", "macos-arm64"): "scipy-1.17.1-cp313-cp313-macosx_12_0_arm64.whl",
-    ("3.13", "macos-x64"): "scipy-1.17.1-cp313-cp313-macosx_10_14_x86_64.whl",
+    ("3.11", "linux-x64"): "scipy-1.17.1-cp311-cp311-manylinux_2_27_x86_64.manylinux_2_28_x86_64.whl",
+    ("3.11", "windows-x64"): "scipy-1.17.1-cp311-cp311-win_amd64.whl",
+    ("3.11", "macos-arm64"): "scipy-1.17.1-cp311-cp311-macosx_12_0_arm64.whl",
+    ("3.11", "macos-x64"): "scipy-1.17.1-cp311-cp311-macosx_10_14_x86_64.whl",
+    ("3.13", "linux-x64"): "scipy-1.17.0-cp313-cp313-manylinux_2_27_x86_64.manylinux_2_28_x86_64.whl",
+    ("3.13", "windows-x64"): "scipy-1.17.0-cp313-cp313-win_amd64.whl",
+    ("3.13", "macos-arm64"): "scipy-1.17.0-cp313-cp313-macosx_12_0_arm64.whl",
+    ("3.13", "macos-x64"): "scipy-1.17.0-cp313-cp313-macosx_10_14_x86_64.whl",
 }
 PLATFORMS = ("linux-x64", "windows-x64", "macos-arm64", "macos-x64")
 # What pip may take for each Blender platform: Blender needs glibc 2.28 and macOS 11.2; scipy's
