@@ -13,8 +13,10 @@ import bpy
 # Flip Faces negates them, and Realize Instances drops them in 4.2.
 FREE_NORMALS = bpy.app.version >= (4, 5, 0)
 
-# 5.3 (and later): a Geometry Nodes modifier's inputs are RNA properties under
-# ``modifier.properties.inputs.<identifier>.value``; before, ID properties ``modifier[identifier]``.
+# 5.2 and later (the RNA type GeometryNodesModifierInterface is in bpy 5.2.0 and 5.3.1, not in 5.0.1
+# or 5.1.0): a Geometry Nodes modifier's inputs are RNA properties under
+# ``modifier.properties.inputs.<identifier>.value``; 5.3.1 refuses the older ID properties
+# ``modifier[identifier]`` ("this type doesn't support IDProperties").
 MODIFIER_INPUTS_AS_RNA = "properties" in bpy.types.NodesModifier.bl_rna.properties
 
 

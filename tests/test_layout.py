@@ -34,6 +34,9 @@ def test_manifest_has_the_binding_fields():
     assert manifest["blender_version_min"] == "4.2.0"
     assert manifest["license"] == ["SPDX:GPL-3.0-or-later"]
     assert manifest["type"] == "add-on"
+    # the least permissions: files only (presets), each with its reason (Blender allows 64 characters)
+    assert list(manifest["permissions"]) == ["files"] and 0 < len(manifest["permissions"]["files"]) <= 64
+    assert "platforms" not in manifest and "wheels" not in manifest  # the build adds them per zip
 
 
 def test_blender_extension_tool_validates_and_builds_a_clean_zip(tmp_path):

@@ -120,7 +120,7 @@ def stage(wheel_dir: Path, staging: Path, platforms) -> None:
         raise BuildError("blender_manifest.toml must not list platforms or wheels: the build adds them")
     lines = [f"platforms = {toml_list(platforms)}", f"wheels = {toml_list('./wheels/' + n for n in names)}"]
     manifest = manifest.replace('  "/wheels/",\n', "")  # the staged zip carries them
-    head, sep, tail = manifest.partition("\n[build]")
+    head, sep, tail = manifest.partition("\n[")  # top-level keys go before the first table
     (staging / "blender_manifest.toml").write_text(head.rstrip() + "\n" + "\n".join(lines) + "\n" + sep + tail)
 
 
