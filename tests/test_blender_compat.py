@@ -42,7 +42,7 @@ def test_free_normals_is_whether_a_custom_normal_attribute_is_what_blender_shade
     assert shaded_by_attribute == compat.FREE_NORMALS
     # the extension's writer takes the API this Blender has: the same shading either way
     mesh, normals = tilted_quad()
-    ext("operators.glue").set_normals(mesh, normals)
+    ext("operators.mesh_sync").set_normals(mesh, normals)
     mesh.update()
     assert np.allclose(corner_normals(mesh), normals[corner_verts(mesh)], atol=1e-3)
 
@@ -50,7 +50,7 @@ def test_free_normals_is_whether_a_custom_normal_attribute_is_what_blender_shade
 def test_flip_faces_negates_custom_normals_exactly_where_they_are_not_free(scene):
     compat = ext("operators.compat")
     mesh, normals = tilted_quad()
-    ext("operators.glue").set_normals(mesh, normals)
+    ext("operators.mesh_sync").set_normals(mesh, normals)
     obj = bpy.data.objects.new("compat", mesh)
     bpy.context.scene.collection.objects.link(obj)
     tree = bpy.data.node_groups.new("compat flip", 'GeometryNodeTree')

@@ -53,9 +53,9 @@ enabled = "%s" in bpy.context.preferences.addons
 where = sys.modules["%s"].__file__
 obj = bpy.data.objects["TPMS P"]
 bpy.context.view_layer.objects.active = obj
-glue = sys.modules["%s.operators.glue"]
+registry = sys.modules["%s.operators.registry"]
 assert bpy.ops.tpms.grow(steps=2) == {'FINISHED'}
-iteration = glue.cached(obj).iteration
+iteration = registry.cached(obj).iteration
 import scipy
 scipy_file = scipy.__file__
 repos = bpy.context.preferences.extensions.repos
