@@ -29,3 +29,27 @@ def grown_thesis(thesis_settings):
     sim = Simulation(thesis_settings)
     sim.run()
     return sim
+
+
+_EXIT_STATUS = []
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _EXIT_STATUS.append(int(exitstatus))
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    """Where Blender was loaded, end with pytest's verdict before Blender's exit-time destructors run.
+
+    bpy 4.2.0 as a module segfaults in them (bpy_class_free, after Python is finalized) once an
+    extension with property update callbacks was removed -- a minimal extension does the same, see
+    test_install.blender_own_uninstall -- and so would turn a green run red.  Whether the extension
+    itself leaves Blender able to exit cleanly is tested in test_install, in processes of their own.
+    """
+    import sys
+
+    if "bpy" in sys.modules and _EXIT_STATUS:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_EXIT_STATUS[-1])
