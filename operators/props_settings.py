@@ -16,7 +16,7 @@ import bpy
 import numpy as np
 
 from ..core.errors import SettingsError
-from ..core.settings import Settings, check_cell_and_mode
+from ..core.settings import Settings, check_cell_and_mode, parse_preset_text
 
 
 def _floats(text: str, what: str) -> tuple[float, ...]:
@@ -119,9 +119,9 @@ def settings_from_props(props) -> Settings:
     names = {f.name for f in fields(Settings)}
     values = {}
     if props.extra_settings.strip():
-        try:
-            extra = json.loads(props.extra_settings)
-        except (ValueError, RecursionError) as exc:
+        try:  # bounded like a preset: Python 3.13's parser takes 5000 levels that 3.11's refuses
+            extra = parse_preset_text(props.extra_settings, "text")
+        except SettingsError as exc:
             raise SettingsError(f"extra settings are not JSON ({str(exc)[:120]})") from None
         if not isinstance(extra, dict):
             raise SettingsError("extra settings must be a JSON object of setting names and values")
