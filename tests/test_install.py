@@ -61,13 +61,14 @@ scipy_file = scipy.__file__
 repos = bpy.context.preferences.extensions.repos
 index = next(i for i, r in enumerate(repos) if r.module == "user_default")
 assert bpy.ops.extensions.package_uninstall(repo_index=index, pkg_id="tpms_grower") == {'FINISHED'}
-print("RESULT", json.dumps({"enabled": enabled, "where": where, "iteration": iteration, "vertices": len(obj.data.vertices),
-                            "scipy": scipy_file, "after": "%s" in bpy.context.preferences.addons}))
+print("RESULT", json.dumps({"enabled": enabled, "where": where, "iteration": iteration,
+                            "vertices": len(obj.data.vertices), "scipy": scipy_file,
+                            "after": "%s" in bpy.context.preferences.addons}))
 """ % ((MODULE,) * 5)
 
 
 @pytest.fixture(scope="session")
-def bpy_only(tmp_path_factory):
+def bpy_only():
     """The python of an environment with this one's bpy and numpy and nothing else (made on first use)."""
     bpy_version, numpy_version = importlib.metadata.version("bpy"), np.__version__
     env = Path(sys.prefix) / "bpy-only"

@@ -92,9 +92,9 @@ def download(wheel_dir: Path, platforms) -> None:
             if (wheel_dir / WHEELS[(python, platform)]).exists():
                 continue
             tags = [a for tag in PIP_PLATFORMS[platform] for a in ("--platform", tag)]
-            result = subprocess.run([sys.executable, "-m", "pip", "download", f"scipy=={version}", "--only-binary=:all:",
-                                     "--no-deps", "--python-version", python, *tags, "--dest", str(wheel_dir)],
-                                    capture_output=True, text=True)
+            result = subprocess.run([sys.executable, "-m", "pip", "download", f"scipy=={version}",
+                                     "--only-binary=:all:", "--no-deps", "--python-version", python, *tags,
+                                     "--dest", str(wheel_dir)], capture_output=True, text=True)
             if result.returncode != 0:
                 last = (result.stderr.strip().splitlines() or ["no output"])[-1]
                 raise BuildError(f"pip could not download scipy {version} for Python {python} on {platform}: {last}")
