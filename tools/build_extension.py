@@ -98,6 +98,9 @@ def download(wheel_dir: Path, platforms) -> None:
             if result.returncode != 0:
                 last = (result.stderr.strip().splitlines() or ["no output"])[-1]
                 raise BuildError(f"pip could not download scipy {version} for Python {python} on {platform}: {last}")
+            if not (wheel_dir / WHEELS[(python, platform)]).exists():
+                raise BuildError(f"pip downloaded scipy {version} for Python {python} on {platform}, "
+                                 f"but not the pinned {WHEELS[(python, platform)]}")
 
 
 def toml_list(values) -> str:
