@@ -13,6 +13,10 @@ import bpy
 # Flip Faces negates them, and Realize Instances drops them in 4.2.
 FREE_NORMALS = bpy.app.version >= (4, 5, 0)
 
+# Whether Realize Instances keeps a mesh's custom normals: bpy 4.2.0 drops them (the realized copies
+# shade with their own normals), 5.0.1 and 5.3.1 keep them; 4.3-4.4 (the old normals API) not measured.
+REALIZE_KEEPS_CUSTOM_NORMALS = FREE_NORMALS
+
 # 5.2 and later (the RNA type GeometryNodesModifierInterface is in bpy 5.2.0 and 5.3.1, not in 5.0.1
 # or 5.1.0): a Geometry Nodes modifier's inputs are RNA properties under
 # ``modifier.properties.inputs.<identifier>.value``; 5.3.1 refuses the older ID properties

@@ -69,6 +69,30 @@ def test_flip_faces_negates_custom_normals_exactly_where_they_are_not_free(scene
     assert (shaded > 0.9).all() if compat.FREE_NORMALS else (shaded < -0.9).all()
 
 
+def test_realize_instances_keeps_custom_normals_exactly_where_the_flag_says(scene):
+    compat = ext("operators.compat")
+    mesh, normals = tilted_quad()
+    ext("operators.mesh_sync").set_normals(mesh, normals)
+    obj = bpy.data.objects.new("compat", mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    tree = bpy.data.node_groups.new("compat realize", 'GeometryNodeTree')
+    tree.interface.new_socket("Geometry", in_out='INPUT', socket_type='NodeSocketGeometry')
+    tree.interface.new_socket("Geometry", in_out='OUTPUT', socket_type='NodeSocketGeometry')
+    gi, go = tree.nodes.new("NodeGroupInput"), tree.nodes.new("NodeGroupOutput")
+    instance = tree.nodes.new("GeometryNodeGeometryToInstance")
+    realize = tree.nodes.new("GeometryNodeRealizeInstances")
+    tree.links.new(gi.outputs[0], instance.inputs[0])
+    tree.links.new(instance.outputs[0], realize.inputs[0])
+    tree.links.new(realize.outputs[0], go.inputs[0])
+    obj.modifiers.new("realize", 'NODES').node_group = tree
+    ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    realized = ev.to_mesh()
+    kept = np.allclose(corner_normals(realized), normals[corner_verts(realized)], atol=1e-3)
+    flat = np.allclose(corner_normals(realized), (0, 0, 1), atol=1e-4)  # the faces' own normals
+    ev.to_mesh_clear()
+    assert (kept, flat) == ((True, False) if compat.REALIZE_KEEPS_CUSTOM_NORMALS else (False, True))
+
+
 def test_modifier_inputs_are_read_and_written_through_the_api_this_blender_has(scene):
     compat = ext("operators.compat")
     obj = bpy.data.objects.new("compat", bpy.data.meshes.new("compat"))
