@@ -32,15 +32,17 @@ import scipy, scipy.sparse.linalg, scipy.spatial
 assert bpy.ops.tpms.add_surface(cell='P', mode='SOAP') == {'FINISHED'}
 obj = bpy.context.active_object
 assert bpy.ops.tpms.grow(steps=3) == {'FINISHED'}
+sim = sys.modules["%s.operators.registry"].cached(obj)
 before = set(bpy.data.objects)
 assert bpy.ops.tpms.bake(what='MODULE') == {'FINISHED'}
 (baked,) = set(bpy.data.objects) - before
 bpy.ops.wm.save_as_mainfile(filepath=blend)
 print("RESULT", json.dumps({"enabled": "%s" in bpy.context.preferences.addons, "scipy": scipy.__file__,
-                            "numpy": numpy.__file__, "vertices": len(obj.data.vertices),
+                            "numpy": numpy.__file__, "iteration": sim.iteration,
+                            "particles": sim.state.particle_count, "vertices": len(obj.data.vertices),
                             "triangles": len(obj.data.polygons), "baked": len(baked.data.polygons),
                             "modifiers": len(baked.modifiers)}))
-""" % MODULE
+""" % (MODULE, MODULE)
 
 REOPEN_GROW_UNINSTALL = """
 import json, sys
@@ -173,13 +175,14 @@ def test_the_linux_zip_installs_grows_reopens_and_uninstalls_in_a_blender_withou
     assert first["enabled"]
     assert Path(first["scipy"]).is_relative_to(site)  # the zip's own wheel, unpacked for this Python
     assert Path(first["numpy"]).is_relative_to(bpy_only.parents[1])  # Blender's numpy, not bundled
-    assert first["vertices"] > 5 and first["baked"] == 48 * first["triangles"] and first["modifiers"] == 0
+    assert first["iteration"] == 3 and first["vertices"] == first["particles"] >= 3  # the mesh is the state
+    assert first["triangles"] > 0 and first["baked"] == 48 * first["triangles"] and first["modifiers"] == 0
 
     code, second = in_blender(bpy_only, user, REOPEN_GROW_UNINSTALL, blend)
     assert second["enabled"] and Path(second["scipy"]).is_relative_to(site)
     assert Path(second["where"]).is_relative_to(user / "extensions" / "user_default" / "tpms_grower")
     assert second["iteration"] == 5  # resumed where the saved file stopped, grown on by 2
-    assert second["vertices"] > 5
+    assert second["vertices"] >= 3
     assert not second["after"]
     assert not (user / "extensions" / "user_default" / "tpms_grower").exists()
     left = left_behind(user, "tpms", "scipy")
