@@ -51,7 +51,7 @@ def test_the_build_writes_four_zips_each_with_exactly_its_wheels_for_both_python
         wheels = sorted(n for n in names if n.startswith("wheels/"))
         assert wheels == sorted(f"wheels/{tool.WHEELS[(py, platform)]}" for py in ("3.11", "3.13"))
         assert any("-cp311-" in w for w in wheels) and any("-cp313-" in w for w in wheels)
-        assert manifest["permissions"] == {"files": "Reads preset files and saves your own presets as JSON"}
+        assert manifest["permissions"] == {"files": "Reads and saves presets (JSON), exports parts and cut lists"}
         generated = manifest["build"]["generated"]
         assert generated["platforms"] == [platform]
         assert sorted(generated["wheels"]) == sorted("./" + w for w in wheels)
