@@ -595,7 +595,7 @@ def even_out_spacing(patch: Patch, geo, rounds: int, band: float = 1.25, relax_i
 def remesh_stages(settings, L: float, spacing_rounds: int, final_relax: int) -> list:
     """A level's remeshing as steps ``step(patch, geo, counts) -> patch`` that a solver may run as
     separate iterations (each leaves a valid net): per pass (``remesh_passes``) the Botsch-Kobbelt
-    :func:`refine_pass` at target length ``L`` and ``spacing_rounds`` :func:`spacing_round`\ s, then
+    :func:`refine_pass` at target length ``L`` and ``spacing_rounds`` :func:`spacing_round` rounds, then
     ``final_relax`` tangential relaxations when asked."""
     stages = []
     for _ in range(settings.remesh_passes):
