@@ -21,7 +21,7 @@ from mathutils import Matrix, Vector
 from ..core.symmetry import symmetry_group
 from ..core.errors import SettingsError
 from . import registry, stack
-from .compat import eevee_engine
+from .compat import eevee_engine, set_modifier_input
 from .display import render_memory_message
 from .props_settings import settings_from_props
 from .surface import SurfaceOperator, active_surface
@@ -204,8 +204,8 @@ def render_presentation(context, obj, filepath: str, engine: str = "CYCLES", res
         mod = copy.modifiers[stack.MODIFIER_NAME]
         ids = {item.name: item.identifier for item in mod.node_group.interface.items_tree
                if getattr(item, "item_type", "SOCKET") == 'SOCKET' and item.in_out == 'INPUT'}
-        mod[ids["Use Material"]] = True
-        mod[ids["Material"]] = mat
+        set_modifier_input(mod, ids["Use Material"], True)
+        set_modifier_input(mod, ids["Material"], mat)
 
         points = shown_points(obj, sim)
         radius = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0))) / 2

@@ -41,8 +41,7 @@ def extension(tmp_path_factory):
     assert MODULE in bpy.context.preferences.addons
     yield ext()
     addon_utils.disable(MODULE, default_set=True, handle_error=None)
-    if bpy.app.version >= (4, 5, 0):  # bpy 4.2.0 crashes at exit once a repository was removed (4.3, 4.4 untried)
-        bpy.context.preferences.extensions.repos.remove(repo)
+    bpy.context.preferences.extensions.repos.remove(repo)  # bpy 4.2.0's exit crash after it: see conftest.py
 
 
 @pytest.fixture
