@@ -118,6 +118,14 @@ def test_modifier_inputs_are_read_and_written_through_the_api_this_blender_has(s
     assert id_properties != compat.MODIFIER_INPUTS_AS_RNA
 
 
+def test_eevee_engine_is_the_id_this_blender_renders_eevee_with(scene):
+    engine = ext("operators.compat").eevee_engine()
+    items = bpy.types.RenderSettings.bl_rna.properties["engine"].enum_items.keys()
+    assert engine in items and {engine, "BLENDER_EEVEE", "BLENDER_EEVEE_NEXT"} & set(items) == {engine}
+    bpy.context.scene.render.engine = engine
+    assert bpy.context.scene.render.engine == engine
+
+
 def test_version_checks_live_only_in_the_compatibility_module():
     offenders = [f"{p.relative_to(ROOT)}" for p in [*ROOT.glob("*.py"), *(ROOT / "operators").glob("*.py"),
                                                    *(ROOT / "panels").glob("*.py"), *(ROOT / "tests").glob("*.py")]
