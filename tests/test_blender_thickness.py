@@ -209,7 +209,7 @@ def test_the_thick_render_is_one_closed_solid_wound_outwards_and_smooth_across_s
     """Merged by distance, the realized thick stack closes into exactly the baked solid: every edge
     once each way; every face wound as its normals point; the sheets' copies agree on each seam
     vertex's normal (the rims are flat, apart)."""
-    from test_blender_stack import SEAM_DEGREES, edge_uses, merged, winding_normals
+    from test_blender_stack import edge_uses, merged, seam_degrees, winding_normals
 
     obj = grown_p(display, cell=cell, lattice_x=counts[0], lattice_y=counts[1], lattice_z=counts[2])
     a = obj.tpms.size
@@ -231,4 +231,4 @@ def test_the_thick_render_is_one_closed_solid_wound_outwards_and_smooth_across_s
     mean = np.zeros((count, 3))
     np.add.at(mean, at, unit)
     mean /= np.maximum(np.linalg.norm(mean, axis=1), 1e-300)[:, None]
-    assert np.degrees(np.arccos(np.clip((unit * mean[at]).sum(axis=1), -1, 1))).max() < SEAM_DEGREES
+    assert np.degrees(np.arccos(np.clip((unit * mean[at]).sum(axis=1), -1, 1))).max() < seam_degrees()
