@@ -7,8 +7,8 @@ import zipfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-BLENDER_EXT = Path(importlib.util.find_spec("bpy").submodule_search_locations[0]) / \
-    "5.0/scripts/addons_core/bl_pkg/cli/blender_ext.py"
+BLENDER_EXT = next(Path(importlib.util.find_spec("bpy").submodule_search_locations[0]).glob(
+    "*/scripts/addons_core/bl_pkg/cli/blender_ext.py"))  # under the bpy's own version folder
 
 
 def test_core_never_imports_blender_modules():
@@ -34,6 +34,9 @@ def test_manifest_has_the_binding_fields():
     assert manifest["blender_version_min"] == "4.2.0"
     assert manifest["license"] == ["SPDX:GPL-3.0-or-later"]
     assert manifest["type"] == "add-on"
+    # the least permissions: files only (presets), each with its reason (Blender allows 64 characters)
+    assert list(manifest["permissions"]) == ["files"] and 0 < len(manifest["permissions"]["files"]) <= 64
+    assert "platforms" not in manifest and "wheels" not in manifest  # the build adds them per zip
 
 
 def test_blender_extension_tool_validates_and_builds_a_clean_zip(tmp_path):
