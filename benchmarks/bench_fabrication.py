@@ -48,7 +48,7 @@ for _ in range(repeat):
     best, cpu = min(best, time.perf_counter() - t), min(cpu, time.process_time() - c)
 t = time.perf_counter()
 stars = full_stars(sim.cell, kit.state.positions, kit.state.springs, kit.state.on_faces)
-owner = solved_part(kit.state, half_turn_unfold(sim)).owner
+owner = solved_part(kit.state, half_turn_unfold(sim), sim.size).owner
 for tol in JOINT_TOLERANCES_DEG:
     joint_types(stars, kit.struts.mesh.source, kit.group.matrices, tol, owner)
 joints_s = time.perf_counter() - t

@@ -4,8 +4,12 @@ A :class:`~.simulation.Simulation` owns what every mode shares (the cell, the st
 ideal lengths, the counters, the random numbers, the history) and delegates one iteration to its
 mode's engine (``ThesisEngine`` in thesis.py, ``SoapEngine`` in soap.py).  An engine has:
 
+Engines compute in units of a (the cell's edge is :data:`UNIT`): they read ``sim.net``,
+``sim.unit_constraints``, ``sim.levels`` and ``sim.level_length``, never the cell's size, so a run is
+the same at every size.
+
 - ``seed_state(sim) -> NetState``: the net to start from;
-- ``iterate(sim) -> (NetState, Event)``: one iteration from ``sim.state`` at ``sim.level`` and
+- ``iterate(sim) -> (NetState, Event)``: one iteration from ``sim.net`` at ``sim.level`` and
   ``sim.level_iteration`` (the iterations the level has run so far): the new state and what
   happened.  The engine reads the simulation and never changes it: the simulation moves its
   counters, logs and goes to the next level;
@@ -16,6 +20,8 @@ mode's engine (``ThesisEngine`` in thesis.py, ``SoapEngine`` in soap.py).  An en
 from __future__ import annotations
 
 import enum
+
+UNIT = 1.0  # the cell's edge in the engines' units
 
 
 class Event(enum.Enum):

@@ -4,6 +4,11 @@ The Simulation owns what every mode shares -- the cell, the state, the schedule 
 the counters, the random numbers and the history -- and delegates one iteration to its mode's
 engine (engine.py says what an engine is).  Only the Simulation moves the counters, logs history
 rows and goes to the next level.
+
+The engine computes in units of a (the cell's edge): :attr:`Simulation.net` is the net of a cell of
+edge 1 -- what engines read and return and what snapshots store -- so the same settings give the same
+net, bit for bit, at any cell size.  :attr:`Simulation.state` is that net at the cell's size, for
+everything outside the engine (meshes, files, figures, fabrication).
 """
 
 from __future__ import annotations
@@ -14,13 +19,13 @@ import numpy as np
 
 from .cells import load_cell
 from .constraints import CellConstraints
-from .engine import Event
+from .engine import UNIT, Event
 from .cells import FACE, FIXED, FREE, SEGMENT
 from .errors import LimitExceeded, SnapshotError, SolverDiverged
 from .metrics import history_metrics, patch_metrics, shape_metrics
 from .settings import Settings
 from .mesh import edge_lengths, edges_of
-from .state import STATE_ARRAYS, NetState, element_masks
+from .state import LENGTH_ARRAYS, STATE_ARRAYS, NetState, element_masks
 from .topology import check_disk
 
 HISTORY_COLUMNS = ("iteration", "level", "ideal_length", "particles", "springs", "triangles",
@@ -47,13 +52,15 @@ class Simulation:
         self.settings = settings.validated()
         self.cell = load_cell(settings.cell)
         self.size = float(settings.size)
-        self.constraints = CellConstraints(self.cell, self.size)
-        self.lengths = np.array(settings.levels()) * self.size
+        self.unit_constraints = CellConstraints(self.cell, UNIT)  # the engines' cell
+        self.constraints = CellConstraints(self.cell, self.size)  # the cell at its size, for ``state``
+        self.levels = np.array(settings.levels(), np.float64)  # the ideal lengths in units of a
+        self.lengths = self.levels * self.size
         self.rng = np.random.default_rng(settings.seed)
         self.engine = make_engine(self)
-        self.state = self.engine.seed_state(self)
+        self.net = self.engine.seed_state(self)
         # the chart (the thesis's projected triangulation) exists only for patches that are graphs
-        check_disk(self.cell, self.state, self.size, chart=settings.mode == "thesis")
+        check_disk(self.cell, self.net, UNIT, chart=settings.mode == "thesis")
         self.iteration = 0
         self.level = 0
         self.level_iteration = 0
@@ -62,11 +69,35 @@ class Simulation:
         self.log(level_end=False)
         self._good = self.snapshot()  # the last state that passed the disk check (the seed is checked)
 
-    # --- the run ---------------------------------------------------------------------------
+    # --- the net ---------------------------------------------------------------------------
+    @property
+    def net(self) -> NetState:
+        """The net in units of a (positions, velocities and rest lengths over the cell's size)."""
+        return self._net
+
+    @net.setter
+    def net(self, net: NetState) -> None:
+        self._net = net
+        self._state = None
+
+    @property
+    def state(self) -> NetState:
+        """The net at the cell's size (made from :attr:`net` when asked; read it, never change it)."""
+        if self._state is None:
+            self._state = self._net.scaled(self.size)
+        return self._state
+
+    @property
+    def level_length(self) -> float:
+        """The current ideal length in units of a."""
+        return float(self.levels[min(self.level, len(self.levels) - 1)])
+
     @property
     def ideal_length(self) -> float:
-        return float(self.lengths[min(self.level, len(self.lengths) - 1)])
+        """The current ideal length at the cell's size."""
+        return self.level_length * self.size
 
+    # --- the run ---------------------------------------------------------------------------
     def step(self, n: int = 1) -> int:
         """Run up to ``n`` iterations (fewer when the growth finishes); return how many ran."""
         done = 0
@@ -102,7 +133,7 @@ class Simulation:
         if state.particle_count > self.settings.max_particles:  # checked at every iteration
             raise LimitExceeded(f"the patch grew to {state.particle_count:,} particles at iteration {self.iteration}, "
                                 f"more than max_particles {self.settings.max_particles:,}; kept the state before it")
-        self.state = state
+        self.net = state
         self.iteration += 1
         self.level_iteration += 1
         if event is Event.LEVEL_ENDED and not self.finished:
@@ -121,7 +152,8 @@ class Simulation:
         if self.level >= len(self.lengths):
             self.finished = True
         else:  # every spring keeps its share of L (one length, or the ring sums of multiple lengths)
-            self.state.rest_lengths *= self.lengths[self.level] / self.lengths[self.level - 1]
+            self.net.rest_lengths *= self.levels[self.level] / self.levels[self.level - 1]
+            self._state = None
 
     def log(self, level_end: bool) -> None:
         """Append a history row (HISTORY_COLUMNS) for the current state."""
@@ -149,20 +181,20 @@ class Simulation:
 
     def state_from_net(self, positions: np.ndarray, kind: np.ndarray, constraint: np.ndarray,
                        triangles: np.ndarray) -> NetState:
-        """A state from a net edited outside the engine ((n, 3) positions, (n,) kinds and constraint
-        ids, (t, 3) triangles): its constraints projected exactly, fixed particles' elements found
-        where they are, springs at the current ideal length."""
+        """A net in units of a (as :attr:`net`) from one edited outside the engine ((n, 3) positions at
+        the cell's size, (n,) kinds and constraint ids, (t, 3) triangles): its constraints projected
+        exactly, fixed particles' elements found where they are, springs at the current ideal length."""
         kind = np.asarray(kind, np.int8)
         constraint = np.asarray(constraint, np.int32)
-        positions = np.asarray(positions, np.float64)
-        on_faces, on_segments = element_masks(self.cell, kind, constraint, positions / self.size)
+        positions = np.asarray(positions, np.float64) / self.size
+        on_faces, on_segments = element_masks(self.cell, kind, constraint, positions)
         springs = edges_of(triangles) if len(triangles) else np.empty((0, 2), np.int32)
         state = NetState(positions=positions, velocities=np.zeros_like(positions), kind=kind,
                          constraint=constraint, on_faces=on_faces, on_segments=on_segments,
                          triangles=np.asarray(triangles, np.int32), springs=springs,
-                         rest_lengths=np.full(len(springs), self.ideal_length))
-        state.positions = self.constraints.project(state, positions)
-        state.on_faces, state.on_segments = element_masks(self.cell, kind, constraint, state.positions / self.size)
+                         rest_lengths=np.full(len(springs), self.level_length))
+        state.positions = self.unit_constraints.project(state, positions)
+        state.on_faces, state.on_segments = element_masks(self.cell, kind, constraint, state.positions)
         return state
 
     @classmethod
@@ -175,10 +207,10 @@ class Simulation:
         state = sim.state_from_net(positions, kind, constraint, triangles)
         if state.spring_count:
             spacing = float(edge_lengths(state.positions, state.springs).mean()) / MEAN_EDGE[settings.mode]
-            sim.level = int(np.argmin(np.abs(np.log(sim.lengths / spacing))))
-        state.rest_lengths[:] = sim.ideal_length
-        check_disk(sim.cell, state, sim.size, chart=False)
-        sim.state = state
+            sim.level = int(np.argmin(np.abs(np.log(sim.levels / spacing))))
+        state.rest_lengths[:] = sim.level_length
+        check_disk(sim.cell, state, UNIT, chart=False)
+        sim.net = state
         return sim
 
     def with_settings(self, settings: Settings) -> "Simulation":
@@ -196,13 +228,16 @@ class Simulation:
         arrays["counters"] = counters
         new = Simulation.from_snapshot(settings, arrays)
         if not new.finished and not settings.ring_radii:
-            new.state.rest_lengths[:] = new.ideal_length
+            new.net.rest_lengths[:] = new.level_length
+            new._state = None
         return new
 
     # --- saving and resuming ---------------------------------------------------------------
     def snapshot(self) -> dict[str, np.ndarray]:
-        """The whole run state as plain arrays (float64 positions), enough to resume bit-identically."""
-        out = {name: getattr(self.state, name).copy() for name in STATE_ARRAYS}
+        """The whole run state as plain arrays (float64 positions in units of a, as :attr:`net`), enough
+        to resume bit-identically."""
+        out = {name: getattr(self.net, name).copy() for name in STATE_ARRAYS}
+        out["units_of_a"] = np.ones(1)
         out["counters"] = np.array([self.iteration, self.level, self.level_iteration, int(self.finished)], np.int64)
         out["rng_state"] = _rng_to_array(self.rng)
         out["engine"] = np.asarray(self.engine.scalars(), np.float64)
@@ -215,12 +250,16 @@ class Simulation:
         sim = cls(settings)
         check_snapshot(sim, arrays)
         sim._restore(arrays)
-        check_disk(sim.cell, sim.state, sim.size, chart=False)
+        check_disk(sim.cell, sim.net, UNIT, chart=False)
         sim._good = sim.snapshot()
         return sim
 
     def _restore(self, arrays: dict) -> None:
-        self.state = NetState(**{name: np.array(arrays[name]) for name in STATE_ARRAYS})
+        net = NetState(**{name: np.array(arrays[name]) for name in STATE_ARRAYS})
+        if "units_of_a" not in arrays:  # saved before the engine computed in units of a: at the cell's size
+            for name in LENGTH_ARRAYS:
+                setattr(net, name, getattr(net, name) / self.size)
+        self.net = net
         self.iteration, self.level, self.level_iteration, finished = (int(v) for v in arrays["counters"])
         self.finished = bool(finished)
         self.rng = _rng_from_array(arrays["rng_state"])
@@ -260,6 +299,8 @@ def check_snapshot(sim: Simulation, arrays: dict) -> None:
     for key in ("triangles", "springs"):
         if a[key].size and (a[key].min() < 0 or a[key].max() >= n):
             raise SnapshotError(f"the saved {key} name particles that do not exist")
+    if "units_of_a" in a and not (a["units_of_a"].shape == (1,) and a["units_of_a"][0] == 1):
+        raise SnapshotError("the saved units_of_a is not [1]")
     iteration, level, level_iteration, finished = (int(v) for v in a["counters"])
     if min(iteration, level, level_iteration) < 0 or level > len(sim.lengths) or finished not in (0, 1):
         raise SnapshotError("the saved counters are outside the schedule")

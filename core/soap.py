@@ -40,7 +40,7 @@ from __future__ import annotations
 import numpy as np
 
 from .cells import FACE, SEGMENT, half_turn_matrix
-from .engine import Event
+from .engine import UNIT, Event
 from .errors import SolverDiverged, TopologyError
 from .mesh import edges_of
 from .shape import AreaNewton, ElementGeometry, newton_step
@@ -84,12 +84,12 @@ def permute_bits(mask: np.ndarray, permutation: np.ndarray) -> np.ndarray:
 class HalfTurnUnfold:
     """The whole patch from one half: its particles, then the images of those off the line."""
 
-    def __init__(self, cell, geometry: ElementGeometry, size: float):
+    def __init__(self, cell, geometry: ElementGeometry):
         line = cell.half_turn_line
         p0, p1 = cell.segment_ends[line]
         self.matrix = half_turn_matrix(p0, p1 - p0)
         self.rotation = self.matrix[:3, :3]
-        self.shift = self.matrix[:3, 3] * size
+        self.shift = self.matrix[:3, 3]  # in units of a, as the engine's net
         self.faces, self.segments = element_permutations(cell, self.matrix)
         self.line_bit = 1 << (geometry.face_count + line)
         self.geometry = geometry
@@ -123,8 +123,8 @@ class HalfTurnUnfold:
 
 class SoapEngine:
     def __init__(self, sim):
-        self.geometry = ElementGeometry(sim.cell, sim.constraints)
-        self.unfold = HalfTurnUnfold(sim.cell, self.geometry, sim.size) if sim.cell.half_turn_line >= 0 else None
+        self.geometry = ElementGeometry(sim.cell, sim.unit_constraints)
+        self.unfold = HalfTurnUnfold(sim.cell, self.geometry) if sim.cell.half_turn_line >= 0 else None
         self.patch: Patch | None = None  # the part that is solved
         self.published = None
         self._reset_solver()
@@ -143,7 +143,7 @@ class SoapEngine:
     # --- the net ---------------------------------------------------------------------------
     def seed_state(self, sim) -> NetState:
         cell = sim.cell
-        seed = seed_state(cell, sim.size, hold_feature_line=True, rest_length=sim.lengths[0])
+        seed = seed_state(cell, UNIT, hold_feature_line=True, rest_length=sim.levels[0])
         T = seed.triangles
         if self.unfold is not None:
             T = cell.half_seed_triangles
@@ -152,7 +152,7 @@ class SoapEngine:
         mask = self.geometry.combined_mask(seed.on_faces, seed.on_segments)
         self.patch = Patch(seed.positions, T, seed.kind, seed.constraint, mask).kept(keep)
         self._topology_changed()
-        return self.publish(sim.lengths[0])
+        return self.publish(sim.levels[0])
 
     def _topology_changed(self, keep_progress: bool = False):
         """Rebuild what depends on the topology; ``keep_progress`` keeps the solver's figures (the
@@ -209,20 +209,20 @@ class SoapEngine:
         from .remesh import remesh_stages
 
         s = sim.settings
-        last = len(sim.lengths) - 1
+        last = len(sim.levels) - 1
         if sim.level > last:  # polishing after the growth finished: no remeshing
             return []
         final = sim.level == last
-        return remesh_stages(s, sim.ideal_length, s.final_spacing_rounds if final else s.spacing_rounds,
+        return remesh_stages(s, sim.level_length, s.final_spacing_rounds if final else s.spacing_rounds,
                              s.final_relax_iterations if final else 0)
 
     def iterate(self, sim) -> tuple[NetState, Event]:
         """A level's first iterations are its remeshing steps (one each: a live tick is never more than
         a remeshing step or a Newton step); each after them is a Newton step, or the final check."""
-        if sim.state is not self.published:
-            self.adopt(sim.state)
+        if sim.net is not self.published:
+            self.adopt(sim.net)
         s = sim.settings
-        last = len(sim.lengths) - 1
+        last = len(sim.levels) - 1
         final = sim.level >= last
         stages = self.remesh_stages(sim)
         if sim.level_iteration < len(stages):
@@ -233,8 +233,8 @@ class SoapEngine:
             self.patch = patch
             self._topology_changed()
             try:  # the whole patch: a fault in the solved half shows in it (its image doubles it)
-                state = self.publish(sim.ideal_length)
-                check_disk(sim.cell, state, sim.size, chart=False)
+                state = self.publish(sim.level_length)
+                check_disk(sim.cell, state, UNIT, chart=False)
             except TopologyError:  # keep the last good net, as a diverging solver does
                 self.patch, self.whole, self.published = before
                 self._reset_solver()
@@ -257,7 +257,7 @@ class SoapEngine:
             areas = self.areas
             if final:
                 areas = (self.areas + [area])[-(s.area_window + 1):]
-                met = self._criterion_met(areas, whole_area, gmax, sim.size, s.area_window)
+                met = self._criterion_met(areas, whole_area, gmax, s.area_window)
                 if sim.level > last:  # polishing after the growth finished: step on, and say if it still holds
                     self.converged = met
                 elif met:
@@ -266,9 +266,9 @@ class SoapEngine:
                     return self.published, Event.LEVEL_ENDED
             # the Hessian only once the criterion says a step is taken
             values = self.newton.hessian(terms) if refactor else None
-            descent = sim.level < len(sim.lengths) - s.saddle_levels
+            descent = sim.level < len(sim.levels) - s.saddle_levels
             new, move = newton_step(self.newton, X, area, g, d, values, descent=descent)
-        if not (np.isfinite(new).all() and np.isfinite(move)) or move > sim.size:
+        if not (np.isfinite(new).all() and np.isfinite(move)) or move > UNIT:
             self.newton.lu = None
             raise SolverDiverged(f"the solver diverged at iteration {sim.iteration}")
         if refactor:
@@ -277,7 +277,7 @@ class SoapEngine:
         self.since_factor += 1
         self.last_move = move
         self.patch = self.patch.with_positions(new)
-        state = self.publish(sim.ideal_length)
+        state = self.publish(sim.level_length)
         newton_steps = sim.level_iteration - len(stages) + 1  # this one included
         if sim.level < last:
             if newton_steps >= s.newton_per_level:
@@ -288,12 +288,13 @@ class SoapEngine:
                 return state, Event.LEVEL_ENDED
         return state, Event.ITERATED
 
-    def _criterion_met(self, areas, whole_area, gmax, size, window) -> bool:
+    def _criterion_met(self, areas, whole_area, gmax, window) -> bool:
         if len(areas) <= window:
             return False
         change = abs(areas[-1] - areas[-1 - window]) / abs(areas[-1])
-        return (change <= AREA_TOLERANCE and gmax <= GRADIENT_TOLERANCE * whole_area / size
-                and self.last_move <= MOVE_TOLERANCE * size)
+        # in units of a: the gradient's scale A/a is the area, a move's scale a is UNIT
+        return (change <= AREA_TOLERANCE and gmax <= GRADIENT_TOLERANCE * whole_area
+                and self.last_move <= MOVE_TOLERANCE * UNIT)
 
     # --- snapshots and figures -------------------------------------------------------------
     def scalars(self) -> np.ndarray:

@@ -1,6 +1,8 @@
 """The particle/spring net as plain arrays.
 
-Positions are in scene units (the cell scaled by its size ``a``).  ``on_faces`` and
+Positions are in units of the cell size ``a`` in the engines (``Simulation.net``) and in scene units
+(the cell scaled by ``a``) outside them (``Simulation.state``): :meth:`NetState.scaled` turns one
+into the other.  ``on_faces`` and
 ``on_segments`` are bit masks of the cell faces and segments a particle lies on (derived from its
 constraint; for fixed particles from where they are).  They drive the topology rules and the
 seam map of the reflection.
@@ -39,6 +41,10 @@ class NetState:
 
     def copy(self) -> "NetState":
         return NetState(**{name: getattr(self, name).copy() for name in STATE_ARRAYS})
+
+    def scaled(self, factor: float) -> "NetState":
+        """The net with every length times ``factor`` (LENGTH_ARRAYS new, the other arrays shared)."""
+        return replace(self, _groups=None, **{name: getattr(self, name) * factor for name in LENGTH_ARRAYS})
 
     def constraint_groups(self) -> dict:
         """Particle indices per (kind, constraint), cached until the topology changes."""
@@ -84,6 +90,7 @@ class Patch:
 
 
 STATE_ARRAYS = tuple(f.name for f in fields(NetState) if not f.name.startswith("_"))  # what a snapshot keeps
+LENGTH_ARRAYS = ("positions", "velocities", "rest_lengths")  # the state arrays that are lengths
 
 
 def element_masks(cell: Cell, kind: np.ndarray, constraint: np.ndarray, positions_in_a: np.ndarray):

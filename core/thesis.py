@@ -18,7 +18,7 @@ import numpy as np
 
 from .cells import FACE, FREE, Cell
 from .constraints import CellConstraints
-from .engine import Event
+from .engine import UNIT, Event
 from .errors import SolverDiverged
 from .forces import forces_for
 from .state import NetState, element_masks, seed_state
@@ -144,8 +144,8 @@ class ThesisEngine:
         self.settled = False  # the last finished level ended by the settle rule, not the step cap
 
     def seed_state(self, sim) -> NetState:
-        state = seed_state(sim.cell, sim.size, hold_feature_line=False, rest_length=sim.lengths[0])
-        state.rest_lengths = spring_rest_lengths(state, sim.lengths[0], sim.settings.ring_radii)
+        state = seed_state(sim.cell, UNIT, hold_feature_line=False, rest_length=sim.levels[0])
+        state.rest_lengths = spring_rest_lengths(state, sim.levels[0], sim.settings.ring_radii)
         return state
 
     def iterate(self, sim) -> tuple[NetState, Event]:
@@ -158,10 +158,10 @@ class ThesisEngine:
 
     def move(self, sim) -> NetState:
         """Sum the forces, move, project the constraints (the solver step, without topology)."""
-        state = sim.state
+        state = sim.net
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # checked just below
             force = sum(f(state) for f in self.forces)
-            moved = sim.constraints.project(state, state.positions + force * sim.settings.dt)
+            moved = sim.unit_constraints.project(state, state.positions + force * sim.settings.dt)
         if not np.isfinite(moved).all():
             raise SolverDiverged(f"the solver diverged at iteration {sim.iteration}")
         state.velocities = moved - state.positions
@@ -171,10 +171,10 @@ class ThesisEngine:
     def topology_pass(self, sim, state: NetState, level_iteration: int) -> tuple[NetState, Event]:
         """The growth pass; the level ends when it settled, or at the level's step cap."""
         s = sim.settings
-        L = sim.ideal_length
+        L = sim.level_length
         max_move = float(np.sqrt(np.einsum("ij,ij->i", state.velocities, state.velocities)).max())
         new, splits, collapses = grow_pass(
-            sim.cell, sim.constraints, state, L, s.ring_radii, s.split_threshold, s.collapse_threshold,
+            sim.cell, sim.unit_constraints, state, L, s.ring_radii, s.split_threshold, s.collapse_threshold,
             self.held_segments, sim.rng)
         # with the same particles, the same springs mean the same triangulation
         same_net = splits == 0 and collapses == 0 and np.array_equal(state.springs, new.springs)

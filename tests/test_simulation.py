@@ -62,3 +62,53 @@ def test_divergence_stops_and_keeps_the_last_state_that_passed_the_disk_check(th
     # the kept state grows on with sane settings
     sane = Simulation.from_snapshot(thesis_settings, sim.snapshot())
     assert sane.step(50) == 50 and np.isfinite(sane.state.positions).all()
+
+
+# --- results do not depend on the cell size (the engine computes in units of a) ------------------
+SIZES = (1.0, 2.0, 20.0, 650.0, 10_000.0)
+RELATIVE_FIGURES = ("area_error", "area_per_unit_cell", "length_cv", "mean_length_deviation", "mirror_angle_max_deg",
+                    "mean_curvature_rms_a", "boundary_distance_max_a", "constraint_residual_max_a")
+
+
+@pytest.mark.parametrize("preset", ["P", "D", "P-thesis"])
+def test_the_same_preset_at_every_cell_size_grows_the_same_net(preset):
+    from dataclasses import replace
+
+    from tpms_grower.core.settings import load_preset
+
+    _, settings = load_preset(preset)
+    runs = []
+    for size in SIZES:
+        sim = Simulation(replace(settings, size=size))
+        sim.run()
+        runs.append((size, sim, sim.metrics()))
+    _, first, m0 = runs[0]
+    for size, sim, m in runs[1:]:
+        assert (m["particles"], m["springs"], m["triangles"]) == (m0["particles"], m0["springs"], m0["triangles"]), size
+        assert np.array_equal(sim.net.triangles, first.net.triangles)
+        assert np.array_equal(sim.net.positions, first.net.positions), size  # the engine's net, bit for bit
+        for key in RELATIVE_FIGURES:
+            assert m[key] == pytest.approx(m0[key], rel=1e-9, abs=1e-12), (size, key)  # abs: the noise of a zero
+        assert m["mean_length"] / size == pytest.approx(m0["mean_length"], rel=1e-12)
+        assert m["patch_area"] / size**2 == pytest.approx(m0["patch_area"], rel=1e-12)
+        assert np.allclose(sim.state.positions, first.state.positions * size, rtol=0, atol=1e-15 * size)
+
+
+def test_a_snapshot_saved_at_the_cells_size_resumes_in_units_of_a(thesis_settings):
+    """Snapshots from before the engine computed in units of a hold lengths at the cell's size."""
+    from dataclasses import replace
+
+    settings = replace(thesis_settings, size=650.0)
+    sim = Simulation(settings)
+    sim.step(300)
+    old = sim.snapshot()
+    del old["units_of_a"]
+    for name in ("positions", "velocities", "rest_lengths"):
+        old[name] = old[name] * 650.0
+    resumed = Simulation.from_snapshot(settings, old)
+    assert np.allclose(resumed.net.positions, sim.net.positions, rtol=1e-15, atol=1e-15)
+    assert np.allclose(resumed.net.rest_lengths, sim.net.rest_lengths, rtol=1e-15)
+    bad = sim.snapshot()
+    bad["units_of_a"] = np.array([650.0])
+    with pytest.raises(Exception, match="units_of_a"):
+        Simulation.from_snapshot(settings, bad)

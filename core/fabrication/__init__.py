@@ -115,13 +115,13 @@ class Kit:
 
 
 def half_turn_unfold(sim):
-    """The soap engine's half-turn unfold built for ``sim.state`` (None when the state is not one)."""
+    """The soap engine's half-turn unfold built for ``sim.net`` (None when the state is not one)."""
     engine = sim.engine
     unfold = getattr(engine, "unfold", None)
     if unfold is None:
         return None
-    if sim.state is not engine.published:
-        engine.adopt(sim.state)
+    if sim.net is not engine.published:
+        engine.adopt(sim.net)
     return unfold
 
 
@@ -187,7 +187,7 @@ def make_kit(sim, settings: FabricationSettings) -> Kit:
     seconds["module"] = time.perf_counter() - started
     started = time.perf_counter()
     stars = full_stars(cell, moved.positions, moved.springs, moved.on_faces)
-    owner = solved_part(moved, unfold).owner  # a half-turn image's star is its owner's, turned
+    owner = solved_part(moved, unfold, size).owner  # a half-turn image's star is its owner's, turned
     tolerances = sorted(set(JOINT_TOLERANCES_DEG) | {settings.joint_tolerance_deg})
     joints, joint_type = {}, None
     for t in tolerances:

@@ -120,7 +120,7 @@ def make_rings(kit, radii=DEFAULT_RADII, overlap=OVERLAP, splice=SPLICE, rounds=
     normals = star_normals(stars)
     before = pair_figures(state.positions, S, weights, cls, r0, normals, overlap * unit)
 
-    solved = solved_part(state, kit.unfold)
+    solved = solved_part(state, kit.unfold, kit.size)
     aim = overlap * unit
 
     def targets(length):  # the radii fitted to the current lengths, then the lengths they ask for

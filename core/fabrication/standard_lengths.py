@@ -97,9 +97,9 @@ class Solved:
     shift: np.ndarray  # (3,) scene units
 
 
-def solved_part(state, unfold=None) -> Solved:
-    """The whole patch as one part, or (``unfold``: soap.HalfTurnUnfold built for this state) the
-    half and its images."""
+def solved_part(state, unfold, size: float) -> Solved:
+    """The whole patch as one part (``unfold`` None), or (``unfold``: soap.HalfTurnUnfold built for
+    this state) the half and its images; ``state`` at the cell's size ``size``."""
     n = state.particle_count
     if unfold is None or unfold.topology is None:
         return Solved(n, np.arange(n), np.zeros(n, bool), np.eye(3), np.zeros(3))
@@ -108,7 +108,7 @@ def solved_part(state, unfold=None) -> Solved:
     owner = np.concatenate([np.arange(half), image])
     flag = np.zeros(n, bool)
     flag[half:] = True
-    return Solved(half, owner, flag, unfold.rotation, unfold.shift)
+    return Solved(half, owner, flag, unfold.rotation, unfold.shift * size)  # the engine's shift is in units of a
 
 
 @dataclass(frozen=True)
@@ -398,7 +398,7 @@ def rationalize(geometry, state, weights: np.ndarray, k: int, tolerance: float, 
     size = geometry.constraints.size
     if reference is None:
         reference = Reference(state.positions, state.triangles, state.on_faces, "the grown net")
-    solved = solved_part(state, unfold)
+    solved = solved_part(state, unfold, size)
     S = state.springs
 
     def lengths_of(X):
