@@ -57,7 +57,7 @@ def test_esc_and_enter_keep_the_run_and_revert_run_goes_back(scene, key):
     assert session.sim.iteration > 150
     assert modal(op, key) == {'FINISHED'}  # kept, one undo step
     stored, _ = ext("operators.stored_state").stored_snapshot(obj)
-    assert np.array_equal(stored["positions"], session.sim.state.positions)
+    assert np.array_equal(stored["positions"], session.sim.net.positions)
     assert session not in ext("operators.grow").RUNNING and obj.tpms.status.startswith("growth kept")
     assert bpy.ops.tpms.revert_run() == {'FINISHED'}  # back to before the run, without undo
     sim = ext("operators.registry").cached(obj)
@@ -78,7 +78,7 @@ def test_right_click_passes_through_and_the_panel_buttons_pause_and_stop(scene):
     assert bpy.ops.tpms.grow_stop() == {'FINISHED'}
     assert modal(op, 'TIMER', 'NOTHING') == {'FINISHED'}
     stored, _ = ext("operators.stored_state").stored_snapshot(obj)
-    assert np.array_equal(stored["positions"], session.sim.state.positions)
+    assert np.array_equal(stored["positions"], session.sim.net.positions)
     assert not bpy.ops.tpms.grow_stop.poll()
 
 
@@ -88,7 +88,7 @@ def test_enter_finishes_and_keeps_the_state(scene):
         modal(op, 'TIMER', 'NOTHING')
     assert modal(op, 'RET') == {'FINISHED'}
     stored, _ = ext("operators.stored_state").stored_snapshot(obj)
-    assert np.array_equal(stored["positions"], session.sim.state.positions)
+    assert np.array_equal(stored["positions"], session.sim.net.positions)
     assert ext("operators.grow").TPMS_OT_grow.bl_options >= {'REGISTER', 'UNDO'}
 
 
