@@ -141,7 +141,7 @@ def test_default_p_six_standard_lengths_on_the_held_surface(grown_p, kit_p):
     image = unfold.topology["image"]
     X = kit_p.state.positions
     half = len(X) - len(image)
-    assert np.abs(X[half:] - (X[image] @ unfold.rotation.T + unfold.shift)).max() <= 1e-12 * a
+    assert np.abs(X[half:] - (X[image] @ unfold.rotation.T + unfold.shift * a)).max() <= 1e-12 * a  # shift in units of a
     # struts outside the tolerance are specials; the rest are within it of their class
     r = kit_p.rationalized
     assert f["special_struts"] == int(r.weights[np.abs(r.deviation) > 0.01].sum()) > 0

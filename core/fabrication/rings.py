@@ -123,7 +123,7 @@ def make_rings(kit, radii=DEFAULT_RADII, overlap=OVERLAP, splice=SPLICE, rounds=
     solved = solved_part(state, kit.unfold, kit.size)
     aim = overlap * unit
 
-    def targets(length):  # the radii fitted to the current lengths, then the lengths they ask for
+    def targets(length, _round):  # the radii fitted to the current lengths, then the lengths they ask for
         r = fit_radii(length, S, cls, weights, aim)
         return np.maximum(r[cls[S[:, 0]]] + r[cls[S[:, 1]]] - aim, 0.05 * unit)
 

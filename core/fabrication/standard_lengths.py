@@ -28,13 +28,19 @@ images are moved by the same rotation, so the symmetry stays exact.
 
 **The fit.**  Levenberg-Marquardt on the relative length residuals ``(l - L_c)/L_c`` of the patch's
 springs, each weighted by the module struts it stands for (48, or 24 on a mirror inside the
-module), with a Cauchy loss (IRLS) whose scale narrows round by round to about the tolerance, so
-that the struts that cannot reach a class (at the corners and the irregular vertices) give up
-instead of pulling the rest off their length, though one given up is held within STRETCH of its
-grown length by a hinge term; a step that would turn a triangle by more than 60 degrees is refused.
+module), with a Cauchy loss (IRLS) whose scale narrows round by round to the tolerance, so that the struts
+that cannot reach a class (at the corners and the irregular vertices) give up instead of pulling
+the rest off their length, though one given up is held within STRETCH of its grown length by a
+hinge term; a second, "edge" term that is zero within EDGE tolerances of the class and robust
+beyond keeps the struts that are just outside that band pulled into it after the first term has
+given up on them (without it, the struts between 1 and 3 % of their class drifted out of 3 %); a
+step that would turn a triangle by more than 60 degrees is refused.
 The normal equations are sparse (one row per spring, at most six columns), solved by SuperLU.
 Between rounds the classes are chosen again on the current lengths (classes.coverage_classes) and
-each spring aims at its nearest class.
+each spring aims at its nearest class; the windows they are chosen with start at SELECT_START
+times the tolerance and narrow with the loss to the tolerance, so that the first rounds spread the
+classes over the tails of the lengths (the extreme classes catch more of them) rather than
+crowding them where the grown lengths are densest.
 """
 
 from __future__ import annotations
@@ -62,11 +68,17 @@ W_PENALTY = 1e-6  # the weight of (w / surface tolerance)^2 against the (normali
 
 # the Cauchy loss's scale, relative to the tolerance: wide in the first round (every strut pulls
 # towards its class), narrowing by DECAY per round to FINAL_SCALE (the struts that cannot reach a
-# class give up).  Measured on default P, K = 6 (share within +-1 % / +-3 %): one fixed scale of 1.5,
-# 88 / 95 %; from 10 by 0.7 to 1.5, 93.4 / 96.8 %; from 10 by 0.8 to 2 (these), 91.8 / 97.2 %.  The
-# coverage search, which asks for the +-T share alone, narrows to COVERAGE_FINAL_SCALE.
-START_SCALE, DECAY, FINAL_SCALE = 10.0, 0.8, 2.0
-COVERAGE_FINAL_SCALE = 1.5
+# class give up); the class windows from SELECT_START tolerances, narrowing by DECAY to one; the
+# edge term (module docstring) beyond EDGE tolerances, of scale EDGE_SCALE tolerances and weight
+# EDGE_WEIGHT.  Measured on default P (2 349 particles), K = 6, share within +-1 % / +-3 %: windows
+# of the tolerance, narrowing to 2: 89.6 / 96.6 %; windows from 2, narrowing to 2: 87.8 / 97.6 %, to
+# 1.2: 92.6 / 97.2 %, to 1: 93.7 / 96.9 %; and the edge term (these): 91.6 / 97.9 % (on two
+# neighbouring nets too, 90.9-91.2 / 96.7-98.1 %, where the first row gave 88.9-89.3 / 95.6-95.8 %).
+# The coverage search, which asks for the +-T share alone, narrows to COVERAGE_FINAL_SCALE.
+START_SCALE, DECAY, FINAL_SCALE = 10.0, 0.8, 1.0
+SELECT_START = 2.0
+EDGE, EDGE_SCALE, EDGE_WEIGHT = 2.5, 2.0, 0.5
+COVERAGE_FINAL_SCALE = 1.0
 
 
 @dataclass
@@ -237,6 +249,7 @@ class LengthFit:
         self.grown = grown  # the springs' lengths as grown
         self.weights = weights / weights.sum()
         self.scale = 1.0  # of the Cauchy loss, relative
+        self.edge = None  # (start, scale, weight) of the edge term, relative; None: none
         self.charts = None
 
     def anchor(self, charts: SurfaceCharts) -> None:
@@ -278,9 +291,17 @@ class LengthFit:
         return np.sign(lr) * np.maximum(np.abs(lr) - np.log(STRETCH), 0.0)
 
     def loss(self, r):
-        """(the Cauchy loss of each relative residual, its IRLS weight loss' / (2 r))."""
+        """(the loss of each relative residual, its IRLS weight loss' / (2 r)): the Cauchy loss, and
+        the edge term's Cauchy loss of how far |r| is beyond its start."""
         c = self.scale
-        return c * c * np.log1p((r / c) ** 2), 1.0 / (1.0 + (r / c) ** 2)
+        value, weight = c * c * np.log1p((r / c) ** 2), 1.0 / (1.0 + (r / c) ** 2)
+        if self.edge is not None:
+            start, ce, we = self.edge
+            a = np.abs(r)
+            beyond = np.maximum(a - start, 0.0)
+            value = value + we * ce * ce * np.log1p((beyond / ce) ** 2)
+            weight = weight + we * beyond / np.maximum(a, start) / (1.0 + (beyond / ce) ** 2)
+        return value, weight
 
     def solve(self, target: np.ndarray, iterations: int, lam: float) -> float:
         import scipy.sparse as sp
@@ -347,15 +368,17 @@ def _triangle_normals(X, T):
 
 
 def fit_rounds(geometry, state, solved: Solved, reference: Reference, weights, target_of, scale_of,
-               rounds: int, iterations: int, surface_tolerance: float = 0.0, jitter=None) -> np.ndarray:
+               rounds: int, iterations: int, surface_tolerance: float = 0.0, jitter=None, edge=None) -> np.ndarray:
     """Rounds of: charts anchored at the current positions, the targets chosen on the current
-    lengths (``target_of(lengths)``), LM steps towards them with the loss scale ``scale_of(round)``.
+    lengths (``target_of(lengths, round)``), LM steps towards them with the loss scale
+    ``scale_of(round)`` (and the edge term ``edge``: LengthFit.edge).
     ``jitter`` (a random generator) starts from random moves in the surface of up to
     START_JITTER of the mean spring.  Returns the whole patch's positions."""
     S = state.springs
     X = _on_reference_segments(state, solved, reference)
     fit = LengthFit(solved, S, state.triangles, np.asarray(weights, float),
                     np.linalg.norm(state.positions[S[:, 1]] - state.positions[S[:, 0]], axis=1))
+    fit.edge = edge
     lam = 1e-3
     for rnd in range(rounds):
         fit.anchor(SurfaceCharts(geometry, state, X, solved, surface_tolerance, reference))
@@ -365,7 +388,7 @@ def fit_rounds(geometry, state, solved: Solved, reference: Reference, weights, t
             fit.q[moves] = jitter.uniform(-spread, spread, len(moves))
         X, _ = fit.whole(fit.q)
         fit.scale = scale_of(rnd)
-        lam = fit.solve(target_of(np.linalg.norm(X[S[:, 1]] - X[S[:, 0]], axis=1)), iterations, lam)
+        lam = fit.solve(target_of(np.linalg.norm(X[S[:, 1]] - X[S[:, 0]], axis=1), rnd), iterations, lam)
         X, _ = fit.whole(fit.q)
     return geometry.project(X, state.kind, state.constraint)
 
@@ -404,12 +427,14 @@ def rationalize(geometry, state, weights: np.ndarray, k: int, tolerance: float, 
     def lengths_of(X):
         return np.linalg.norm(X[S[:, 1]] - X[S[:, 0]], axis=1)
 
-    def targets(lengths):
-        classes = coverage_classes(lengths, weights, k, tolerance)
+    def targets(lengths, rnd):  # the classes chosen with windows narrowing to the tolerance
+        classes = coverage_classes(lengths, weights, k, tolerance * max(1.0, SELECT_START * DECAY**rnd))
         return classes.nominal[nearest_class(lengths, classes.nominal)[0]]
 
     def scale(rnd):  # graduated: a wide loss first (every strut pulls), narrowing to the tolerance
         return tolerance * max(final_scale, START_SCALE * DECAY**rnd)
+
+    edge = (EDGE * tolerance, EDGE_SCALE * tolerance, EDGE_WEIGHT)
 
     before = lengths_of(state.positions)
     w = np.asarray(weights, float)
@@ -417,7 +442,7 @@ def rationalize(geometry, state, weights: np.ndarray, k: int, tolerance: float, 
     best = None
     for start in range(starts):
         X = fit_rounds(geometry, state, solved, reference, weights, targets, scale, rounds, iterations,
-                       surface_tolerance * size, jitter=rng if start else None)
+                       surface_tolerance * size, jitter=rng if start else None, edge=edge)
         length = lengths_of(X)
         classes = coverage_classes(length, weights, k, tolerance)
         cls, dev = nearest_class(length, classes.nominal)
