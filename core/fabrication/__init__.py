@@ -25,7 +25,7 @@ from ..settings import MAX_FABRICATION_STARTS, MAX_STANDARD_LENGTHS as MAX_CLASS
 from ..shape import ElementGeometry
 from ..symmetry import SymmetryGroup, reflect, symmetry_group
 from .joints import DEFAULT_JOINT_TOLERANCE_DEG, JOINT_TOLERANCES_DEG, full_stars, joint_types
-from .standard_lengths import COVERAGE_FINAL_SCALE, FINAL_SCALE, Rationalized, Reference, rationalize, solved_part
+from .standard_lengths import EDGE_WEIGHT, Rationalized, Reference, rationalize, solved_part
 from .struts import ModuleStruts, module_struts
 
 DEFAULT_TOLERANCE = 0.01
@@ -168,15 +168,15 @@ def make_kit(sim, settings: FabricationSettings) -> Kit:
 
     reference = reference_surface(sim)
 
-    def attempt(k, final_scale=FINAL_SCALE):
+    def attempt(k, edge_weight=EDGE_WEIGHT):
         return rationalize(geometry, state, weights, k, settings.tolerance, settings.surface_tolerance, unfold,
-                           reference, starts=settings.starts, seed=sim.settings.seed, final_scale=final_scale)
+                           reference, starts=settings.starts, seed=sim.settings.seed, edge_weight=edge_weight)
 
     searched = []
     if settings.classes is not None:
         result = attempt(settings.classes)
     else:
-        result, searched = fewest_classes(lambda k: attempt(k, COVERAGE_FINAL_SCALE), settings.coverage)
+        result, searched = fewest_classes(lambda k: attempt(k, 0.0), settings.coverage)  # the +-T share alone
     seconds["rationalize"] = time.perf_counter() - started
     moved = state.copy()
     moved.positions = result.positions

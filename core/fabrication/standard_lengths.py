@@ -74,11 +74,11 @@ W_PENALTY = 1e-6  # the weight of (w / surface tolerance)^2 against the (normali
 # of the tolerance, narrowing to 2: 89.6 / 96.6 %; windows from 2, narrowing to 2: 87.8 / 97.6 %, to
 # 1.2: 92.6 / 97.2 %, to 1: 93.7 / 96.9 %; and the edge term (these): 91.6 / 97.9 % (on two
 # neighbouring nets too, 90.9-91.2 / 96.7-98.1 %, where the first row gave 88.9-89.3 / 95.6-95.8 %).
-# The coverage search, which asks for the +-T share alone, narrows to COVERAGE_FINAL_SCALE.
+# The coverage search asks for the +-T share alone and goes without the edge term (at 95 % within
+# +-1 % it then needs K = 8, with it 10; before these changes 9).
 START_SCALE, DECAY, FINAL_SCALE = 10.0, 0.8, 1.0
 SELECT_START = 2.0
 EDGE, EDGE_SCALE, EDGE_WEIGHT = 2.5, 2.0, 0.5
-COVERAGE_FINAL_SCALE = 1.0
 
 
 @dataclass
@@ -411,13 +411,14 @@ def _on_reference_segments(state, solved: Solved, reference: Reference) -> np.nd
 
 def rationalize(geometry, state, weights: np.ndarray, k: int, tolerance: float, surface_tolerance: float = 0.0,
                 unfold=None, reference: Reference | None = None, starts: int = 1, seed: int = 0,
-                final_scale: float = FINAL_SCALE, rounds: int = ROUNDS, iterations: int = ITERATIONS) -> Rationalized:
+                edge_weight: float = EDGE_WEIGHT, rounds: int = ROUNDS, iterations: int = ITERATIONS) -> Rationalized:
     """Move the particles of ``state`` (the whole patch) so that its springs take ``k`` standard
     lengths; ``weights``: module struts per spring (struts.ModuleStruts.weights); ``reference``:
     the surface to hold (default: the net itself).  Tolerances are relative to the length
     (``tolerance``) and to the cube edge (``surface_tolerance``).  ``starts`` > 1 also tries that
     many - 1 random starts (seeded) and keeps the one with the most struts within the tolerance
-    (then within 3 %): worth it on coarse nets, where the fit finds a local optimum."""
+    (then within 3 %): worth it on coarse nets, where the fit finds a local optimum.
+    ``edge_weight`` 0 leaves out the edge term (for the +-T share alone)."""
     size = geometry.constraints.size
     if reference is None:
         reference = Reference(state.positions, state.triangles, state.on_faces, "the grown net")
@@ -432,9 +433,9 @@ def rationalize(geometry, state, weights: np.ndarray, k: int, tolerance: float, 
         return classes.nominal[nearest_class(lengths, classes.nominal)[0]]
 
     def scale(rnd):  # graduated: a wide loss first (every strut pulls), narrowing to the tolerance
-        return tolerance * max(final_scale, START_SCALE * DECAY**rnd)
+        return tolerance * max(FINAL_SCALE, START_SCALE * DECAY**rnd)
 
-    edge = (EDGE * tolerance, EDGE_SCALE * tolerance, EDGE_WEIGHT)
+    edge = (EDGE * tolerance, EDGE_SCALE * tolerance, edge_weight) if edge_weight > 0 else None
 
     before = lengths_of(state.positions)
     w = np.asarray(weights, float)
