@@ -14,7 +14,7 @@ from tpms_grower.core.fabrication import FabricationSettings, make_kit
 from tpms_grower.core.fabrication.classes import coverage_classes, nearest_class
 from tpms_grower.core.fabrication.joints import star_types
 from tpms_grower.core.fabrication.rings import linked, make_rings, pair_figures, ring_classes
-from tpms_grower.core.fabrication.standard_lengths import Reference, reference_distance
+from tpms_grower.core.fabrication.standard_lengths import LengthFit, Reference, reference_distance
 from tpms_grower.core.fabrication.struts import module_struts
 from tpms_grower.core.cells import FACE
 from tpms_grower.core.io import read_obj
@@ -150,6 +150,24 @@ def test_default_p_six_standard_lengths_on_the_held_surface(grown_p, kit_p):
     assert 0.6 < ratio.min() and ratio.max() < 1.6
     # the grown simulation was not changed
     assert not np.shares_memory(grown_p.state.positions, X) and np.abs(grown_p.state.positions - X).max() > 0
+
+
+def test_the_length_loss_weights_are_its_derivative_and_the_edge_term_starts_at_its_band():
+    fit = LengthFit(None, None, None, np.ones(1), None)
+    fit.scale = 0.01
+    r = np.array([-0.08, -0.031, -0.02, 0.0, 0.004, 0.024, 0.026, 0.05])
+    cauchy, cauchy_weight = fit.loss(r)
+    fit.edge = (0.025, 0.02, 0.5)
+    value, weight = fit.loss(r)
+    inside = np.abs(r) <= 0.025
+    # within the band the edge term adds nothing; beyond it, it does, and grows with |r|
+    assert np.array_equal(value[inside], cauchy[inside]) and np.array_equal(weight[inside], cauchy_weight[inside])
+    assert (value[~inside] > cauchy[~inside]).all() and (weight[~inside] > cauchy_weight[~inside]).all()
+    # IRLS: the weight is loss'(r) / (2 r), the loss's derivative by central differences
+    h = 1e-7
+    slope = (fit.loss(r + h)[0] - fit.loss(r - h)[0]) / (2 * h)
+    nonzero = r != 0
+    assert slope[nonzero] == pytest.approx(2 * r[nonzero] * weight[nonzero], rel=1e-5)
 
 
 def test_coverage_search_finds_the_fewest_lengths(grown_p):
