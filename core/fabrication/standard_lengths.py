@@ -28,13 +28,13 @@ images are moved by the same rotation, so the symmetry stays exact.
 
 **The fit.**  Levenberg-Marquardt on the relative length residuals ``(l - L_c)/L_c`` of the patch's
 springs, each weighted by the module struts it stands for (48, or 24 on a mirror inside the
-module), with a Cauchy loss (IRLS) whose scale narrows round by round to the tolerance, so that the struts
-that cannot reach a class (at the corners and the irregular vertices) give up instead of pulling
-the rest off their length, though one given up is held within STRETCH of its grown length by a
-hinge term; a second, "edge" term that is zero within EDGE tolerances of the class and robust
-beyond keeps the struts that are just outside that band pulled into it after the first term has
-given up on them (without it, the struts between 1 and 3 % of their class drifted out of 3 %); a
-step that would turn a triangle by more than 60 degrees is refused.
+module), with a Cauchy loss (IRLS) whose scale narrows round by round to the tolerance, so that
+the struts that cannot reach a class (at the corners and the irregular vertices) give up instead
+of pulling the rest off their length, though one given up is held within STRETCH of its grown
+length by a hinge term; a second, "edge" term that is zero within EDGE tolerances of the class and
+robust beyond keeps the struts just outside that band pulled into it after the first term has
+given up on them (without it, narrowing to the tolerance cost the +-3 % share); a step that would
+turn a triangle by more than 60 degrees is refused.
 The normal equations are sparse (one row per spring, at most six columns), solved by SuperLU.
 Between rounds the classes are chosen again on the current lengths (classes.coverage_classes) and
 each spring aims at its nearest class; the windows they are chosen with start at SELECT_START
@@ -75,7 +75,7 @@ W_PENALTY = 1e-6  # the weight of (w / surface tolerance)^2 against the (normali
 # 1.2: 92.6 / 97.2 %, to 1: 93.7 / 96.9 %; and the edge term (these): 91.6 / 97.9 % (on two
 # neighbouring nets too, 90.9-91.2 / 96.7-98.1 %, where the first row gave 88.9-89.3 / 95.6-95.8 %).
 # The coverage search asks for the +-T share alone and goes without the edge term (at 95 % within
-# +-1 % it then needs K = 8, with it 10; before these changes 9).
+# +-1 % it then needs K = 8, with it 9, as before these changes).
 START_SCALE, DECAY, FINAL_SCALE = 10.0, 0.8, 1.0
 SELECT_START = 2.0
 EDGE, EDGE_SCALE, EDGE_WEIGHT = 2.5, 2.0, 0.5
