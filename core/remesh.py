@@ -24,6 +24,7 @@ from functools import partial
 import numpy as np
 
 from .cells import FIXED, FREE
+from .sizing import sizing_of
 from .state import Patch
 from .mesh import cross_rows, edge_lengths, sorted_order, triangle_cross, unique_runs, vertex_normals
 
@@ -97,6 +98,13 @@ def topology_of(T: np.ndarray, n: int) -> EdgeTopology:
     return topology
 
 
+def sized_lengths(X, E, target) -> np.ndarray:
+    """The lengths of the edges ``E``, each in units of the mean target factor of its ends (the patch's
+    ``target``, sizing.py); the plain lengths when ``target`` is None (uniform spacing)."""
+    lengths = edge_lengths(X, E)
+    return lengths if target is None else lengths / (0.5 * (target[E[:, 0]] + target[E[:, 1]]))
+
+
 def _relax_operator(tp, kind, mask, geo):
     """The signed, scaled incidence of the spring forces (cached on the topology): the force on a
     free particle is the mean of its springs' pulls (1/valence each), a particle on a curve or line
@@ -125,7 +133,8 @@ RELAX_CHECK_EVERY = 4  # iterations between the checks for turned triangles
 
 
 def relax_tangential(patch: Patch, geo, iters: int) -> Patch:
-    """Tangential springs (rest length = current mean edge length).  Free particles move
+    """Tangential springs (rest length = current mean edge length; with the patch's target factors,
+    the mean sized length times each spring's factor).  Free particles move
     in their tangent plane, mirror particles along the boundary curve, particles on a line
     of the surface along the line; nothing else moves.  The shape changes only to second
     order (re-solve the shape afterwards)."""
@@ -141,6 +150,7 @@ def relax_tangential(patch: Patch, geo, iters: int) -> Patch:
     X = X.copy()
     e0, e1 = np.ascontiguousarray(E[:, 0]), np.ascontiguousarray(E[:, 1])
     rowdot = lambda a, b: np.einsum("ij,ij->i", a, b)
+    factors = None if patch.target is None else 0.5 * (patch.target[e0] + patch.target[e1])
     for it in range(iters):
         if it % RELAX_RENORMAL == 0:
             cross = triangle_cross(X, T)
@@ -153,7 +163,7 @@ def relax_tangential(patch: Patch, geo, iters: int) -> Patch:
         e = np.take(X, e1, axis=0)
         e -= np.take(X, e0, axis=0)
         l = np.sqrt(rowdot(e, e))
-        L0 = l.mean()
+        L0 = l.mean() if factors is None else (l / factors).mean() * factors
         e *= ((l - L0) / l)[:, None]
         Fv = B @ e
         along = sign * rowdot(Fv, U)
@@ -211,12 +221,12 @@ def _edge_groups(tp, mask, geo):
     return g
 
 
-def boundary_counts(X, tp, mask, geo, L):
+def boundary_counts(X, tp, mask, geo, L, target=None):
     """Per constrained curve (boundary side / line): choose the edge count k* =
-    round(length / L); return edge flags to split (longest first) and to collapse
-    (shortest first) so that the count moves to k*."""
+    round(length / L) (lengths sized by the particles' ``target`` factors); return edge flags to split
+    (longest first) and to collapse (shortest first) so that the count moves to k*."""
     E = tp.E
-    l = edge_lengths(X, E)
+    l = sized_lengths(X, E, target)
     g = _edge_groups(tp, mask, geo)
     spl = np.zeros(len(E), bool)
     col = np.zeros(len(E), bool)
@@ -233,15 +243,20 @@ def boundary_counts(X, tp, mask, geo, L):
 
 
 def split_long(patch: Patch, geo, Lmax: float, select=None) -> tuple[Patch, int]:
-    """Split every edge longer than Lmax (or the edges ``select(X, topology, mask)`` flags) in one batch
-    (red/green patterns); (new patch, splits).  Midpoints get the common constraint of a
-    constrained edge."""
+    """Split every edge longer than Lmax (sized by the patch's target factors; or the edges
+    ``select(X, topology, mask, target)`` flags) in one batch (red/green patterns); (new patch, splits).
+    Midpoints get the common constraint of a constrained edge and the mean target factor of its ends."""
     X, T, kind, cidx, mask = patch.positions, patch.triangles, patch.kind, patch.constraint, patch.mask
     n = len(X)
     tp = topology_of(T, n)
     E = tp.E
     e = np.take(X, E[:, 1], axis=0) - np.take(X, E[:, 0], axis=0)
-    s = (np.linalg.norm(e, axis=1) > Lmax) if select is None else select(X, tp, mask)
+    if select is not None:
+        s = select(X, tp, mask, patch.target)
+    elif patch.target is None:
+        s = np.linalg.norm(e, axis=1) > Lmax
+    else:
+        s = sized_lengths(X, E, patch.target) > Lmax
     ns = int(s.sum())
     if ns == 0:
         return patch, 0
@@ -263,6 +278,8 @@ def split_long(patch: Patch, geo, Lmax: float, select=None) -> tuple[Patch, int]
     kind2 = np.concatenate([kind, nk]); cidx2 = np.concatenate([cidx, nc])
     mask2 = np.concatenate([mask, common])
     X2 = geo.project(X2, kind2, cidx2)
+    target2 = None if patch.target is None else np.concatenate(
+        [patch.target, 0.5 * (patch.target[Es[:, 0]] + patch.target[Es[:, 1]])])
     # triangles
     S = s[tp.te]
     code = S[:, 0] * 1 + S[:, 1] * 2 + S[:, 2] * 4
@@ -299,7 +316,7 @@ def split_long(patch: Patch, geo, Lmax: float, select=None) -> tuple[Patch, int]
         out += [np.stack([v[:, 0], me[:, 0], me[:, 2]], 1), np.stack([me[:, 0], v[:, 1], me[:, 1]], 1),
                 np.stack([me[:, 2], me[:, 1], v[:, 2]], 1), me[:, [0, 1, 2]]]
     T2 = np.vstack(out).astype(np.int32)
-    return Patch(X2, T2, kind2, cidx2, mask2), ns
+    return Patch(X2, T2, kind2, cidx2, mask2, target2), ns
 
 
 def _winners(items, prio, n):
@@ -318,18 +335,19 @@ def _winners(items, prio, n):
 
 
 def collapse_short(patch: Patch, geo, Lmin: float, Lmax: float, rounds: int = 3, select=None) -> tuple[Patch, int]:
-    """Independent-set collapses of edges shorter than Lmin (or flagged by ``select(X, topology, mask)``);
+    """Independent-set collapses of edges shorter than Lmin (or flagged by ``select(X, topology, mask, target)``);
     (new patch, collapses).  a -> b allowed when a is not fixed, mask(a) is a subset of mask(b), a
     constrained a only along its constrained edge, link condition, no new edge sharing a cell
-    element it should not, no fold, no edge longer than Lmax.  Equal masks collapse to the midpoint."""
-    X, T, kind, cidx, mask = patch.positions, patch.triangles, patch.kind, patch.constraint, patch.mask
+    element it should not, no fold, no edge longer than Lmax (lengths sized by the patch's target
+    factors; the merged particle keeps b's).  Equal masks collapse to the midpoint."""
+    X, T, kind, cidx, mask, target = patch.positions, patch.triangles, patch.kind, patch.constraint, patch.mask, patch.target
     total = 0
     for _ in range(rounds):
         n = len(X)
         tp = topology_of(T, n)
         E = tp.E
-        l = edge_lengths(X, E)
-        cand = np.nonzero((l < Lmin) if select is None else select(X, tp, mask))[0]
+        l = sized_lengths(X, E, target)
+        cand = np.nonzero((l < Lmin) if select is None else select(X, tp, mask, target))[0]
         if len(cand) == 0:
             break
         # both directions
@@ -362,7 +380,10 @@ def collapse_short(patch: Patch, geo, Lmin: float, Lmax: float, rounds: int = 3,
         mid = (mask[a] == mask[b]) & (kind[b] != FIXED)
         pos = np.where(mid[:, None], 0.5 * (np.take(X, a, axis=0) + np.take(X, b, axis=0)), np.take(X, b, axis=0))
         # edges from the merged particle (at pos, not at b) to a's ring must not become too long
-        long_ = np.linalg.norm(np.take(X, w, axis=0) - pos[rep], axis=1) > Lmax
+        reach = np.linalg.norm(np.take(X, w, axis=0) - pos[rep], axis=1)
+        if target is not None:
+            reach /= 0.5 * (target[w] + target[bb])
+        long_ = reach > Lmax
         bad = np.bincount(rep, newe & (bad_bits | long_), minlength=len(a)) > 0
         # fold test on star(a) triangles not containing b
         vt, vptr = tp.vertex_tris()
@@ -414,11 +435,11 @@ def collapse_short(patch: Patch, geo, Lmin: float, Lmax: float, rounds: int = 3,
         T = T[~degen]
         keep = np.ones(n, bool)
         keep[a] = False
-        patch = Patch(X, T, kind, cidx, mask).kept(keep)
-        X, T, kind, cidx, mask = patch.positions, patch.triangles, patch.kind, patch.constraint, patch.mask
+        patch = Patch(X, T, kind, cidx, mask, target).kept(keep)
+        X, T, kind, cidx, mask, target = patch.positions, patch.triangles, patch.kind, patch.constraint, patch.mask, patch.target
         X = geo.project(X, kind, cidx)
         total += len(a)
-    return Patch(X, T, kind, cidx, mask), total
+    return Patch(X, T, kind, cidx, mask, target), total
 
 
 def _angle_sums(X, T, n):
@@ -545,28 +566,35 @@ def flip_valence(patch: Patch, rounds: int = 6, cos_min: float = 0.3) -> tuple[P
 
 def flip_length(patch: Patch, rounds: int, margin: float, cos_min: float) -> tuple[Patch, int]:
     """Flip unconstrained edges whose flipped diagonal is closer to the mean edge length
-    (relative improvement > margin); the new triangles must not fold.  (new patch, flips)."""
-    X = patch.positions
+    (relative improvement > margin; lengths sized by the patch's target factors); the new triangles
+    must not fold.  (new patch, flips)."""
+    X, target = patch.positions, patch.target
     n = len(X)
 
     def score(fl, a, b, c, d):
-        lall = edge_lengths(X, np.stack([fl.ekey // n, fl.ekey % n], 1))
+        lall = sized_lengths(X, np.stack([fl.ekey // n, fl.ekey % n], 1), target)
         Lm = lall.mean()
-        lcd = edge_lengths(X, np.stack([c, d], 1))
+        lcd = sized_lengths(X, np.stack([c, d], 1), target)
         gain = np.abs(lall[fl.inner] / Lm - 1) - np.abs(lcd / Lm - 1)
         return gain, gain > margin
 
     return _flip_rounds(patch, rounds, cos_min, score)
 
 
-def _max_edge(X, T):
+def _max_edge(patch: Patch) -> float:
+    """The longest edge (sized by the patch's target factors)."""
+    X, T = patch.positions, patch.triangles
+    if patch.target is not None:
+        return float(sized_lengths(X, topology_of(T, len(X)).E, patch.target).max())
     P = np.take(X, T, axis=0)
     return np.sqrt(max(((P[:, 1] - P[:, 0]) ** 2).sum(1).max(), ((P[:, 2] - P[:, 1]) ** 2).sum(1).max(),
                        ((P[:, 0] - P[:, 2]) ** 2).sum(1).max()))
 
 
 def mean_edge_length(patch: Patch) -> float:
-    return float(edge_lengths(patch.positions, topology_of(patch.triangles, len(patch.positions)).E).mean())
+    """The mean edge length (sized by the patch's target factors)."""
+    X = patch.positions
+    return float(sized_lengths(X, topology_of(patch.triangles, len(X)).E, patch.target).mean())
 
 
 def even_out_spacing(patch: Patch, geo, rounds: int, band: float = 1.25, relax_iterations: int = 3) -> tuple[Patch, int]:
@@ -578,7 +606,8 @@ def even_out_spacing(patch: Patch, geo, rounds: int, band: float = 1.25, relax_i
     triangles (the seed's right triangles, sheared), which relaxation and valence flips cannot
     undo: every interior particle already has valence 6.  Splitting and collapsing the outliers
     creates the 5/7 valence defects that let the lattice fit the patch's corners and sides.
-    Returns the new patch and the number of edits.
+    With target factors on the patch, every length is measured in units of its local target (the
+    tails of the sized distribution are cut).  Returns the new patch and the number of edits.
     """
     edits = 0
     for _ in range(rounds):
@@ -619,29 +648,42 @@ def refine_pass(patch: Patch, geo, counts: dict, L: float, settings) -> Patch:
     """One Botsch-Kobbelt pass at target edge length ``L`` with the settings' ``split_threshold``,
     ``collapse_threshold`` and ``relax_iterations``; ``counts`` gets the edit counts added."""
     split_factor, collapse_factor = settings.split_threshold, settings.collapse_threshold
+    patch = sized_patch(patch, settings)
     splits = 0
     while True:
         patch, k = split_long(patch, geo, split_factor * L)
         splits += k
-        if k == 0 or _max_edge(patch.positions, patch.triangles) <= split_factor * L:
+        if k == 0 or _max_edge(patch) <= split_factor * L:
             break
     patch, collapses = collapse_short(patch, geo, collapse_factor * L, split_factor * L, rounds=1)
 
-    def interior_mean(X, tp, mask):
-        inner = edge_lengths(X, tp.E)[_edge_groups(tp, mask, geo) < 0]
-        return inner.mean() if len(inner) >= 10 else L
+    def counts_of(X, tp, mask, target):
+        inner = sized_lengths(X, tp.E, target)[_edge_groups(tp, mask, geo) < 0]
+        return boundary_counts(X, tp, mask, geo, inner.mean() if len(inner) >= 10 else L, target)
 
     # boundary sides and lines: as many edges as the interior spacing asks for
-    patch, k = split_long(patch, geo, 0,
-                          select=lambda X, tp, mask: boundary_counts(X, tp, mask, geo, interior_mean(X, tp, mask))[0])
+    patch, k = split_long(patch, geo, 0, select=lambda X, tp, mask, target: counts_of(X, tp, mask, target)[0])
     splits += k
     patch, k = collapse_short(patch, geo, 0, split_factor * L, rounds=4,  # an independent set per round
-                              select=lambda X, tp, mask: boundary_counts(X, tp, mask, geo, interior_mean(X, tp, mask))[1])
+                              select=lambda X, tp, mask, target: counts_of(X, tp, mask, target)[1])
     collapses += k
     patch, flips = flip_valence(patch)
     patch = relax_tangential(patch, geo, settings.relax_iterations)
     _count(counts, splits=splits, collapses=collapses, flips=flips, spacing_edits=0)
     return patch
+
+
+def sized_patch(patch: Patch, settings) -> Patch:
+    """The patch with the target factors of the settings' sizing (sizing.py) for its present shape
+    (None: uniform spacing).  Taken at the start of each level, from the net the last level converged
+    to, and carried through the level's edits: factors taken again after every edit would follow
+    the noise of unsolved particles (it raises the curvature estimate, so smaller targets, more
+    splits and more noise: the net grows round by round and makes slivers)."""
+    sizing = sizing_of(settings)
+    if sizing is None:
+        return patch if patch.target is None else replace(patch, target=None)
+    X = patch.positions
+    return replace(patch, target=sizing.factors(X, topology_of(patch.triangles, len(X))))
 
 
 def spacing_round(patch: Patch, geo, counts: dict, settings, last: bool) -> Patch:

@@ -65,6 +65,9 @@ BOUNDS = {
     "spacing_band": (1.01, 1.99),
     "max_particles": (1, 100_000_000),
     "saddle_levels": (0, 64),
+    "sizing_exponent": (0.0, 2.0),
+    "sizing_ratio": (1.0, 100.0),
+    "sizing_gradation": (1.01, 4.0),
     "standard_lengths": (0, MAX_STANDARD_LENGTHS),
     "fabrication_starts": (1, MAX_FABRICATION_STARTS),
 }
@@ -104,6 +107,13 @@ class Settings:
     max_particles: int = 1_000_000  # the patch may not grow larger (estimated before, checked every iteration)
     saddle_levels: int = 0  # the last levels whose Newton steps take the Hessian as it is, the full (capped)
     # step (a saddle: the batwing); the others shift an indefinite Hessian and halve steps that raise the area
+    # the remeshing's target length (core/sizing.py): L times a factor per particle, (curvature /
+    # its mean) ** -sizing_exponent (0: uniform spacing, the even struts fabrication wants; 0.5: the least
+    # area error per triangle), its largest over its smallest at most sizing_ratio, neighbours' within
+    # the factor sizing_gradation
+    sizing_exponent: float = 0.0
+    sizing_ratio: float = 4.0
+    sizing_gradation: float = 1.2
     # parts (core/fabrication): standard strut lengths to rationalize to after the growth (0: none)
     # and the fit's starts (more than one tries random ones: worth it on coarse nets)
     standard_lengths: int = 0

@@ -131,6 +131,7 @@ class SoapEngine:
         self._index_of = (None, None)  # (positions, Hessian index) of the last net asked about
         self.converged = False
         self.last_counts = {}
+        self.restored_target = None  # the remeshing's target factors of a resumed snapshot (sizing.py)
 
     def _reset_solver(self):
         self.newton = None
@@ -198,8 +199,10 @@ class SoapEngine:
         if self.unfold is not None:
             T = T[: len(T) // 2]
         n = int(T.max()) + 1
+        target = self.restored_target if self.restored_target is not None and len(self.restored_target) == n else None
         self.patch = Patch(state.positions[:n].copy(), T.copy(), state.kind[:n].copy(), state.constraint[:n].copy(),
-                           mask[:n].copy())
+                           mask[:n].copy(), target)
+        self.restored_target = None
         self._topology_changed(keep_progress=True)
         self.published = state
 
@@ -299,9 +302,11 @@ class SoapEngine:
     # --- snapshots and figures -------------------------------------------------------------
     def scalars(self) -> np.ndarray:
         fp = self.factor_positions
-        head = [float(self.converged), float(self.since_factor), self.last_move, self.mean_edge, float(len(self.areas))]
+        target = [] if self.patch is None or self.patch.target is None else list(self.patch.target)
+        head = [float(self.converged), float(self.since_factor), self.last_move, self.mean_edge, float(len(self.areas)),
+                float(len(target))]
         tail = [] if fp is None else list(fp.ravel())
-        return np.array(head + list(self.areas) + [float(fp is not None)] + tail, np.float64)
+        return np.array(head + list(self.areas) + target + [float(fp is not None)] + tail, np.float64)
 
     def restore(self, values: np.ndarray) -> None:
         v = np.asarray(values, np.float64)
@@ -309,10 +314,12 @@ class SoapEngine:
         self.since_factor = int(v[1])
         self.last_move = float(v[2])
         self.mean_edge = float(v[3])
-        k = int(v[4])
-        self.areas = [float(a) for a in v[5:5 + k]]
-        has_factor = bool(v[5 + k])
-        self.factor_positions = v[6 + k:].reshape(-1, 3).copy() if has_factor else None
+        k, t = int(v[4]), int(v[5])
+        self.areas = [float(a) for a in v[6:6 + k]]
+        target = v[6 + k:6 + k + t]
+        self.restored_target = target.copy() if t and np.isfinite(target).all() and (target > 0).all() else None
+        has_factor = bool(v[6 + k + t])
+        self.factor_positions = v[7 + k + t:].reshape(-1, 3).copy() if has_factor else None
         self.newton = None
         self.published = None  # the next iteration adopts the resumed state
 

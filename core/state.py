@@ -78,6 +78,8 @@ class Patch:
     constraint: np.ndarray  # (n,) int32: face or segment index, -1 for free and fixed
     mask: np.ndarray  # (n,) int64: the elements each particle lies on, faces then segments
     # (shape.ElementGeometry.combined_mask)
+    target: np.ndarray | None = None  # (n,) float64: the remeshing's target length factors (core/sizing.py),
+    # None for uniform spacing
 
     def with_positions(self, positions: np.ndarray) -> "Patch":
         return replace(self, positions=positions)
@@ -86,7 +88,7 @@ class Patch:
         """The patch of the particles ``keep`` (bool, (n,)); no triangle may use another."""
         new_index = np.cumsum(keep) - 1
         return Patch(self.positions[keep], new_index[self.triangles].astype(np.int32), self.kind[keep],
-                     self.constraint[keep], self.mask[keep])
+                     self.constraint[keep], self.mask[keep], None if self.target is None else self.target[keep])
 
 
 STATE_ARRAYS = tuple(f.name for f in fields(NetState) if not f.name.startswith("_"))  # what a snapshot keeps

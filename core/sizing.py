@@ -1,0 +1,85 @@
+"""Curvature sizing: a target edge length that varies over the patch with the surface's curvature.
+
+The remeshing (remesh.py) takes the factors at the start of each level, from the net the level before
+converged to, carries them through the level's edits (a midpoint gets the mean of its edge's ends) as
+the patch's ``target``, and measures every edge in units of its local target: an edge i-j counts as
+``length / s_ij`` with ``s_ij = (s_i + s_j) / 2`` the mean of its particles' dimensionless factors, so the
+uniform rules (split above ``split_threshold * L``, collapse below ``collapse_threshold * L``, the spacing
+band, the relaxation's rest length) make edges near ``s_i * L`` everywhere.
+
+The factors come from the net's own curvature.  On a minimal surface the shape operator is ``kappa``
+times a reflection (principal curvatures +-kappa), so the normal turns at the rate kappa in every
+direction: across an interior edge, ``|n_1 - n_2| / |c_1 - c_2|`` (the two triangles' unit normals and
+centroids) estimates kappa there whatever the edge's direction, with no one-sided bias at the
+boundary.  Then
+
+    s = clip((kappa / kappa_mean) ** -sizing_exponent, ratio ** -1/2, ratio ** 1/2),
+
+limited so that neighbours differ by at most the factor ``sizing_gradation``, and scaled so that the
+area mean of ``s ** -2`` is 1: the net has about as many triangles as a uniform one at L.  The
+exponent 1/2 minimises the area error for a given triangle count (the error density is about
+``h**2 kappa**2``, the triangle density ``1/h**2``); larger exponents go further towards even mirror
+angles (the angle at a mirror grows like ``kappa * h``).  The factors depend only on ratios of
+curvatures and on the topology, so they are scale-free.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .mesh import triangle_cross
+
+# a net of fewer particles does not resolve its curvature (the seed's levels): it is sized uniformly
+MIN_PARTICLES = 200
+GRADATION_ROUNDS = 64  # bound on the passes that limit neighbouring factors (each passes one edge on)
+
+
+class CurvatureSizing:
+    """The per-particle factors of a patch's target length from its shape."""
+
+    def __init__(self, exponent: float, ratio: float, gradation: float):
+        self.exponent, self.ratio, self.gradation = exponent, ratio, gradation
+
+    def factors(self, X: np.ndarray, topology) -> np.ndarray:
+        """(n,) factors s of the net ``X`` with ``topology`` (remesh.EdgeTopology)."""
+        n = topology.n
+        if n < MIN_PARTICLES:
+            return np.ones(n)
+        T = topology.T
+        cross = triangle_cross(X, T)
+        twice = np.sqrt(np.einsum("ij,ij->i", cross, cross))
+        normal = cross / np.maximum(twice, 1e-300)[:, None]
+        centroid = np.take(X, T, axis=0).mean(axis=1)
+        inner = ~topology.bnd
+        f1, f2 = topology.eh0[inner] // 3, topology.eh1[inner] // 3
+        kappa = (np.linalg.norm(normal[f1] - normal[f2], axis=1)
+                 / np.maximum(np.linalg.norm(centroid[f1] - centroid[f2], axis=1), 1e-300))
+        faces = np.concatenate([f1, f2])
+        per_triangle = (np.bincount(faces, np.concatenate([kappa, kappa]), minlength=len(T))
+                        / np.maximum(np.bincount(faces, minlength=len(T)), 1))
+        # per particle: the area-weighted mean of its triangles'
+        corner_weight = np.repeat(twice, 3)
+        weight = np.bincount(T.ravel(), corner_weight, minlength=n)
+        k = np.bincount(T.ravel(), corner_weight * np.repeat(per_triangle, 3), minlength=n) / np.maximum(weight, 1e-300)
+        mean = (k * weight).sum() / weight.sum()
+        if not mean > 0:  # a flat net: nothing to size by
+            return np.ones(n)
+        bound = np.sqrt(self.ratio)
+        s = np.clip(np.maximum(k / mean, 1e-12) ** -self.exponent, 1 / bound, bound)
+        # bounded gradation: s_i <= gradation * s_j for every edge i-j
+        nb, start = topology.nb, topology.nb_ptr[:-1]
+        has = topology.val > 0
+        for _ in range(GRADATION_ROUNDS):
+            limit = np.full(n, np.inf)
+            limit[has] = self.gradation * np.minimum.reduceat(s[nb], start[has])
+            if (s <= limit).all():
+                break
+            s = np.minimum(s, limit)
+        return s / np.sqrt((weight / s**2).sum() / weight.sum())
+
+
+def sizing_of(settings) -> CurvatureSizing | None:
+    """The settings' sizing: None for uniform spacing (``sizing_exponent`` 0)."""
+    if settings.sizing_exponent == 0:
+        return None
+    return CurvatureSizing(settings.sizing_exponent, settings.sizing_ratio, settings.sizing_gradation)
