@@ -20,13 +20,13 @@ from tpms_grower.core.shape import AreaNewton
 from tpms_grower.core.simulation import Simulation
 from tpms_grower.core.symmetry import reflect
 
-# cells.md: the corners (units of a), area, topology, index; the fine mirror angle reached (issue: 0.5 deg)
+# cells.md: the corners (units of a), area, topology, index
 FACTS = {
     "NEOVIUS": dict(area=3.5104781, corners={"OF": (0, 0, 0.4094327), "EV": (0.5, 0.0905673, 0.5)},
-                    cube_chi=-10, torus_chi=-16, index=0, seed=5, fine_angle=0.75),
+                    cube_chi=-10, torus_chi=-16, index=0, seed=5),
     "BATWING": dict(area=5.0055061, corners={"OF": (0, 0, 0.2556549), "EV": (0.5, 0.2443451, 0.5),
                                              "Ob": (0.1654922,) * 3, "bV": (0.3345078,) * 3},
-                    cube_chi=-42, torus_chi=-48, index=1, seed=6, fine_angle=0.75),
+                    cube_chi=-42, torus_chi=-48, index=1, seed=6),
 }
 CELLS = sorted(FACTS)
 
@@ -93,11 +93,11 @@ def test_corners_at_their_positions(metrics, cell, quality):
 
 @pytest.mark.parametrize("cell,quality", [(c, q) for c in CELLS for q in ("default", "fine")])
 def test_boundary_on_the_mirrors_at_right_angles(metrics, cell, quality):
-    # the fine presets reach about 0.7 deg, not the issue's 0.5 deg: the angle falls like h and is largest
-    # near c, where the surfaces' curvature is about 16/a (P's: about 4/a); see docs/cells.md
+    # the angle falls like the edge length times the curvature (about 16/a at Neovius's neck by c and
+    # the batwing's lobe tip, P's: about 4/a): the presets' curvature sizing shortens the edges there
     m = metrics[cell][quality]
     assert m["boundary_distance_max_a"] <= 1e-12 and m["constraint_residual_max_a"] <= 1e-12
-    assert m["mirror_angle_max_deg"] <= (1.5 if quality == "default" else FACTS[cell]["fine_angle"])
+    assert m["mirror_angle_max_deg"] <= (1.5 if quality == "default" else 0.5)
     assert m["mean_curvature_max_a"] <= 1e-6
 
 
