@@ -30,7 +30,7 @@ import numpy as np
 from .mesh import triangle_cross
 
 # a net of fewer particles does not resolve its curvature (the seed's levels): it is sized uniformly
-MIN_PARTICLES = 200
+MIN_PARTICLES = 40
 GRADATION_ROUNDS = 64  # bound on the passes that limit neighbouring factors (each passes one edge on)
 
 
