@@ -26,7 +26,7 @@ import numpy as np
 from .cells import FIXED, FREE
 from .sizing import sizing_of
 from .state import Patch
-from .mesh import cross_rows, edge_lengths, sorted_order, triangle_cross, unique_runs, vertex_normals
+from .mesh import cross_rows, edge_lengths, sorted_order, triangle_angles, triangle_cross, unique_runs, vertex_normals
 
 
 def has_edge(sorted_keys: np.ndarray, n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -518,11 +518,24 @@ def _not_folding(X, a, b, c, d, cos_min):
     return (dot(n1, n2) > cos_min) & (dot(n1, no) > cos_min) & (dot(n2, no) > cos_min)
 
 
+FLIP_MIN_ANGLE = 10.0  # degrees: a flip in a sized net makes no triangle thinner, unless one was thinner already
+
+
+def _not_thinning(X, a, b, c, d):
+    """The flipped triangles have no angle below FLIP_MIN_ANGLE, or none below the smallest of the two
+    triangles they replace.  A sized net (graded spacing) has skinny quadrilaterals, whose flip for
+    valence makes a sliver; a uniform net's are near-regular (it is not checked there: the uniform
+    presets' nets stay as they were)."""
+    smallest = lambda *tris: np.minimum(*(triangle_angles(X, np.stack(t, 1)).min(axis=1) for t in tris))
+    return smallest((a, d, c), (d, b, c)) >= np.minimum(smallest((a, b, c), (b, a, d)), FLIP_MIN_ANGLE)
+
+
 def _flip_rounds(patch: Patch, rounds, cos_min, score) -> tuple[Patch, int]:
     """Rounds of independent-set flips of the interior edges.  ``score(fl, a, b, c, d)`` gives per
     quadrilateral of ``fl`` (edge a-b, c and d opposite) the gain of its flip and whether it may
     flip; an edge flips when it may, its gain is positive, c and d share no cell element and are
-    not joined yet, and the new triangles do not fold (``cos_min``).  The highest gains win."""
+    not joined yet, and the new triangles do not fold (``cos_min``; in a sized net, nor thin: see
+    :func:`_not_thinning`).  The highest gains win."""
     X, T, mask = patch.positions, patch.triangles, patch.mask
     n = len(X)
     total = 0
@@ -535,7 +548,10 @@ def _flip_rounds(patch: Patch, rounds, cos_min, score) -> tuple[Patch, int]:
         if len(sel):
             sel = sel[~has_edge(fl.sorted_keys, n, c[sel], d[sel])]
         if len(sel):
-            sel = sel[_not_folding(X, a[sel], b[sel], c[sel], d[sel], cos_min)]
+            keep = _not_folding(X, a[sel], b[sel], c[sel], d[sel], cos_min)
+            if patch.target is not None:  # a sized net
+                keep &= _not_thinning(X, a[sel], b[sel], c[sel], d[sel])
+            sel = sel[keep]
         if len(sel) == 0:
             break
         win = sel[_winners(np.stack([a[sel], b[sel], c[sel], d[sel]], 1), -gain[sel], n)]
@@ -644,18 +660,23 @@ def remesh_pass(patch: Patch, geo, L: float, settings, spacing_rounds: int, coun
     return patch
 
 
+SIZED_COLLAPSE_ROUNDS = 2
+
+
 def refine_pass(patch: Patch, geo, counts: dict, L: float, settings) -> Patch:
     """One Botsch-Kobbelt pass at target edge length ``L`` with the settings' ``split_threshold``,
     ``collapse_threshold`` and ``relax_iterations``; ``counts`` gets the edit counts added."""
     split_factor, collapse_factor = settings.split_threshold, settings.collapse_threshold
-    patch = sized_patch(patch, settings)
+    patch = sized_patch(patch, geo, settings)
     splits = 0
     while True:
         patch, k = split_long(patch, geo, split_factor * L)
         splits += k
         if k == 0 or _max_edge(patch) <= split_factor * L:
             break
-    patch, collapses = collapse_short(patch, geo, collapse_factor * L, split_factor * L, rounds=1)
+    # a sized net also follows its new factors here (collapses are an independent set per round)
+    patch, collapses = collapse_short(patch, geo, collapse_factor * L, split_factor * L,
+                                      rounds=1 if patch.target is None else SIZED_COLLAPSE_ROUNDS)
 
     def counts_of(X, tp, mask, target):
         inner = sized_lengths(X, tp.E, target)[_edge_groups(tp, mask, geo) < 0]
@@ -673,7 +694,7 @@ def refine_pass(patch: Patch, geo, counts: dict, L: float, settings) -> Patch:
     return patch
 
 
-def sized_patch(patch: Patch, settings) -> Patch:
+def sized_patch(patch: Patch, geo, settings) -> Patch:
     """The patch with the target factors of the settings' sizing (sizing.py) for its present shape
     (None: uniform spacing).  Taken at the start of each level, from the net the last level converged
     to, and carried through the level's edits: factors taken again after every edit would follow
@@ -683,7 +704,8 @@ def sized_patch(patch: Patch, settings) -> Patch:
     if sizing is None:
         return patch if patch.target is None else replace(patch, target=None)
     X = patch.positions
-    return replace(patch, target=sizing.factors(X, topology_of(patch.triangles, len(X))))
+    on_mirror = (patch.mask & geo.mirror_bits) != 0
+    return replace(patch, target=sizing.factors(X, topology_of(patch.triangles, len(X)), on_mirror))
 
 
 def spacing_round(patch: Patch, geo, counts: dict, settings, last: bool) -> Patch:

@@ -68,6 +68,7 @@ BOUNDS = {
     "sizing_exponent": (0.0, 2.0),
     "sizing_ratio": (1.0, 100.0),
     "sizing_gradation": (1.01, 4.0),
+    "sizing_mirror": (0.1, 1.0),
     "standard_lengths": (0, MAX_STANDARD_LENGTHS),
     "fabrication_starts": (1, MAX_FABRICATION_STARTS),
 }
@@ -109,11 +110,13 @@ class Settings:
     # step (a saddle: the batwing); the others shift an indefinite Hessian and halve steps that raise the area
     # the remeshing's target length (core/sizing.py): L times a factor per particle, (curvature /
     # its mean) ** -sizing_exponent (0: uniform spacing, the even struts fabrication wants; 0.5: the least
-    # area error per triangle), its largest over its smallest at most sizing_ratio, neighbours' within
-    # the factor sizing_gradation
+    # area error per triangle), its largest over its smallest at most sizing_ratio, times sizing_mirror on
+    # the mirrors (below 1: a finer strip there, for the mirror angle), neighbours' within the factor
+    # sizing_gradation
     sizing_exponent: float = 0.0
     sizing_ratio: float = 4.0
     sizing_gradation: float = 1.2
+    sizing_mirror: float = 1.0
     # parts (core/fabrication): standard strut lengths to rationalize to after the growth (0: none)
     # and the fit's starts (more than one tries random ones: worth it on coarse nets)
     standard_lengths: int = 0

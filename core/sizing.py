@@ -15,11 +15,12 @@ boundary.  Then
 
     s = clip((kappa / kappa_mean) ** -sizing_exponent, ratio ** -1/2, ratio ** 1/2),
 
-limited so that neighbours differ by at most the factor ``sizing_gradation``, and scaled so that the
+times ``sizing_mirror`` on the mirrors (the angle the net makes with a mirror grows like ``kappa * h``
+of its boundary triangles: a factor below 1 refines a strip along the mirrors at the cost of a few
+particles), limited so that neighbours differ by at most the factor ``sizing_gradation``, and scaled so that the
 area mean of ``s ** -2`` is 1: the net has about as many triangles as a uniform one at L.  The
 exponent 1/2 minimises the area error for a given triangle count (the error density is about
-``h**2 kappa**2``, the triangle density ``1/h**2``); larger exponents go further towards even mirror
-angles (the angle at a mirror grows like ``kappa * h``).  The factors depend only on ratios of
+``h**2 kappa**2``, the triangle density ``1/h**2``).  The factors depend only on ratios of
 curvatures and on the topology, so they are scale-free.
 """
 
@@ -37,11 +38,12 @@ GRADATION_ROUNDS = 64  # bound on the passes that limit neighbouring factors (ea
 class CurvatureSizing:
     """The per-particle factors of a patch's target length from its shape."""
 
-    def __init__(self, exponent: float, ratio: float, gradation: float):
-        self.exponent, self.ratio, self.gradation = exponent, ratio, gradation
+    def __init__(self, exponent: float, ratio: float, gradation: float, mirror: float = 1.0):
+        self.exponent, self.ratio, self.gradation, self.mirror = exponent, ratio, gradation, mirror
 
-    def factors(self, X: np.ndarray, topology) -> np.ndarray:
-        """(n,) factors s of the net ``X`` with ``topology`` (remesh.EdgeTopology)."""
+    def factors(self, X: np.ndarray, topology, on_mirror: np.ndarray | None = None) -> np.ndarray:
+        """(n,) factors s of the net ``X`` with ``topology`` (remesh.EdgeTopology); the particles
+        ``on_mirror`` (bool, (n,)) get theirs times ``mirror``."""
         n = topology.n
         if n < MIN_PARTICLES:
             return np.ones(n)
@@ -52,8 +54,9 @@ class CurvatureSizing:
         centroid = np.take(X, T, axis=0).mean(axis=1)
         inner = ~topology.bnd
         f1, f2 = topology.eh0[inner] // 3, topology.eh1[inner] // 3
-        kappa = (np.linalg.norm(normal[f1] - normal[f2], axis=1)
-                 / np.maximum(np.linalg.norm(centroid[f1] - centroid[f2], axis=1), 1e-300))
+        # the angle between the normals (not their chord, which saturates on a coarse net) over the distance
+        turn = 2 * np.arcsin(np.minimum(0.5 * np.linalg.norm(normal[f1] - normal[f2], axis=1), 1.0))
+        kappa = turn / np.maximum(np.linalg.norm(centroid[f1] - centroid[f2], axis=1), 1e-300)
         faces = np.concatenate([f1, f2])
         per_triangle = (np.bincount(faces, np.concatenate([kappa, kappa]), minlength=len(T))
                         / np.maximum(np.bincount(faces, minlength=len(T)), 1))
@@ -66,6 +69,8 @@ class CurvatureSizing:
             return np.ones(n)
         bound = np.sqrt(self.ratio)
         s = np.clip(np.maximum(k / mean, 1e-12) ** -self.exponent, 1 / bound, bound)
+        if on_mirror is not None:
+            s[on_mirror] *= self.mirror
         # bounded gradation: s_i <= gradation * s_j for every edge i-j
         nb, start = topology.nb, topology.nb_ptr[:-1]
         has = topology.val > 0
@@ -75,11 +80,12 @@ class CurvatureSizing:
             if (s <= limit).all():
                 break
             s = np.minimum(s, limit)
-        return s / np.sqrt((weight / s**2).sum() / weight.sum())
+        return s * np.sqrt((weight / s**2).sum() / weight.sum())
 
 
 def sizing_of(settings) -> CurvatureSizing | None:
     """The settings' sizing: None for uniform spacing (``sizing_exponent`` 0)."""
     if settings.sizing_exponent == 0:
         return None
-    return CurvatureSizing(settings.sizing_exponent, settings.sizing_ratio, settings.sizing_gradation)
+    return CurvatureSizing(settings.sizing_exponent, settings.sizing_ratio, settings.sizing_gradation,
+                           settings.sizing_mirror)
