@@ -12,7 +12,10 @@ takes care of):
 With one scalar per particle the area Hessian is a sparse SPD matrix of the size of the particle
 count (not three times it), assembled exactly from per-triangle 3x3 blocks.  Its structure is built
 once per topology and refilled with ``bincount``; SuperLU factors it in its symmetric mode
-(``MMD_AT_PLUS_A``, ``diag_pivot_thresh=0``: with partial pivoting it is about 160x slower).
+(``diag_pivot_thresh=0``: with partial pivoting it is about 160x slower), ordered by minimum degree on
+A + A^T below COLAMD_FROM dofs and by COLAMD from there (measured on P's Hessians: MMD 70 ms against
+COLAMD 84 ms at 17 903 dofs, 133 against 112 ms at 21 102, 752 against 497 ms at 56 710; the solutions
+agree to 1e-13; docs/benchmarks.md).
 The normal directions change with the shape, so the Newton step is in a moving frame; it still
 converges quadratically in practice because the tangential part of the gradient is second order.
 """
@@ -127,6 +130,9 @@ def shape_gradient(geometry: ElementGeometry, positions, triangles, kind, cid):
     return area, g, d, normals, bary, geometry.has_shape_dof(kind, cid)
 
 
+COLAMD_FROM = 20_000  # dofs: the factorization's ordering changes from MMD_AT_PLUS_A to COLAMD here
+
+
 class AreaNewton:
     """Newton on the area in the particles' shape directions, for one topology."""
 
@@ -179,8 +185,8 @@ class AreaNewton:
         matrix = sp.csc_matrix((values, self.indices, self.indptr), shape=(self.m, self.m))
         if shift:
             matrix = matrix + shift * sp.identity(self.m, format="csc")
-        self.lu = splu(matrix, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                       options=dict(SymmetricMode=True))
+        self.lu = splu(matrix, permc_spec="MMD_AT_PLUS_A" if self.m < COLAMD_FROM else "COLAMD",
+                       diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
 
     def negative_eigenvalues(self, values: np.ndarray) -> int:
         """The Hessian's index (its number of negative eigenvalues), by Sylvester's law from the
