@@ -1,6 +1,6 @@
 """Neovius and the batwing against Surface Evolver, in one run.
 
-    .venv/bin/python benchmarks/bench_cells.py [CELL ...]      (default: NEOVIUS BATWING)
+    .venv/bin/python benchmarks/bench_cells.py [CELL ...] [--in-process]      (default: NEOVIUS BATWING)
 
 For each preset of the cell (default and fine): our converged area error, and the first Evolver level
 whose error is at most ours.  Times: our ``seconds`` (Simulation.run, best of 3, the CLI's figure)
@@ -25,6 +25,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_soap import EVOLVER_DOCS, GROW_ONLY, ROOT, evolver_run, grow, process_wall  # noqa: E402
+
+IN_PROCESS = "--in-process" in sys.argv  # only the in-process columns (no whole-process runs)
 
 MODELS = {  # cell: (folder, datafile, commands, reference area per unit cell)
     "NEOVIUS": (EVOLVER_DOCS, "neo96.fe", "run_neo.cmd", 3.5104781),
@@ -64,36 +66,38 @@ def cell_table(cell: str) -> None:
     for level, ev in sorted(evolver["levels"].items()):
         print(f"| {level} | {ev['facets']} | {ev['error']:+.3e} | {ev['clock']:.3f} |")
     print()
-    print("| preset | particles | our error | our seconds | first Evolver level at or below it | its error | "
-          "Evolver clock s | ratio | our process, grow only s | our CLI process s | Evolver process to that level s | "
-          "ratio (processes: CLI / Evolver) |")
+    print("| preset | particles | our error | our seconds, wall / CPU | first Evolver level at or below it | its error | "
+          "Evolver clock s | ratio, wall / CPU | our process, grow only s | our CLI process s | "
+          "Evolver process to that level s | ratio (processes: CLI / Evolver) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for preset in (cell, f"{cell}-fine"):
-        sim, seconds = grow(preset)
+        sim, seconds, cpu = grow(preset)
         m = sim.metrics()
         reached = [lv for lv, ev in sorted(evolver["levels"].items()) if 0 < ev["error"] <= m["area_error"]]
         target = str(sim.settings.levels()[-1])
-        grow_only = process_wall([sys.executable, "-c", GROW_ONLY, target, preset])
-        out = Path(tempfile.mkdtemp(prefix="tpms-bench-cli-"))
-        cli = process_wall([sys.executable, "-m", "tpms_grower", "grow", "--preset", preset, "--out", str(out / "o")])
-        shutil.rmtree(out, ignore_errors=True)
+        grow_only = cli = float("nan")
+        if not IN_PROCESS:
+            grow_only = process_wall([sys.executable, "-c", GROW_ONLY, target, preset])
+            out = Path(tempfile.mkdtemp(prefix="tpms-bench-cli-"))
+            cli = process_wall([sys.executable, "-m", "tpms_grower", "grow", "--preset", preset, "--out", str(out / "o")])
+            shutil.rmtree(out, ignore_errors=True)
         if not reached:
-            print(f"| {preset} | {m['particles']} | {m['area_error']:+.3e} | {seconds:.3f} | not reached | | | | "
-                  f"{grow_only:.3f} | {cli:.3f} | | |")
+            print(f"| {preset} | {m['particles']} | {m['area_error']:+.3e} | {seconds:.3f} / {cpu:.3f} | not reached "
+                  f"| | | | {grow_only:.3f} | {cli:.3f} | | |")
             continue
         level = reached[0]
         ev = evolver["levels"][level]
-        ev_process = evolver_to_level(docs, datafile, commands, level)
-        print(f"| {preset} | {m['particles']} | {m['area_error']:+.3e} | {seconds:.3f} | {level} | {ev['error']:+.3e} | "
-              f"{ev['clock']:.3f} | {seconds / ev['clock']:.3f} | {grow_only:.3f} | {cli:.3f} | {ev_process:.3f} | "
-              f"{cli / ev_process:.3f} |")
+        ev_process = float("nan") if IN_PROCESS else evolver_to_level(docs, datafile, commands, level)
+        print(f"| {preset} | {m['particles']} | {m['area_error']:+.3e} | {seconds:.3f} / {cpu:.3f} | {level} | "
+              f"{ev['error']:+.3e} | {ev['clock']:.3f} | {seconds / ev['clock']:.3f} / {cpu / ev['clock']:.3f} | "
+              f"{grow_only:.3f} | {cli:.3f} | {ev_process:.3f} | {cli / ev_process:.3f} |")
     print()
 
 
 def main():
     print(f"## Cells against Surface Evolver ({platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()})\n")
-    for cell in sys.argv[1:] or ["NEOVIUS", "BATWING"]:
+    for cell in [a for a in sys.argv[1:] if not a.startswith("--")] or ["NEOVIUS", "BATWING"]:
         cell_table(cell.upper())
 
 

@@ -13,7 +13,13 @@
    Evolver's whole process.
 3. ms per Newton iteration (with and without refactoring) and per remeshing pass at about 1k, 10k
    and 100k particles.
-4. The 100k-particle patch: convergence time and peak RSS (a fresh process).
+4. SuperLU's orderings (MMD_AT_PLUS_A, COLAMD) on P's final Hessians from 1k to 57k dofs: the crossover
+   that shape.COLAMD_FROM encodes.
+5. Curvature sizing (core/sizing.py): error x triangles per unit cell, uniform against sized.
+6. The 100k-particle patch: convergence time and peak RSS (a fresh process).
+
+Our times are wall and CPU seconds (the CPU time is what compares with Evolver's clock, its process CPU,
+on a loaded machine).
 """
 
 from __future__ import annotations
@@ -69,17 +75,24 @@ def settings_for(preset: str, target: float | None = None):
     return settings if target is None else settings.with_target(target)
 
 
-def grow(preset: str, target: float | None = None, repeats: int = 3):
+def grow(preset: str, target: float | None = None, repeats: int = 3, **changes):
+    """(the run, best wall seconds, best CPU seconds) of ``repeats`` runs of the preset (the target length
+    and any ``changes`` of its settings applied); CPU time is what compares with Evolver's clock on a
+    loaded machine."""
+    from dataclasses import replace
+
     from tpms_grower.core.simulation import Simulation
 
-    settings = settings_for(preset, target)
-    best, sim = np.inf, None
+    settings = replace(settings_for(preset, target), **changes)
+    wall = cpu = np.inf
+    sim = None
     for _ in range(repeats):
         sim = Simulation(settings)
-        started = time.perf_counter()
+        started, started_cpu = time.perf_counter(), time.process_time()
         sim.run()
-        best = min(best, time.perf_counter() - started)
-    return sim, best
+        wall = min(wall, time.perf_counter() - started)
+        cpu = min(cpu, time.process_time() - started_cpu)
+    return sim, wall, cpu
 
 
 GROW_ONLY = ("import sys; from tpms_grower.core.settings import load_preset; "
@@ -107,28 +120,28 @@ def reach_table(evolver):
         chosen = None
         reached = []
         for target in candidates:  # the fewest particles that reach the goal (not monotonic in L: the
-            sim, _ = grow("P", target, repeats=1)  # schedule's first length is rounded to a power of 2)
+            sim, _, _ = grow("P", target, repeats=1)  # schedule's first length is rounded to a power of 2)
             m = sim.metrics()
             if m["converged"] and 0 < m["area_error"] <= goal:
                 reached.append((m["particles"], target))
         if reached:
             target = min(reached)[1]
-            sim, seconds = grow("P", target)
-            chosen = (target, sim, seconds, sim.metrics())
+            sim, seconds, cpu = grow("P", target)
+            chosen = (target, sim, seconds, cpu, sim.metrics())
         if chosen is None:
             rows.append(f"| {level} | {goal:.3e} | not reached by L/a in {candidates} |||||||||")
             continue
-        target, sim, seconds, m = chosen
+        target, sim, seconds, cpu, m = chosen
         grow_only = process_wall([sys.executable, "-c", GROW_ONLY, str(target)])
         out = Path(tempfile.mkdtemp(prefix="tpms-bench-cli-"))
         cli = process_wall([sys.executable, "-m", "tpms_grower", "grow", "--preset", "P", "--length", str(target),
                             "--out", str(out / "o")])
         shutil.rmtree(out, ignore_errors=True)
         ev_clock = f"{ev['clock']:.3f}" if ev else "n/a"
-        ratio = f"{seconds / ev['clock']:.2f}" if ev else "n/a"
+        ratio = f"{seconds / ev['clock']:.2f} / {cpu / ev['clock']:.2f}" if ev else "n/a"
         ev_wall = f"{evolver['wall']:.3f}" if evolver else "n/a"
         rows.append(f"| {level} | {goal:.3e} | {target:g} | {m['particles']} | {m['area_error']:.3e} | "
-                    f"{m['length_cv']:.3f} | {seconds:.3f} | {ev_clock} | {ratio} | {grow_only:.3f} | {cli:.3f} | "
+                    f"{m['length_cv']:.3f} | {seconds:.3f} / {cpu:.3f} | {ev_clock} | {ratio} | {grow_only:.3f} | {cli:.3f} | "
                     f"{ev_wall} |")
     print("### Time to Surface Evolver's errors (Schwarz P, the P preset's settings, only L changed)\n")
     if evolver:
@@ -136,8 +149,9 @@ def reach_table(evolver):
     else:
         print("Surface Evolver (evolver-nox-d) is not installed: the comparison is skipped, goals from "
               "references.md.\n")
-    print("| Evolver level | its error | our L/a | particles | our error | spacing CV | our seconds | "
-          "Evolver clock s | ratio | our process, grow only s | our CLI process s | Evolver process (to level 5) s |")
+    print("| Evolver level | its error | our L/a | particles | our error | spacing CV | our seconds, wall / CPU | "
+          "Evolver clock s | ratio, wall / CPU | our process, grow only s | our CLI process s | "
+          "Evolver process (to level 5) s |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(r)
@@ -149,7 +163,7 @@ def presets_table():
     print("| preset | particles | area error | d_t error | mirror angle max deg | spacing CV | seconds | converged |")
     print("|---|---|---|---|---|---|---|---|")
     for name in ("P", "P-fine", "D", "D-fine"):
-        sim, seconds = grow(name)
+        sim, seconds, _ = grow(name)
         m = sim.metrics()
         dt = f"{m['d_t_error']:+.2e}" if "d_t_error" in m else "-"
         print(f"| {name} | {m['particles']} | {m['area_error']:+.3e} | {dt} | {m['mirror_angle_max_deg']:.3f} | "
@@ -167,7 +181,7 @@ def per_iteration_table():
     print("|---|---|---|---|---|")
     targets = (0.0088, 0.0028) if QUICK else (0.0088, 0.0028, 0.00088)  # about 1k, 10k, 100k particles
     for target in targets:
-        sim, _ = grow("P", target, repeats=1)
+        sim, _, _ = grow("P", target, repeats=1)
         eng, s = sim.engine, sim.settings
         X = eng.patch.positions
         newton = AreaNewton(eng.geometry, eng.patch.triangles, eng.patch.kind, eng.patch.constraint, eng.mean_edge)
@@ -192,6 +206,60 @@ def per_iteration_table():
             timings.append(1e3 * (time.perf_counter() - started) / reps)
         print(f"| {sim.state.particle_count} | {1e3 * t_ref / reps:.1f} | {1e3 * t_re / reps:.1f} | "
               f"{timings[0]:.1f} | {timings[1]:.1f} |")
+    print()
+
+
+def ordering_table():
+    """SuperLU's fill-reducing orderings on P's final Hessians (the choice in shape.AreaNewton.factor)."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    from tpms_grower.core.shape import COLAMD_FROM, AreaNewton
+
+    print(f"### The factorization's ordering by size (P's final Hessian; shape.py uses COLAMD from {COLAMD_FROM} "
+          f"dofs)\n")
+    print("| L/a | dofs | MMD_AT_PLUS_A factor ms (CPU) | its L+U nonzeros | COLAMD factor ms (CPU) | its L+U nonzeros | "
+          "solutions' relative difference |")
+    print("|---|---|---|---|---|---|---|")
+    targets = (0.006, 0.003) if QUICK else (0.006, 0.003, 0.0015, 0.0014, 0.0012, 0.00088)
+    for target in targets:
+        sim, _, _ = grow("P", target, repeats=1)
+        eng = sim.engine
+        p = eng.patch
+        newton = AreaNewton(eng.geometry, p.triangles, p.kind, p.constraint, eng.mean_edge)
+        _, g, _, terms = newton.gradient(p.positions)
+        matrix = sp.csc_matrix((newton.hessian(terms), newton.indices, newton.indptr), shape=(newton.m, newton.m))
+        cells, solutions = [], []
+        for spec in ("MMD_AT_PLUS_A", "COLAMD"):
+            best = np.inf
+            for _ in range(3):
+                started = time.process_time()
+                lu = splu(matrix, permc_spec=spec, diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+                best = min(best, time.process_time() - started)
+            solutions.append(lu.solve(-g))
+            cells += [f"{1e3 * best:.1f}", f"{lu.L.nnz + lu.U.nnz:,}"]
+        diff = np.abs(solutions[0] - solutions[1]).max() / np.abs(solutions[0]).max()
+        print(f"| {target:g} | {newton.m:,} | {' | '.join(cells)} | {diff:.1e} |")
+    print()
+
+
+def sizing_table():
+    """Error x triangles per unit cell (48 patches), uniform spacing against curvature sizing (sizing.py)."""
+    print("### Curvature sizing: error x triangles per unit cell (uniform: the preset; sized: the same with "
+          "sizing_exponent 0.5)\n")
+    print("| preset | sizing | particles | triangles per cell | area error | error x triangles per cell | "
+          "mirror angle max deg | spacing CV |")
+    print("|---|---|---|---|---|---|---|---|")
+    for preset in ("P", "D", "P-fine", "D-fine", "NEOVIUS", "BATWING"):
+        exponent = settings_for(preset).sizing_exponent
+        variants = [("uniform", dict(sizing_exponent=0.0))]
+        variants.append(("preset's", {}) if exponent else ("0.5", dict(sizing_exponent=0.5)))
+        for label, changes in variants:
+            sim, _, _ = grow(preset, repeats=1, **changes)
+            m = sim.metrics()
+            cell_triangles = 48 * m["triangles"]
+            print(f"| {preset} | {label} | {m['particles']} | {cell_triangles:,} | {m['area_error']:+.3e} | "
+                  f"{m['area_error'] * cell_triangles:.2f} | {m['mirror_angle_max_deg']:.2f} | {m['length_cv']:.3f} |")
     print()
 
 
@@ -224,6 +292,8 @@ def main():
     reach_table(evolver)
     presets_table()
     per_iteration_table()
+    ordering_table()
+    sizing_table()
     if not QUICK:
         big_table()
 
