@@ -35,8 +35,8 @@ def run(preset: str, display: str):
     iteration_times, kinds = [], []
     step = type(sim).step
 
-    def timed_step(self, n=1):  # one iteration's time, and whether it remeshed
-        remeshing = self.level_iteration == 0
+    def timed_step(self, n=1):  # one iteration's time, and whether it remeshed (any of the level's remeshing steps)
+        remeshing = self.level_iteration < len(self.engine.remesh_stages(self))
         started = time.perf_counter()
         done = step(self, n)
         iteration_times.append(time.perf_counter() - started)

@@ -640,11 +640,12 @@ def even_out_spacing(patch: Patch, geo, rounds: int, band: float = 1.25, relax_i
 def remesh_stages(settings, L: float, spacing_rounds: int, final_relax: int) -> list:
     """A level's remeshing as steps ``step(patch, geo, counts) -> patch`` that a solver may run as
     separate iterations (each leaves a valid net): per pass (``remesh_passes``) the Botsch-Kobbelt
-    :func:`refine_pass` at target length ``L`` and ``spacing_rounds`` :func:`spacing_round` rounds, then
-    ``final_relax`` tangential relaxations when asked."""
+    :func:`refine_pass` at target length ``L`` and its :func:`settle_pass` (two steps: a live tick
+    holds one of them), and ``spacing_rounds`` :func:`spacing_round` rounds, then ``final_relax``
+    tangential relaxations when asked."""
     stages = []
     for _ in range(settings.remesh_passes):
-        stages.append(partial(refine_pass, L=L, settings=settings))
+        stages += [partial(refine_pass, L=L, settings=settings), partial(settle_pass, settings=settings)]
         stages += [partial(spacing_round, settings=settings, last=k == spacing_rounds - 1) for k in range(spacing_rounds)]
     if final_relax:
         stages.append(lambda patch, geo, counts: relax_tangential(patch, geo, final_relax))
@@ -652,9 +653,10 @@ def remesh_stages(settings, L: float, spacing_rounds: int, final_relax: int) -> 
 
 
 def remesh_pass(patch: Patch, geo, L: float, settings, spacing_rounds: int, counts: dict | None = None) -> Patch:
-    """One whole pass: :func:`refine_pass`, then ``spacing_rounds`` rounds of :func:`spacing_round`."""
+    """One whole pass: :func:`refine_pass` and :func:`settle_pass`, then ``spacing_rounds`` rounds of
+    :func:`spacing_round`."""
     counts = {} if counts is None else counts
-    patch = refine_pass(patch, geo, counts, L, settings)
+    patch = settle_pass(refine_pass(patch, geo, counts, L, settings), geo, counts, settings)
     for k in range(spacing_rounds):
         patch = spacing_round(patch, geo, counts, settings, last=k == spacing_rounds - 1)
     return patch
@@ -664,8 +666,9 @@ SIZED_COLLAPSE_ROUNDS = 2
 
 
 def refine_pass(patch: Patch, geo, counts: dict, L: float, settings) -> Patch:
-    """One Botsch-Kobbelt pass at target edge length ``L`` with the settings' ``split_threshold``,
-    ``collapse_threshold`` and ``relax_iterations``; ``counts`` gets the edit counts added."""
+    """The edits of a Botsch-Kobbelt pass at target edge length ``L`` with the settings'
+    ``split_threshold`` and ``collapse_threshold`` (the valence flips and the relaxation follow in
+    :func:`settle_pass`); ``counts`` gets the edit counts added."""
     split_factor, collapse_factor = settings.split_threshold, settings.collapse_threshold
     patch = sized_patch(patch, geo, settings)
     splits = 0
@@ -688,10 +691,15 @@ def refine_pass(patch: Patch, geo, counts: dict, L: float, settings) -> Patch:
     patch, k = collapse_short(patch, geo, 0, split_factor * L, rounds=4,  # an independent set per round
                               select=lambda X, tp, mask, target: counts_of(X, tp, mask, target)[1])
     collapses += k
-    patch, flips = flip_valence(patch)
-    patch = relax_tangential(patch, geo, settings.relax_iterations)
-    _count(counts, splits=splits, collapses=collapses, flips=flips, spacing_edits=0)
+    _count(counts, splits=splits, collapses=collapses, spacing_edits=0)
     return patch
+
+
+def settle_pass(patch: Patch, geo, counts: dict, settings) -> Patch:
+    """The rest of a Botsch-Kobbelt pass: valence flips and ``relax_iterations`` tangential relaxations."""
+    patch, flips = flip_valence(patch)
+    _count(counts, flips=flips)
+    return relax_tangential(patch, geo, settings.relax_iterations)
 
 
 def sized_patch(patch: Patch, geo, settings) -> Patch:
