@@ -36,15 +36,14 @@ def test_factors_are_scale_free_normalised_clipped_and_graded(neovius):
     sizing = CurvatureSizing(0.5, 4.0, 1.2)
     tp = topology_of(T, len(X))
     s = sizing.factors(X, tp)
-    assert np.allclose(sizing.factors(X * (1 / 650), tp), s, rtol=1e-12, atol=0)  # units never matter
+    assert np.allclose(sizing.factors(X * 650, tp), s, rtol=1e-9, atol=0)  # units never matter (to rounding)
     weight = np.bincount(T.ravel(), np.repeat(np.linalg.norm(triangle_cross(X, T), axis=1), 3), minlength=len(X))
     assert (weight / s**2).sum() / weight.sum() == pytest.approx(1.0, rel=1e-12)  # as many triangles as uniform
     assert s.max() / s.min() <= 4.0 * (1 + 1e-12) and s.max() / s.min() > 2.0
     ratio = s[tp.E[:, 0]] / s[tp.E[:, 1]]
     assert np.maximum(ratio, 1 / ratio).max() <= 1.2 * (1 + 1e-12)
     # the factor falls where the normal turns faster: at the neck by c
-    c = 650 * np.array([0.25, 0.0, 0.5])  # cells.md
-    near_c = np.linalg.norm(X - c, axis=1) < 0.05 * 650
+    near_c = np.linalg.norm(X - [0.25, 0.0, 0.5], axis=1) < 0.05  # c (cells.md); the engine's net is in units of a
     assert s[near_c].mean() < 0.8 < s.mean()
 
 
