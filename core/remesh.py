@@ -11,6 +11,10 @@ sharp corner).  Edges on a boundary element or a line of the surface are never f
 collapsed along that element, so the boundary stays covered and the feature line stays a line of
 springs.  After every pass the net is a valid triangulated disk (the engine checks it).
 
+With curvature sizing (sizing.py) the patch carries a target factor per particle, taken at the start
+of each level's pass (:func:`sized_patch`), and every length above is measured in units of its local
+target (:func:`sized_lengths`); a uniform patch (``target`` None) is remeshed exactly as before.
+
 Each step takes a :class:`~.state.Patch` and returns a new one; inside, ``X`` (n, 3) are its
 positions, ``T`` (t, 3) its triangles, ``kind``/``cidx`` the particles' constraints (cells.py) and
 ``mask`` the combined element bit mask of shape.ElementGeometry.
@@ -662,6 +666,10 @@ def remesh_pass(patch: Patch, geo, L: float, settings, spacing_rounds: int, coun
     return patch
 
 
+# collapse rounds of a sized refine pass: the factors change from level to level, and with one round
+# the last level (which has no spacing rounds) keeps fewer particles than the levels before it had
+# after theirs, so the area error's ratio per halving drifts (the batwing: 5.0 with one round, 4.0-4.1
+# with two)
 SIZED_COLLAPSE_ROUNDS = 2
 
 

@@ -110,7 +110,7 @@ class Settings:
     # step (a saddle: the batwing); the others shift an indefinite Hessian and halve steps that raise the area
     # the remeshing's target length (core/sizing.py): L times a factor per particle, (curvature /
     # its mean) ** -sizing_exponent (0: uniform spacing, the even struts fabrication wants; 0.5: the least
-    # area error per triangle), its largest over its smallest at most sizing_ratio, times sizing_mirror on
+    # area error per triangle), its largest over its smallest at most sizing_ratio, then times sizing_mirror on
     # the mirrors (below 1: a finer strip there, for the mirror angle), neighbours' within the factor
     # sizing_gradation
     sizing_exponent: float = 0.0

@@ -30,7 +30,9 @@ import numpy as np
 
 from .mesh import triangle_cross
 
-# a net of fewer particles does not resolve its curvature (the seed's levels): it is sized uniformly
+# a net of fewer particles (the seed's levels) is sized uniformly; the factors start early and grow in
+# contrast level by level as the curvature gets resolved (starting at a few hundred made one level jump
+# from uniform to sized: its spacing rounds grew the net by half and left slivers)
 MIN_PARTICLES = 40
 GRADATION_ROUNDS = 64  # bound on the passes that limit neighbouring factors (each passes one edge on)
 
