@@ -344,7 +344,8 @@ def collapse_short(patch: Patch, geo, Lmin: float, Lmax: float, rounds: int = 3,
     constrained a only along its constrained edge, link condition, no new edge sharing a cell
     element it should not, no fold, no edge longer than Lmax (lengths sized by the patch's target
     factors; the merged particle keeps b's).  Equal masks collapse to the midpoint."""
-    X, T, kind, cidx, mask, target = patch.positions, patch.triangles, patch.kind, patch.constraint, patch.mask, patch.target
+    X, T, kind, cidx, mask = patch.positions, patch.triangles, patch.kind, patch.constraint, patch.mask
+    target = patch.target
     total = 0
     for _ in range(rounds):
         n = len(X)
@@ -440,7 +441,8 @@ def collapse_short(patch: Patch, geo, Lmin: float, Lmax: float, rounds: int = 3,
         keep = np.ones(n, bool)
         keep[a] = False
         patch = Patch(X, T, kind, cidx, mask, target).kept(keep)
-        X, T, kind, cidx, mask, target = patch.positions, patch.triangles, patch.kind, patch.constraint, patch.mask, patch.target
+        X, T, kind, cidx, mask = patch.positions, patch.triangles, patch.kind, patch.constraint, patch.mask
+        target = patch.target
         X = geo.project(X, kind, cidx)
         total += len(a)
     return Patch(X, T, kind, cidx, mask, target), total
