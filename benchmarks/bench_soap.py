@@ -1,6 +1,6 @@
 """Soap-mode speed against Surface Evolver, in one run.  Prints Markdown tables.
 
-    .venv/bin/python benchmarks/bench_soap.py [--quick]
+    .venv/bin/python benchmarks/bench_soap.py [--quick] [--reach]
 
 1. Surface Evolver's P run to level 5 (``evolver-nox-d -i -x -frun_p96_l5.cmd p96.fe`` in a copy of
    ``/work/shared/docs/evolver``; skipped with a note when it is not installed): its area errors and
@@ -17,6 +17,9 @@
    that shape.COLAMD_FROM encodes.
 5. Curvature sizing (core/sizing.py): error x triangles per unit cell, uniform against sized.
 6. The 100k-particle patch: convergence time and peak RSS (a fresh process).
+
+``--reach`` prints only an in-process table for P and D against Evolver's levels 4-6 (run_p96b.cmd,
+run_d48.cmd), each of our rows the best of 5 runs.
 
 Our times are wall and CPU seconds (the CPU time is what compares with Evolver's clock, its process CPU,
 on a loaded machine).
@@ -41,6 +44,7 @@ ROOT = Path(__file__).resolve().parents[1]
 EVOLVER_DOCS = Path("/work/shared/docs/evolver")
 P_EXACT = 2.345102884
 QUICK = "--quick" in sys.argv
+REACH_ONLY = "--reach" in sys.argv  # only the in-process table against Evolver's levels 4-6 for P and D
 
 
 def evolver_run(datafile="p96.fe", commands="run_p96_l5.cmd", exact=P_EXACT, docs=EVOLVER_DOCS):
@@ -60,7 +64,7 @@ def evolver_run(datafile="p96.fe", commands="run_p96_l5.cmd", exact=P_EXACT, doc
                          text=True, timeout=600).stdout
     wall = time.perf_counter() - started
     levels = {}
-    for m in re.finditer(r"LEVEL (\d+) facets (\d+) .*?cellA\(a=1\)\s+([-\d.eE+]+) clock\s+([\d.]+)", out):
+    for m in re.finditer(r"LEVEL (\d+) facets (\d+) .*?cellA\w*\(a=1\)\s+([-\d.eE+]+) clock\s+([\d.]+)", out):
         levels[int(m.group(1))] = dict(facets=int(m.group(2)), error=float(m.group(3)) / exact - 1,
                                        clock=float(m.group(4)))
     shutil.rmtree(work, ignore_errors=True)
@@ -155,6 +159,45 @@ def reach_table(evolver):
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(r)
+    print()
+
+
+def reach_in_process_table():
+    """In process, P and D: for each of Evolver's levels 4-6 the largest L/a (fewest particles) of a few
+    around the h^2 estimate whose converged error is at most Evolver's, our best wall and CPU seconds
+    against Evolver's clock (issue 14's in-process target: at most 0.15)."""
+    from tpms_grower.core.cells import load_cell
+
+    print("### In process: time to Evolver's levels 4-6 (P: p96.fe with run_p96b.cmd; D: d48.fe with run_d48.cmd)\n")
+    print("| cell | Evolver level | its error | its clock s | our L/a | particles | our error | our seconds, wall / CPU "
+          "| ratio, wall / CPU |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for cell, datafile, commands in (("P", "p96.fe", "run_p96b.cmd"), ("D", "d48.fe", "run_d48.cmd")):
+        evolver = evolver_run(datafile, commands, load_cell(cell).reference_area)
+        if evolver is None:
+            print(f"| {cell} | Surface Evolver is not installed: skipped |||||||||")
+            continue
+        base, _, _ = grow(cell, repeats=1)
+        constant = base.metrics()["area_error"] / base.settings.levels()[-1] ** 2  # error ~ C L^2
+        for level in (4, 5, 6):
+            ev = evolver["levels"][level]
+            estimate = (ev["error"] / constant) ** 0.5
+            reached = []
+            for factor in (1.06, 1.03, 1.0, 0.97, 0.94, 0.91, 0.88):
+                sim, _, _ = grow(cell, estimate * factor, repeats=1)
+                m = sim.metrics()
+                if m["converged"] and 0 < m["area_error"] <= ev["error"]:
+                    reached.append((m["particles"], estimate * factor))
+            if not reached:
+                print(f"| {cell} | {level} | {ev['error']:.3e} | {ev['clock']:.3f} | not reached near "
+                      f"{estimate:.5f} |||||")
+                continue
+            target = min(reached)[1]
+            sim, wall, cpu = grow(cell, target, repeats=5)
+            m = sim.metrics()
+            print(f"| {cell} | {level} | {ev['error']:.3e} | {ev['clock']:.3f} | {sim.settings.levels()[-1]:.5f} | "
+                  f"{m['particles']} | {m['area_error']:.3e} | {wall:.3f} / {cpu:.3f} | {wall / ev['clock']:.2f} / "
+                  f"{cpu / ev['clock']:.2f} |")
     print()
 
 
@@ -288,6 +331,9 @@ def big_table():
 def main():
     print(f"## Soap-mode benchmark ({platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()})\n")
+    if REACH_ONLY:
+        reach_in_process_table()
+        return
     evolver = evolver_run()
     reach_table(evolver)
     presets_table()

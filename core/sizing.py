@@ -9,16 +9,17 @@ band, the relaxation's rest length) make edges near ``s_i * L`` everywhere.
 
 The factors come from the net's own curvature.  On a minimal surface the shape operator is ``kappa``
 times a reflection (principal curvatures +-kappa), so the normal turns at the rate kappa in every
-direction: across an interior edge, ``|n_1 - n_2| / |c_1 - c_2|`` (the two triangles' unit normals and
-centroids) estimates kappa there whatever the edge's direction, with no one-sided bias at the
-boundary.  Then
+direction: across an interior edge, the angle between the two triangles' unit normals over the distance
+of their centroids estimates kappa there whatever the edge's direction, with no one-sided bias at the
+boundary (the angle, not the normals' chord, which saturates on a coarse net).  Per particle: the
+area-weighted mean over its triangles of their edges' estimates.  Then
 
     s = clip((kappa / kappa_mean) ** -sizing_exponent, ratio ** -1/2, ratio ** 1/2),
 
 times ``sizing_mirror`` on the mirrors (the angle the net makes with a mirror grows like ``kappa * h``
 of its boundary triangles: a factor below 1 refines a strip along the mirrors at the cost of a few
-particles), limited so that neighbours differ by at most the factor ``sizing_gradation``, and scaled so that the
-area mean of ``s ** -2`` is 1: the net has about as many triangles as a uniform one at L.  The
+particles), limited so that neighbours differ by at most the factor ``sizing_gradation``, and scaled so
+that the area mean of ``s ** -2`` is 1: the net has about as many triangles as a uniform one at L.  The
 exponent 1/2 minimises the area error for a given triangle count (the error density is about
 ``h**2 kappa**2``, the triangle density ``1/h**2``).  The factors depend only on ratios of
 curvatures and on the topology, so they are scale-free.
