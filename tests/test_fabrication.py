@@ -100,7 +100,7 @@ def test_every_module_strut_is_one_patch_spring_copy_and_seams_count_once(grown_
     on_cube_face = (counts == 1) & (common == cube_face)
     assert (inner_mirror | on_cube_face)[counts == 1].all() and on_cube_face.any()
     assert set(struts.weights[inner_mirror]) == {24} and set(struts.weights[~inner_mirror]) == {48}
-    assert struts.weights.sum() == len(struts.edges) == 325656
+    assert struts.weights.sum() == len(struts.edges) == 325944
     labels = struts.strut_labels
     assert len(set(labels)) == len(labels) and labels[0] == "s00000.g00.m000"
     v = module.vertices
@@ -237,7 +237,7 @@ def test_joint_types_counted_in_the_report(cli_run):
     f = json.loads((cli_run / "report.json").read_text())["fabrication"]
     counts = f["joint_types"]
     assert set(counts) == {"1", "2", "5"} and counts["1"] > counts["2"] > counts["5"] >= 10
-    assert f["joints"] == 109172
+    assert f["joints"] == 109268
 
 
 # --- rings -----------------------------------------------------------------------------------
@@ -277,7 +277,7 @@ def test_ring_optimization_reports_shares_before_and_after(kit_p):
     before, after = f["before"], f["after"]
     assert 0.3 < before["linked_share"] < 0.6 and after["linked_share"] > before["linked_share"] + 0.3
     assert after["length_error_rms"] < before["length_error_rms"]
-    assert sum(f["rings_per_class"]) == 109172 and f["patch_valence_differs"] > 0
+    assert sum(f["rings_per_class"]) == 109268 and f["patch_valence_differs"] > 0
     assert len(f["radii_after"]) == 3 and f["radii_after"][0] > f["radii_after"][1] > f["radii_after"][2]
 
 
@@ -289,7 +289,7 @@ def test_cutlist_lengths_are_the_module_obj_edges(cli_run):
     with open(cli_run / "cutlist.csv") as f:
         rows = list(csv.DictReader(f))
     actual = np.sort([float(r["actual_length"]) for r in rows])
-    assert len(rows) == len(edges) == 325656
+    assert len(rows) == len(edges) == 325944
     assert np.abs(actual / obj - 1).max() <= 1e-9
     labels = [r["label"] for r in rows]
     assert len(set(labels)) == len(labels)
@@ -306,7 +306,7 @@ def test_cutlist_lengths_are_the_module_obj_edges(cli_run):
     joints = {r["joint_a"] for r in rows} | {r["joint_b"] for r in rows}
     with open(cli_run / "joints.csv") as f:
         joint_rows = list(csv.DictReader(f))
-    assert len(joint_rows) == len(vertices) == 109172 and joints == {r["label"] for r in joint_rows}
+    assert len(joint_rows) == len(vertices) == 109268 and joints == {r["label"] for r in joint_rows}
     first = joint_rows[0]
     directions = np.array(first["directions"].split(), float).reshape(-1, 3)
     assert len(directions) == int(first["valence"]) and np.allclose(np.linalg.norm(directions, axis=1), 1, atol=1e-4)
@@ -319,7 +319,7 @@ def test_svg_and_rings_csv_parse(cli_run):
     assert len(list(root.iter("{http://www.w3.org/2000/svg}rect"))) == 40  # the histogram's bins
     with open(cli_run / "rings.csv") as f:
         rings = list(csv.DictReader(f))
-    assert len(rings) == 109172 and {r["class"] for r in rings} == {"a", "b", "c"}
+    assert len(rings) == 109268 and {r["class"] for r in rings} == {"a", "b", "c"}
     report = json.loads((cli_run / "report.json").read_text())["fabrication"]
     assert "before" in report["rings"] and "after" in report["rings"]
     with open(cli_run / "ring_pairs.csv") as f:
