@@ -4,7 +4,7 @@ of the median and the largest tick, the largest Newton iteration (refactorizatio
 remeshing iteration, so the target -- no tick longer than 2x the budget or one Newton iteration,
 whichever is larger -- can be read off.
 
-    .venv/bin/python benchmarks/bench_ticks.py
+    .venv/bin/python benchmarks/bench_ticks.py [--100k]   (--100k: also P-fine carried on to ~120 000 particles)
 """
 
 import os
@@ -23,12 +23,19 @@ sys.path.insert(0, os.path.dirname(__file__))
 from bench_blender import MODULE, enable  # noqa: E402
 
 
-def run(preset: str, display: str):
+# P-fine's schedule carried on two more halvings: about 120 000 particles in the patch
+LEVELS_100K = "0.3584, 0.1792, 0.0896, 0.0448, 0.0224, 0.0112, 0.0056, 0.0028, 0.0014, 0.0008"
+
+
+def run(preset: str, display: str, levels: str = ""):
     bpy.ops.wm.read_homefile(use_empty=True)
     bpy.ops.tpms.add_surface(cell="P", mode="SOAP", display=display)
     obj = bpy.context.active_object
     bpy.ops.tpms.preset_apply(name=preset)
     obj.tpms.display = display
+    if levels:
+        obj.tpms.length_levels = levels
+        preset = f"{preset}, levels to {levels.split(',')[-1].strip()}"
     grow = sys.modules[MODULE + ".operators.grow"]
     session = grow.GrowSession(bpy.context, obj, timed=True)
     sim = session.sim
@@ -64,6 +71,8 @@ def run(preset: str, display: str):
 def main():
     enable()
     rows = [run(p, d) for p in ("P", "P-fine") for d in ("MODULE", "LATTICE")]
+    if "--100k" in sys.argv:
+        rows.append(run("P-fine", "MODULE", LEVELS_100K))
     print(f"Soap-mode live ticks (bpy {bpy.app.version_string}, Python {platform.python_version()}, "
           f"{platform.machine()}, {os.cpu_count()} cores); time budget 30 ms; ms\n")
     print("| preset | display | particles | ticks | median tick | largest tick | largest Newton iteration | "

@@ -57,6 +57,7 @@ class GrowSession:
         self.last_text = ""
         self.last_ui = 0.0
         self.stop_requested = False
+        self.level_costs = (-1, 0.0)  # (level, its longest iteration so far, seconds)
 
     # --- ticks --------------------------------------------------------------------------------
     def object(self):
@@ -100,13 +101,12 @@ class GrowSession:
         at_level_ends = obj.tpms.record_stages and sim.settings.mode == "soap"
         try:
             deadline = None if steps is not None else time.perf_counter() + obj.tpms.time_budget / 1000.0
-            done, wanted, took = 0, obj.tpms.substeps if steps is None else steps, 0.0
-            # a live tick starts no iteration that the last one's duration says would overrun its budget
+            done, wanted = 0, obj.tpms.substeps if steps is None else steps
             while done < wanted and not sim.finished and (deadline is None or done == 0
-                                                          or time.perf_counter() + took <= deadline):
+                                                          or time.perf_counter() + self.next_cost(sim) <= deadline):
                 level, started = sim.level, time.perf_counter()
                 done += sim.step(1)
-                took = time.perf_counter() - started
+                self.cost_was(level, time.perf_counter() - started)
                 if at_level_ends and sim.level != level:
                     record_stage(obj, sim)
         except GROWTH_ERRORS as exc:  # the simulation kept a valid state: show it, store it, say so
@@ -124,6 +124,18 @@ class GrowSession:
             self.message = "growth finished: the schedule reached its target"
             return 'FINISHED'
         return 'RUNNING'
+
+    def next_cost(self, sim) -> float:
+        """What the next iteration may take, for a live tick that starts none that would overrun its
+        budget: the longest of its level so far (a level mixes short Newton steps with refactorizations
+        and remeshing steps several times longer), unknown (infinite) at a level's start, where the net
+        has just been refined."""
+        level, longest = self.level_costs
+        return longest if level == sim.level else float("inf")
+
+    def cost_was(self, level: int, seconds: float) -> None:
+        known, longest = self.level_costs
+        self.level_costs = (level, max(longest, seconds) if known == level else seconds)
 
     def write(self, obj, force: bool = True) -> None:
         """The mesh (and the stack) every time; plots and figures at most every UI_INTERVAL seconds live."""
