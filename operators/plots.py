@@ -14,7 +14,7 @@ import bpy
 import numpy as np
 
 from ..core.simulation import HISTORY_COLUMNS
-from ..core.topology import spring_lengths
+from ..core.mesh import edge_lengths
 from .registry import ensure_uid
 
 WIDTH, HEIGHT = 192, 96
@@ -23,6 +23,8 @@ GRID = (0.22, 0.22, 0.22, 1.0)
 BLUE = (0.30, 0.60, 1.00, 1.0)
 ORANGE = (1.00, 0.55, 0.15, 1.0)
 WHITE = (0.85, 0.85, 0.85, 1.0)
+HISTOGRAM_SPRINGS = 50_000  # at most this many springs (evenly strided) in the length histogram: a live
+# tick redraws it, and at 10^5 particles all 4.6 x 10^5 springs would cost 25 ms for the same picture
 
 
 def image_names(uid: str) -> tuple[str, str]:
@@ -99,9 +101,11 @@ def update_plots(obj, sim) -> tuple:
     growth_name, lengths_name = image_names(uid)
     growth = _image(growth_name)
     growth.pixels.foreach_set(growth_pixels(sim.history, sim.cell, sim.size).ravel())
-    st = sim.state
+    net = sim.net  # a ratio of lengths: the net in units of a is as good as the scaled state
     lengths = _image(lengths_name)
-    ratio = spring_lengths(st) / st.rest_lengths if st.spring_count else np.zeros(0)
+    stride = -(-net.spring_count // HISTOGRAM_SPRINGS) if net.spring_count else 1
+    ratio = (edge_lengths(net.positions, net.springs[::stride]) / net.rest_lengths[::stride] if net.spring_count
+             else np.zeros(0))
     lengths.pixels.foreach_set(histogram_pixels(ratio).ravel())
     for img in (growth, lengths):
         img.update()
