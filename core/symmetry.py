@@ -240,52 +240,93 @@ def _weld_modules(cell: Cell, state: NetState, size: float, module: WeldedMesh, 
 
 def _weld_copies(cell: Cell, state: NetState, size: float, counts: tuple[int, int, int],
                  periodic: bool = False) -> WeldedMesh:
-    """Every copy of every module joined at the seam vertices (a graph of all copies' vertices)."""
+    """Every copy of every module joined at the seam vertices, in one numpy pass over the copies.
+
+    Copy c = m*G + g of patch vertex v is the welded vertex of its class's lowest copy (the classes
+    come from :func:`copy_classes`, one small graph per seam code, not a graph of every copy's every
+    vertex); welded vertices are numbered by (lowest copy, patch vertex), the order a graph of all
+    copies' nodes c*V + v would give its components."""
+    group = symmetry_group(cell)
+    positions, triangles = state.positions, state.triangles
+    V, G = len(positions), group.order
+    classes = copy_classes(cell, state.on_faces, state.on_segments, counts, periodic)
+    N = classes.copies
+    lowest = classes.lowest.T[:, classes.code_of]  # (N, V): the class's lowest copy of each copy of each vertex
+    own = lowest == np.arange(N)[:, None]  # (N, V): the copies that are welded vertices
+    number = np.cumsum(own.ravel()) - 1  # the welded vertex of node c*V + v, where ``own``
+    index = number[lowest * V + np.arange(V)]  # (N, V): the welded vertex of every copy
+
+    c_of, v_of = np.nonzero(own)
+    m_of, g_of = np.divmod(c_of, G)
+    period = cell.lattice_period * size
+    # the elements are signed permutations: copy g's coordinate i is sign * the patch's coordinate
+    # perm (exactly what the matrix product gives, once the shift is added)
+    rotation, shift = group.matrices[:, :3, :3], group.matrices[:, :3, 3] * size
+    perm = np.abs(rotation).argmax(axis=2)
+    sign = np.take_along_axis(rotation, perm[:, :, None], axis=2)[:, :, 0]
+    copies = positions.T[perm] * sign[:, :, None] + shift[:, :, None]  # (G, 3, V)
+    vertices = copies[g_of, :, v_of] + classes.modules[m_of] * period
+
+    reverse = (group.parity[np.arange(N) % G] ^ classes.flip[np.arange(N) // G]).astype(bool)
+    faces = index[:, triangles]  # (N, t, 3)
+    first = faces[reverse, :, 0]  # reversed winding: swap the first and last corner
+    faces[reverse, :, 0] = faces[reverse, :, 2]
+    faces[reverse, :, 2] = first
+    source = np.stack([m_of, g_of, v_of], axis=1)
+    return WeldedMesh(vertices, faces.reshape(-1, 3), source, index)
+
+
+@dataclass(frozen=True)
+class CopyClasses:
+    """Which copies of a patch vertex are one welded vertex, per seam code (the set of generators
+    whose element the vertex lies on): copies c = m*G + g of module m's group element g."""
+    code_of: np.ndarray  # (V,) int: each patch vertex's row in ``lowest``
+    codes: np.ndarray  # (C,) int: the seam codes (bit s: on generator s's element)
+    lowest: np.ndarray  # (C, N) int: the lowest copy welded to copy c, per code
+    modules: np.ndarray  # (M, 3) int: the modules' lattice positions
+    flip: np.ndarray  # (M,) int: 1 where the module's winding flips (module_flips)
+
+    @property
+    def copies(self) -> int:
+        return self.lowest.shape[1]
+
+
+def copy_classes(cell: Cell, on_faces: np.ndarray, on_segments: np.ndarray, counts=(1, 1, 1),
+                 periodic: bool = False) -> CopyClasses:
+    """The seam map's classes of copies for ``counts`` modules (``periodic``: joined across the
+    lattice's outer faces too): relation (g, s, h, T) joins copy g of module m to copy h of module
+    m + T at the vertices on generator s's element."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
     group = symmetry_group(cell)
-    positions, triangles, on_faces, on_segments = state.positions, state.triangles, state.on_faces, state.on_segments
-    V, G = len(positions), group.order
+    G, count = group.order, len(cell.generators)
+    code = np.zeros(len(on_faces), np.int64)
+    for s in range(count):
+        code |= fixed_vertex_mask(cell, on_faces, on_segments, s).astype(np.int64) << s
+    codes, code_of = np.unique(code, return_inverse=True)
     shape = np.array(counts, np.int64)
-    modules = np.stack(np.unravel_index(np.arange(int(shape.prod())), counts), axis=1).astype(np.int64)
-    M = len(modules)
-    flip = module_flips(cell, group, on_faces, on_segments, modules)
-
-    fixed = [np.flatnonzero(fixed_vertex_mask(cell, on_faces, on_segments, s)) for s in range(len(cell.generators))]
-    rows, cols = [], []
+    modules = np.stack(np.unravel_index(np.arange(int(shape.prod())), tuple(counts)), axis=1).astype(np.int64)
+    N = len(modules) * G
+    links = [[] for _ in range(count)]  # per generator: (copy, copy) pairs it joins
     for g, s, h, t in group.relations:
-        verts = fixed[s]
-        if len(verts) == 0:
-            continue
         target = modules + group.translations[t]
         if periodic:
             target %= shape
         inside = ((target >= 0) & (target < shape)).all(axis=1)
-        m_from = np.flatnonzero(inside)
-        m_to = np.ravel_multi_index(target[inside].T, counts)
-        rows.append((((m_from[:, None] * G + g) * V) + verts).ravel())
-        cols.append((((m_to[:, None] * G + h) * V) + verts).ravel())
-    n_nodes = M * G * V
-    rows = np.concatenate(rows) if rows else np.empty(0, np.int64)
-    cols = np.concatenate(cols) if cols else np.empty(0, np.int64)
-    graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_nodes, n_nodes))
-    _, labels = connected_components(graph, directed=False)
-    _, first, compact = np.unique(labels, return_index=True, return_inverse=True)
-
-    period = cell.lattice_period * size
-    # only the welded vertices' positions: copy g of patch vertex v in module m, for each representative
-    m_of, g_of, v_of = np.unravel_index(first, (M, G, V))
-    rotation, shift = group.matrices[:, :3, :3], group.matrices[:, :3, 3] * size
-    vertices = (np.einsum("nij,nj->ni", rotation[g_of], positions[v_of]) + shift[g_of]
-                + modules[m_of] * period)
-
-    copy = np.arange(M * G)  # copy index m * G + g
-    reverse = (group.parity[copy % G] ^ flip[copy // G]).astype(bool)
-    tris = np.where(reverse[:, None, None], triangles[None, :, ::-1], triangles[None])  # (M*G, t, 3)
-    faces = compact[copy[:, None, None] * V + tris].reshape(-1, 3)
-    source = np.stack([m_of, g_of, v_of], axis=1)
-    return WeldedMesh(vertices, faces.astype(np.int64, copy=False), source, compact.reshape(M * G, V))
+        m_to = np.ravel_multi_index(target[inside].T, tuple(counts))
+        links[s].append(np.stack([np.flatnonzero(inside) * G + g, m_to * G + h]))
+    lowest = np.empty((len(codes), N), np.int64)
+    for i, c in enumerate(codes.tolist()):
+        pairs = [p for s in range(count) if c >> s & 1 for p in links[s]]
+        rows, cols = np.concatenate(pairs, axis=1) if pairs else np.empty((2, 0), np.int64)
+        graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(N, N))
+        _, labels = connected_components(graph, directed=False)
+        low = np.full(labels.max() + 1, N, np.int64)
+        np.minimum.at(low, labels, np.arange(N))
+        lowest[i] = low[labels]
+    flip = module_flips(cell, group, on_faces, on_segments, modules)
+    return CopyClasses(code_of.reshape(-1), codes, lowest, modules, flip)
 
 
 def copy_orientation(cell: Cell) -> tuple[np.ndarray, np.ndarray, tuple[bool, bool, bool]]:
@@ -317,3 +358,107 @@ def module_flips(cell: Cell, group: SymmetryGroup, on_faces, on_segments, module
             axis = int(np.flatnonzero(vec)[0])
             phi[axis] = group.parity[g] ^ 1 ^ group.parity[h]
     return (modules @ phi) % 2
+
+
+@dataclass(frozen=True)
+class WeldedTopology:
+    """What :func:`metrics.mesh_topology` says of reflect's welded mesh, without building it."""
+    euler_characteristic: int
+    boundary_loops: int
+    manifold: bool
+    vertices: int
+    edges: int
+    faces: int
+
+
+def welded_topology(cell: Cell, state: NetState, counts=(1, 1, 1), periodic: bool = False) -> WeldedTopology:
+    """The Euler characteristic, boundary loop count and manifoldness of ``reflect(cell, state, size,
+    counts, periodic)``, from the patch's counts and the seam map: no pass over the copies.
+
+    A patch vertex with seam code i is as many welded vertices as code i has classes of copies
+    (:func:`copy_classes`); copy c of patch edge (a, b) is the same welded edge as copy c' exactly
+    when both ends' classes agree, and it is used by (its class's size) x (the patch triangles on
+    the edge) faces.  Away from the seams every copy is the patch itself, so the patch's own edge
+    counts and fans decide there; only the edges at seam vertices are followed per class (a few
+    copies of the patch's boundary).  The boundary loops are the components of the welded boundary
+    edges (one loop each where the boundary is a 1-manifold, as mesh_topology walks them)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from .mesh import edge_incidence
+
+    group = symmetry_group(cell)
+    G, V = group.order, state.particle_count
+    triangles = np.asarray(state.triangles, np.int64)
+    classes = copy_classes(cell, state.on_faces, state.on_segments, counts, periodic)
+    N, code_of, lowest = classes.copies, classes.code_of, classes.lowest
+    C = len(classes.codes)
+    plain = classes.codes == 0  # no generator fixes these vertices: their copies stay apart
+    class_size = np.stack([np.bincount(row, minlength=N) for row in lowest])  # (C, N), at each class's lowest copy
+    vertex_count = int((class_size > 0).sum(axis=1)[code_of].sum())
+    reverse = (group.parity[np.arange(N) % G] ^ classes.flip[np.arange(N) // G]).astype(np.int64)
+
+    edges, uses, repeated = edge_incidence(triangles)
+    manifold = not repeated and bool((uses <= 2).all())
+    pair = code_of[edges[:, 0]] * C + code_of[edges[:, 1]]
+    pairs, pair_of = np.unique(pair, return_inverse=True)
+    edge_count = 0
+    ends_a, ends_b, used = [], [], []  # the welded edges at seam vertices: nodes v*N + lowest copy
+    for k, p in enumerate(pairs.tolist()):
+        i, j = divmod(p, C)
+        sel = np.flatnonzero(pair_of == k)
+        if plain[i] and plain[j]:
+            edge_count += len(sel) * N
+            border = sel[uses[sel] == 1]  # boundary edges away from the seams: every copy is one
+            copies = np.arange(N)
+            ends_a.append((edges[border, 0, None] * N + copies).ravel())
+            ends_b.append((edges[border, 1, None] * N + copies).ravel())
+            used.append(np.ones(len(border) * N, np.int64))
+            continue
+        keys, inverse, size = np.unique(lowest[i] * N + lowest[j], return_inverse=True, return_counts=True)
+        edge_count += len(sel) * len(keys)
+        # two copies of a boundary edge joined into one inner edge must run opposite ways
+        same_way = (np.bincount(inverse, weights=reverse, minlength=len(keys)) % 2 == 0) & (size == 2)
+        manifold &= not (same_way.any() and (uses[sel] == 1).any())
+        ends_a.append((edges[sel, 0, None] * N + keys // N).ravel())
+        ends_b.append((edges[sel, 1, None] * N + keys % N).ravel())
+        used.append((uses[sel, None] * size).ravel())
+    ends_a, ends_b, used = np.concatenate(ends_a), np.concatenate(ends_b), np.concatenate(used)
+    manifold &= bool((used <= 2).all())
+
+    border = used == 1
+    loops = 0
+    if border.any():
+        nodes, ends = np.unique(np.concatenate([ends_a[border], ends_b[border]]), return_inverse=True)
+        half = len(ends) // 2
+        graph = coo_matrix((np.ones(half), (ends[:half], ends[half:])), shape=(len(nodes), len(nodes)))
+        loops = int(connected_components(graph, directed=False)[0])
+
+    # fans: a welded vertex is a disk (no boundary edge) or a single fan with two boundary edges
+    incident = np.bincount(triangles.ravel(), minlength=V)
+    manifold &= bool((incident > 0).all())
+    seam = ~plain[code_of]
+    inner_p = np.bincount(edges[uses == 2].ravel(), minlength=V)
+    border_p = np.bincount(edges[uses == 1].ravel(), minlength=V)
+    manifold &= _fans_ok(incident[~seam], inner_p[~seam], border_p[~seam])
+    if seam.any():
+        v = np.flatnonzero(seam)
+        cls, low = np.nonzero(class_size[code_of[v]])  # (vertex, lowest copy) of each welded seam vertex
+        nodes = v[cls] * N + low
+        sizes = class_size[code_of[v[cls]], low]
+        at = np.concatenate([ends_a, ends_b])
+        weight = np.concatenate([used, used])
+        hit = np.isin(at, nodes)
+        position = np.searchsorted(nodes, at[hit])  # nodes is sorted: v ascending, then low
+        inner = np.bincount(position, weights=weight[hit] == 2, minlength=len(nodes))
+        bdeg = np.bincount(position, weights=weight[hit] == 1, minlength=len(nodes))
+        manifold &= _fans_ok(sizes * incident[v[cls]], inner, bdeg)
+    faces = N * len(triangles)
+    return WeldedTopology(vertex_count - edge_count + faces, loops, bool(manifold), vertex_count, edge_count, faces)
+
+
+def _fans_ok(incident: np.ndarray, inner: np.ndarray, border: np.ndarray) -> bool:
+    """Per vertex: its faces close around it (no boundary edge) or form one fan between two."""
+    interior = border == 0
+    fans = incident - inner
+    return bool((fans[interior] == 0).all() and (fans[~interior] == 1).all() and (border[~interior] == 2).all())
