@@ -19,6 +19,9 @@ from dataclasses import asdict, replace
 from pathlib import Path
 
 EXIT_BAD_INPUT = 2
+MESHES = ("patch", "module", "lattice")
+DEFAULT_OUTPUTS = ("patch", "module")
+SIZE_NOTICE = 100_000_000  # bytes: a mesh file larger than this is announced before it is written
 EXIT_GROWTH_FAILED = 1
 VALUE_OPTIONS = ("--size", "--length", "--k", "--seed", "--max-particles", "--time-limit", "--standard-lengths",
                  "--coverage", "--tolerance", "--surface-tolerance", "--hubs")
@@ -63,6 +66,11 @@ def build_parser() -> argparse.ArgumentParser:
     grow.add_argument("--time-limit", type=float, help="stop the growth after this many seconds (its last good "
                                                         "state is written)")
     grow.add_argument("--out", type=Path, help="output folder (default ./tpms_out/<preset>/)")
+    grow.add_argument("--format", type=_lower, default="obj", dest="mesh_format",
+                      help="the meshes' file format: obj (text, default) or ply (binary, float64)")
+    grow.add_argument("--outputs", default=",".join(DEFAULT_OUTPUTS),
+                      help=f"which meshes to write, comma-separated from {', '.join(MESHES)} (default "
+                           f"{','.join(DEFAULT_OUTPUTS)}; the lattice has --lattice N modules along each axis)")
     parts = grow.add_argument_group("parts", "rationalize the module into standard struts and write a cut list")
     parts.add_argument("--standard-lengths", type=int, metavar="K", help="K standard strut lengths")
     parts.add_argument("--coverage", type=float, metavar="C", help="the fewest standard lengths that put a share C "
@@ -81,7 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--samples", type=int, default=12, help="samples per pixel (default 12)")
     render.add_argument("--display", type=_lower, default="module", choices=("patch", "module", "lattice"),
                         help="what the picture shows (default module)")
-    render.add_argument("--lattice", type=int, default=2, help="modules along each axis of the lattice (1-10)")
+    render.add_argument("--lattice", type=int, default=2, help="modules along each axis of the lattice (1-10), for "
+                                                               "the picture and --outputs lattice")
     render.add_argument("--thickness", type=float, default=0.0,
                         help="show the surface as a shell this thick, in scene units (default 0: bare)")
     render.add_argument("--struts", action="store_true", help="show the springs as tubes")
@@ -128,6 +137,25 @@ def render_options(args, size: float) -> dict | None:
     return {"path": path, "engine": args.engine, "resolution": (width, height), "samples": args.samples,
             "display": args.display, "counts": (args.lattice,) * 3, "thickness": args.thickness,
             "struts": args.struts}
+
+
+def output_options(args, fabrication) -> tuple[str, tuple[str, ...]]:
+    """The checked mesh format and the meshes to write; InputError for any that cannot be used."""
+    from .core.io import MESH_FORMATS
+
+    if args.mesh_format not in MESH_FORMATS:
+        raise InputError(f"--format {args.mesh_format}: unknown format; available: {', '.join(MESH_FORMATS)}")
+    names = [name.strip().lower() for name in args.outputs.split(",")]
+    unknown = [name for name in names if name not in MESHES]
+    if unknown or not names:
+        raise InputError(f"--outputs {args.outputs}: unknown output {unknown[0]!r}; available: {', '.join(MESHES)}")
+    if not 1 <= args.lattice <= 10:
+        raise InputError(f"--lattice {args.lattice}: must be 1 to 10")
+    outputs = tuple(name for name in MESHES if name in names)
+    if fabrication is not None and (args.mesh_format != "obj" or outputs != DEFAULT_OUTPUTS):
+        raise InputError("--format and --outputs choose the grown surface's meshes; with --standard-lengths or "
+                         "--coverage the files are the kit's (patch.obj, module.obj)")
+    return args.mesh_format, outputs
 
 
 def resolve_settings(args):
@@ -185,6 +213,7 @@ def grow(args) -> int:
     try:
         name, settings = resolve_settings(args)
         fabrication = resolve_fabrication(args, settings)
+        mesh_format, meshes = output_options(args, fabrication)
         render = render_options(args, settings.size)  # before any folder is made
         out = outputs.target_folder(args.out if args.out is not None else outputs.default_folder(name))
         partial = outputs.partial_folder(out)
@@ -193,7 +222,8 @@ def grow(args) -> int:
     try:
         if args.time_limit is not None and not 0 < args.time_limit <= 1e6:  # also NaN
             raise InputError(f"--time-limit must be a number of seconds in (0, 1e6], got {args.time_limit!r}")
-        report, sim = run_growth(name, settings, partial, args.time_limit, fabrication, args.rings, args.hubs)
+        report, sim = run_growth(name, settings, partial, args.time_limit, fabrication, args.rings, args.hubs,
+                                 mesh_format, meshes, (args.lattice,) * 3)
         outputs.publish(partial, out)
     except (outputs.OutputError, SettingsError) as exc:  # SettingsError: a coverage no K reaches
         raise InputError(str(exc)) from None
@@ -218,16 +248,18 @@ def grow(args) -> int:
 
 
 def run_growth(preset_name: str, settings, folder: Path, time_limit: float | None = None, fabrication=None,
-               rings: bool = False, hub_diameter: float | None = None) -> tuple[dict, object]:
+               rings: bool = False, hub_diameter: float | None = None, mesh_format: str = "obj",
+               meshes: tuple[str, ...] = DEFAULT_OUTPUTS, lattice=(2, 2, 2)) -> tuple[dict, object]:
     """Grow, reflect and write every output file into ``folder``; report.json is written last.
-    With ``fabrication`` (core.fabrication.FabricationSettings) the patch and the module are
-    written as rationalized, with the parts' files beside them.  Returns the report and the
-    Simulation (for a render)."""
+    ``meshes`` (of MESHES) are written as ``mesh_format`` files, the module and the lattice copy by
+    copy (symmetry.WeldedBlocks: never the whole mesh in memory); their topology figures come from
+    the patch and the seam map (symmetry.welded_topology).  With ``fabrication``
+    (core.fabrication.FabricationSettings) the patch and the module are written as rationalized,
+    with the parts' files beside them.  Returns the report and the Simulation (for a render)."""
     from .core import io
-    from .core.metrics import mesh_topology
     from .core.simulation import HISTORY_COLUMNS, Simulation
     from .core.errors import LimitExceeded, SolverDiverged, TopologyError
-    from .core.symmetry import reflect
+    from .core.symmetry import welded_topology
 
     sim = Simulation(settings)
     levels = len(sim.lengths)
@@ -248,6 +280,7 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
     st = sim.state
     header = f"TPMS Grower, cell {sim.cell.name}, preset {preset_name}, cube edge {sim.size:g}; Z up"
     kit = None
+    extra = {}
     if fabrication is not None:
         from .core.fabrication import make_kit
         from .core.fabrication.export import write_parts
@@ -262,15 +295,28 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
         write_parts(kit, folder, header, ring_set, hub_diameter)
         kit.seconds["export"] = time.perf_counter() - started_export
         io.write_obj(folder / "patch.obj", kit.state.positions, st.triangles, header + "\nfundamental patch, rationalized")
-        module = kit.struts.mesh
+        topology = kit.topology
+        module_figures = (topology.euler_characteristic, len(topology.boundary_loops), topology.manifold,
+                          len(kit.struts.mesh.faces))
     else:
-        module = reflect(sim.cell, st, sim.size)
-        io.write_obj(folder / "patch.obj", st.positions, st.triangles, header + "\nfundamental patch")
-        io.write_obj(folder / "module.obj", module.vertices, module.faces, header + "\nwelded module")
+        if "patch" in meshes:
+            _write_mesh(folder / f"patch.{mesh_format}", mesh_format, st.positions, st.triangles,
+                        header + "\nfundamental patch")
+        for name, counts in (("module", (1, 1, 1)), ("lattice", tuple(lattice))):
+            if name in meshes:
+                _write_welded(folder / f"{name}.{mesh_format}", mesh_format, sim, st, counts,
+                              header + ("\nwelded module" if name == "module" else
+                                        f"\nwelded lattice of {'x'.join(map(str, counts))} modules"))
+        topology = welded_topology(sim.cell, st)
+        module_figures = (topology.euler_characteristic, topology.boundary_loops, topology.manifold, topology.faces)
+        if "lattice" in meshes:
+            lattice_topology = welded_topology(sim.cell, st, tuple(lattice))
+            extra = dict(lattice_counts=list(lattice), lattice_euler_characteristic=lattice_topology.euler_characteristic,
+                         lattice_boundary_loops=lattice_topology.boundary_loops,
+                         lattice_manifold=lattice_topology.manifold, lattice_triangles=lattice_topology.faces)
     io.write_csv(folder / "growth.csv", HISTORY_COLUMNS, sim.history)
 
     m = sim.metrics()
-    topology = mesh_topology(len(module.vertices), module.faces)
     report = {"cell": sim.cell.name, "mode": settings.mode, "preset": preset_name, "size": sim.size, **m}
     if stopped:
         report["converged"] = False
@@ -278,16 +324,17 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
         written_by="tpms_grower",
         files=sorted(p.name for p in folder.iterdir()) + ["report.json"],
         stopped=stopped,
-        module_triangles=len(module.faces),
+        module_triangles=module_figures[3],
         seconds=seconds,
         valence_histogram={str(k): v for k, v in m["valence_histogram"].items()},
         thesis_radius_deviation_note="max |r - R|/R of the boundary particles on the cube face, against a circle "
                                      "of radius R = a/4, as the thesis measured; the exact surface scores 0.954 % "
                                      "(its neck is not a circle)",
         reference_area_per_unit_cell=sim.cell.reference_area,
-        module_euler_characteristic=topology.euler_characteristic,
-        module_boundary_loops=len(topology.boundary_loops),
-        module_manifold=topology.manifold,
+        module_euler_characteristic=module_figures[0],
+        module_boundary_loops=module_figures[1],
+        module_manifold=module_figures[2],
+        **extra,
         levels=sim.level_rows(),
         settings=settings.to_json_dict(),
     )
@@ -297,6 +344,29 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
             report["fabrication"]["rings"] = ring_set.figures
     io.write_json(folder / "report.json", report)
     return report, sim
+
+
+def _write_mesh(path: Path, fmt: str, vertices, faces, comment: str, table=None, counts=None) -> None:
+    """One mesh file; above SIZE_NOTICE bytes its size is said first (exact for a PLY, estimated for an OBJ)."""
+    from .core.io import mesh_bytes, write_mesh
+
+    n, f = counts if counts is not None else (len(vertices), len(faces))
+    size = mesh_bytes(fmt, n, f, comment)
+    estimate = size is None
+    if estimate:  # an OBJ: about 3 x 20 characters a vertex line, "f " and three numbers a face line
+        size = n * 62 + f * (5 + 3 * len(str(max(n, 1))))
+    if size > SIZE_NOTICE:
+        print(f"writing {path.name}: {'about ' if estimate else ''}{size / 1e6:,.0f} MB", file=sys.stderr)
+    write_mesh(path, fmt, vertices, faces, comment, table, counts)
+
+
+def _write_welded(path: Path, fmt: str, sim, state, counts, comment: str) -> None:
+    """The welded module or lattice, streamed copy by copy."""
+    from .core.symmetry import WeldedBlocks
+
+    blocks = WeldedBlocks(sim.cell, state, sim.size, counts)
+    table, vertices = blocks.coordinate_blocks()
+    _write_mesh(path, fmt, vertices, blocks.face_blocks(), comment, table, (blocks.vertex_count, blocks.face_count))
 
 
 def main(argv=None) -> int:

@@ -259,11 +259,7 @@ def _weld_copies(cell: Cell, state: NetState, size: float, counts: tuple[int, in
     c_of, v_of = np.nonzero(own)
     m_of, g_of = np.divmod(c_of, G)
     period = cell.lattice_period * size
-    # the elements are signed permutations: copy g's coordinate i is sign * the patch's coordinate
-    # perm (exactly what the matrix product gives, once the shift is added)
-    rotation, shift = group.matrices[:, :3, :3], group.matrices[:, :3, 3] * size
-    perm = np.abs(rotation).argmax(axis=2)
-    sign = np.take_along_axis(rotation, perm[:, :, None], axis=2)[:, :, 0]
+    perm, sign, shift = _signed_permutations(group, size)
     copies = positions.T[perm] * sign[:, :, None] + shift[:, :, None]  # (G, 3, V)
     vertices = copies[g_of, :, v_of] + classes.modules[m_of] * period
 
@@ -274,6 +270,84 @@ def _weld_copies(cell: Cell, state: NetState, size: float, counts: tuple[int, in
     faces[reverse, :, 2] = first
     source = np.stack([m_of, g_of, v_of], axis=1)
     return WeldedMesh(vertices, faces.reshape(-1, 3), source, index)
+
+
+def _signed_permutations(group: SymmetryGroup, size: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(G, 3) perm, sign and shift (scene units): the elements are signed permutations, so copy g's
+    coordinate i is sign * the patch's coordinate perm, plus shift (exactly what the matrix product
+    gives once the shift is added: the products by 0 and 1 are exact)."""
+    rotation = group.matrices[:, :3, :3]
+    perm = np.abs(rotation).argmax(axis=2)
+    return perm, np.take_along_axis(rotation, perm[:, :, None], axis=2)[:, :, 0], group.matrices[:, :3, 3] * size
+
+
+class WeldedBlocks:
+    """reflect's welded mesh (its vertices and faces in the same order) produced copy by copy, for
+    writing files without holding the mesh: memory of a few copies, not of all of them.  Copy c's
+    vertices are those of its patch vertices whose class it is the lowest copy of; its faces need
+    the welded numbers of its seam vertices' lower copies, which are kept (seam vertices only)."""
+
+    def __init__(self, cell: Cell, state: NetState, size: float, counts=(1, 1, 1)):
+        self.group = symmetry_group(cell)
+        self.state, self.counts = state, tuple(counts)
+        self.classes = copy_classes(cell, state.on_faces, state.on_segments, counts)
+        self.transform = _signed_permutations(self.group, size)
+        self.offsets = self.classes.modules * (cell.lattice_period * size)
+        c = self.classes
+        per_code = np.bincount(c.code_of, minlength=len(c.codes))
+        owned = (c.lowest == np.arange(c.copies)) * per_code[:, None]  # (C, N): vertices copy c owns, per code
+        self.first = np.concatenate([[0], np.cumsum(owned.sum(axis=0))])  # copy c's first welded vertex
+        self.vertex_count = int(self.first[-1])
+        self.face_count = c.copies * len(state.triangles)
+
+    def _owned(self, c: int) -> tuple[np.ndarray, np.ndarray]:
+        lowest = self.classes.lowest[self.classes.code_of, c]
+        return lowest, lowest == c
+
+    def vertex_blocks(self):
+        """(k, 3) float64 per copy, in reflect's order."""
+        perm, sign, shift = self.transform
+        positions, G = self.state.positions, self.group.order
+        for c in range(self.classes.copies):
+            m, g = divmod(c, G)
+            mine = positions[self._owned(c)[1]]
+            yield (mine[:, perm[g]] * sign[g] + shift[g]) + self.offsets[m]
+
+    def coordinate_blocks(self) -> tuple[np.ndarray, object]:
+        """The sorted distinct coordinate values of the welded mesh and, per copy, (k, 3) indices of
+        its vertices' coordinates into them (a writer formats each value once).  A coordinate is
+        one of a few maps x -> sign * x + shift + offset of a patch coordinate, so the values come
+        from the patch's columns under those maps, not from the copies."""
+        perm, sign, shift = self.transform
+        G, N = self.group.order, self.classes.copies
+        c = np.arange(N)
+        maps = np.stack([perm[c % G], sign[c % G], shift[c % G], self.offsets[c // G]], axis=2)  # (N, 3, 4)
+        kinds, which = np.unique(maps.reshape(-1, 4), axis=0, return_inverse=True)
+        columns = self.state.positions.T[kinds[:, 0].astype(np.intp)]
+        values = (columns * kinds[:, 1, None] + kinds[:, 2, None]) + kinds[:, 3, None]  # (K, V), as vertex_blocks
+        table, codes = np.unique(values, return_inverse=True)
+        codes, which = codes.reshape(values.shape), which.reshape(N, 3)
+
+        def blocks():
+            for copy in range(N):
+                yield codes[which[copy]][:, self._owned(copy)[1]].T
+
+        return table, blocks()
+
+    def face_blocks(self):
+        """(t, 3) int64 welded vertex numbers per copy, in reflect's order and winding."""
+        c_all, G = self.classes, self.group.order
+        triangles = np.asarray(self.state.triangles, np.int64)
+        reverse = self.group.parity[np.arange(c_all.copies) % G] ^ c_all.flip[np.arange(c_all.copies) // G]
+        seam = np.flatnonzero(c_all.codes[c_all.code_of] != 0)
+        seam_numbers = np.empty((c_all.copies, len(seam)), np.int64)  # the welded vertex of each copy's seam vertex
+        for c in range(c_all.copies):
+            lowest, mine = self._owned(c)
+            number = self.first[c] + np.cumsum(mine) - 1
+            lower = ~mine[seam]
+            number[seam[lower]] = seam_numbers[lowest[seam[lower]], np.flatnonzero(lower)]
+            seam_numbers[c] = number[seam]
+            yield number[triangles[:, ::-1] if reverse[c] else triangles]
 
 
 @dataclass(frozen=True)
