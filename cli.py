@@ -186,8 +186,6 @@ def resolve_settings(args):
 
 def resolve_fabrication(args, settings):
     """The parts settings asked for on the command line or by the preset (``standard_lengths``), or None."""
-    from .core.fabrication import DEFAULT_TOLERANCE, FabricationSettings
-
     if args.standard_lengths is None and args.coverage is None and settings.standard_lengths:
         args.standard_lengths = settings.standard_lengths
     if args.standard_lengths is None and args.coverage is None:
@@ -197,6 +195,8 @@ def resolve_fabrication(args, settings):
         if given:
             raise InputError(f"{given[0]} needs --standard-lengths K or --coverage C")
         return None
+    from .core.fabrication import DEFAULT_TOLERANCE, FabricationSettings  # only now: 0.07 s of imports
+
     if args.hubs is not None and not 0 < args.hubs <= settings.size:
         raise InputError(f"--hubs must be a strut diameter in (0, a = {settings.size:g}], got {args.hubs!r}")
     return FabricationSettings(
