@@ -101,3 +101,26 @@ def test_outputs_choose_the_meshes_and_large_files_are_announced(tmp_path, capsy
     assert lines.index("writing module.ply: 0 MB") < len(lines) - 1  # said before the end
     assert (out / "module.ply").read_bytes() == (out / "lattice.ply").read_bytes().replace(
         b"welded lattice of 1x1x1 modules", b"welded module")
+
+
+IMPORTS = ("import os, runpy, sys\n"
+           "sys.argv = ['tpms_grower', 'grow', '--preset', 'P', '--outputs', 'patch,module', '--out', sys.argv[1]]\n"
+           "try:\n    runpy.run_module('tpms_grower', run_name='__main__')\n"
+           "except SystemExit as exc:\n    assert exc.code == 0, exc.code\n"
+           "print(os.environ['OPENBLAS_NUM_THREADS'], os.environ['OMP_NUM_THREADS'], ' '.join(sorted(m for m in sys.modules"
+           " if m.startswith(('scipy.spatial', 'scipy.optimize', 'scipy.interpolate', 'scipy.stats', 'bpy',"
+           " 'tpms_grower.core.fabrication', 'tpms_grower.headless')))))")
+
+
+@pytest.mark.parametrize("threads", [None, "2"])
+def test_a_plain_growth_imports_only_what_it_uses_on_one_blas_thread_unless_asked(tmp_path, threads):
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
+    if threads:
+        env["OPENBLAS_NUM_THREADS"] = threads
+    out = subprocess.run([sys.executable, "-c", IMPORTS, str(tmp_path / "out")], capture_output=True, text=True,
+                         env=env, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == [threads or "1", "1"]  # nothing heavier than the growth needs was imported
