@@ -299,6 +299,7 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
         module_figures = (topology.euler_characteristic, len(topology.boundary_loops), topology.manifold,
                           len(kit.struts.mesh.faces))
     else:
+        started_output = time.perf_counter()
         if "patch" in meshes:
             _write_mesh(folder / f"patch.{mesh_format}", mesh_format, st.positions, st.triangles,
                         header + "\nfundamental patch")
@@ -307,11 +308,12 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
                 _write_welded(folder / f"{name}.{mesh_format}", mesh_format, sim, st, counts,
                               header + ("\nwelded module" if name == "module" else
                                         f"\nwelded lattice of {'x'.join(map(str, counts))} modules"))
+        extra["output_seconds"] = time.perf_counter() - started_output
         topology = welded_topology(sim.cell, st)
         module_figures = (topology.euler_characteristic, topology.boundary_loops, topology.manifold, topology.faces)
         if "lattice" in meshes:
             lattice_topology = welded_topology(sim.cell, st, tuple(lattice))
-            extra = dict(lattice_counts=list(lattice), lattice_euler_characteristic=lattice_topology.euler_characteristic,
+            extra.update(lattice_counts=list(lattice), lattice_euler_characteristic=lattice_topology.euler_characteristic,
                          lattice_boundary_loops=lattice_topology.boundary_loops,
                          lattice_manifold=lattice_topology.manifold, lattice_triangles=lattice_topology.faces)
     io.write_csv(folder / "growth.csv", HISTORY_COLUMNS, sim.history)

@@ -28,39 +28,54 @@ def write_mesh(path: Path, fmt: str, vertices, faces, comment: str = "", table: 
     ``vertices`` and ``faces`` are arrays, or iterables of row blocks (a mesh produced copy by
     copy, streamed: never one string or one array of the whole file); then ``counts`` gives the
     total (vertices, faces) and, with ``table`` (the sorted distinct coordinate values), each
-    vertex block is (k, 3) indices into it.  In the OBJ each distinct coordinate is formatted once
-    (%.17g through Python) and every line is then assembled from byte tables in numpy.
+    vertex block is (k, 3) indices into it.  In the OBJ each distinct coordinate magnitude is
+    formatted once (%.17g through Python) and every line is then assembled from NUL-padded byte
+    tables in numpy; a second thread writes each piece while the next one is made.
     """
     if counts is None:
         vertices, faces = np.asarray(vertices, float).reshape(-1, 3), np.asarray(faces).reshape(-1, 3)
         counts = (len(vertices), len(faces))
         vertices, faces = [vertices], [faces]
+    if fmt not in MESH_FORMATS:
+        raise ValueError(f"unknown mesh format {fmt!r}; available: {', '.join(MESH_FORMATS)}")
     vertex_rows = (block for part in vertices for block in _chunks(part))
     face_rows = (block for part in faces for block in _chunks(part))
-    with open(path, "wb") as out:
-        if fmt == "obj":
-            out.write("".join(f"# {line}\n" for line in comment.splitlines()).encode())
-            strings = None if table is None else _strings(table)
-            for rows in vertex_rows:
-                if table is None:
-                    values, codes = np.unique(rows, return_inverse=True)
-                    out.write(_lines(b"v ", _strings(values), codes.reshape(-1, 3)))
-                else:
-                    out.write(_lines(b"v ", strings, rows))
-            for rows in face_rows:
-                out.write(_lines(b"f ", None, np.asarray(rows, np.int64) + 1))
-        elif fmt == "ply":
-            out.write(ply_header(*counts, comment))
-            for rows in vertex_rows:
-                out.write(np.ascontiguousarray(rows if table is None else table[rows], "<f8").tobytes())
-            face = np.dtype([("n", "u1"), ("v", "<i4", (3,))])
-            for rows in face_rows:
-                record = np.empty(len(rows), face)
-                record["n"], record["v"] = 3, rows
-                out.write(record.tobytes())
-        else:
-            raise ValueError(f"unknown mesh format {fmt!r}; available: {', '.join(MESH_FORMATS)}")
+    pieces = (_obj_pieces if fmt == "obj" else _ply_pieces)(vertex_rows, face_rows, comment, table, counts)
+    from concurrent.futures import ThreadPoolExecutor
+    with open(path, "wb") as out, ThreadPoolExecutor(1) as disk:  # the disk writes while the next piece is made
+        writing = None
+        for piece in pieces:
+            if writing is not None:
+                writing.result()
+            writing = disk.submit(out.write, piece)
+        if writing is not None:
+            writing.result()
         return out.tell()
+
+
+def _obj_pieces(vertex_rows, face_rows, comment, table, counts):
+    yield "".join(f"# {line}\n" for line in comment.splitlines()).encode()
+    strings = None if table is None else _strings(table)
+    for rows in vertex_rows:
+        if table is None:
+            values, codes = np.unique(rows, return_inverse=True)
+            yield _lines(b"v ", _strings(values), codes.reshape(-1, 3))
+        else:
+            yield _lines(b"v ", strings, rows)
+    numbers = _digit_table(counts[0])  # each vertex number's digits, made once
+    for rows in face_rows:
+        yield _lines(b"f ", numbers, rows)
+
+
+def _ply_pieces(vertex_rows, face_rows, comment, table, counts):
+    yield ply_header(*counts, comment)
+    for rows in vertex_rows:
+        yield np.ascontiguousarray(rows if table is None else table[rows], "<f8").tobytes()
+    face = np.dtype([("n", "u1"), ("v", "<i4", (3,))])
+    for rows in face_rows:
+        record = np.empty(len(rows), face)
+        record["n"], record["v"] = 3, rows
+        yield record.tobytes()
 
 
 def ply_header(vertex_count: int, face_count: int, comment: str = "") -> bytes:
@@ -82,54 +97,74 @@ def _chunks(rows):
         yield rows[start:start + OBJ_CHUNK]
 
 
-def _strings(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(u, w) uint8 the values formatted with %.17g (one % pass), left-aligned, and (u, w) which bytes count."""
+def _strings(values: np.ndarray) -> np.ndarray:
+    """(u, w) uint8: the values formatted with %.17g, left-aligned, padded with NUL.  Only the
+    distinct magnitudes go through Python's % (one pass): -x prints as '-' and x's digits."""
     if not len(values):
-        return np.zeros((0, 1), np.uint8), np.zeros((0, 1), bool)
-    text = np.frombuffer(("%.17g\n" * len(values) % tuple(values.tolist())).encode(), np.uint8)
+        return np.zeros((0, 1), np.uint8)
+    magnitudes, which = np.unique(np.abs(values), return_inverse=True)
+    text = np.frombuffer(("%.17g\n" * len(magnitudes) % tuple(magnitudes.tolist())).encode(), np.uint8)
     ends = np.flatnonzero(text == 10)
     starts = np.concatenate([[0], ends[:-1] + 1])
-    width = int((ends - starts).max(initial=1))
-    at = starts[:, None] + np.arange(width)
-    keep = at < ends[:, None]
-    return text[np.minimum(at, len(text) - 1)], keep
+    at = starts[:, None] + np.arange(int((ends - starts).max()))
+    digits = np.where(at < ends[:, None], text[np.minimum(at, len(text) - 1)], 0).astype(np.uint8)[which]
+    out = np.zeros((len(values), digits.shape[1] + 1), np.uint8)
+    negative = np.signbit(values)  # -0.0 prints as -0 too
+    out[~negative, :-1] = digits[~negative]
+    out[negative, 0] = ord("-")
+    out[negative, 1:] = digits[negative]
+    return out
 
 
-def _digits(numbers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(k, 4q) uint8 decimal digits of non-negative integers below 10^(4q), right-aligned (four at a
-    time from a table), and which bytes count."""
+def _digits(numbers: np.ndarray) -> np.ndarray:
+    """(k, q) uint32: the decimal digits of positive integers below 10^(4q) as q groups of four
+    bytes, right-aligned, NUL before them; from a table (the leading group's without its zeros)."""
     groups = max(1, -(-len(str(int(numbers.max(initial=0)))) // 4))
     out = np.empty((len(numbers), groups), np.uint32)
-    rest = numbers
+    rest = numbers.astype(np.uint32) if groups <= 2 else numbers  # below 10^8: 32-bit division
     for q in range(groups - 1, -1, -1):
-        rest, out[:, q] = np.divmod(rest, 10_000)
-        out[:, q] = _FOUR_DIGITS[out[:, q]]
-    length = np.searchsorted(_POWERS, numbers, "right") + 1  # digits of each number (0 has one)
-    return out.view(np.uint8), np.arange(4 * groups) >= 4 * groups - length[:, None]
+        rest, group = np.divmod(rest, 10_000)
+        out[:, q] = np.where(rest > 0, _FOUR_DIGITS[group], _LEADING_DIGITS[group])
+    return out
 
 
 _FOUR_DIGITS = np.frombuffer("".join(f"{i:04d}" for i in range(10_000)).encode(), np.uint32)
-_POWERS = 10 ** np.arange(1, 19, dtype=np.int64)
+_LEADING_DIGITS = np.frombuffer("".join(f"{i:\0>4d}" if i else "\0" * 4 for i in range(10_000)).encode(), np.uint32)
 
 
-def _lines(prefix: bytes, strings, rows: np.ndarray) -> np.ndarray:
-    """Lines ``prefix a b c``: each row's fields looked up in ``strings`` (a table from
-    :func:`_strings`), or written as integers (``strings`` None); filled into one byte array with
-    a mask of the bytes that count, which then closes up."""
+def _digit_table(count: int) -> np.ndarray:
+    """(count, 4q) uint8: the OBJ numbers 1..count (vertex i is number i + 1), NUL-padded on the left."""
+    width = 4 * max(1, -(-len(str(count)) // 4))
+    table = np.empty((count, width), np.uint8)
+    for start in range(0, count, CHUNK):
+        part = _digits(np.arange(start + 1, min(start + CHUNK, count) + 1, dtype=np.int64))
+        table[start:start + len(part)] = _widened(part, width // 4).view(np.uint8)
+    return table
+
+
+def _lines(prefix: bytes, strings: np.ndarray, rows: np.ndarray) -> bytes:
+    """Lines ``prefix a b c``: each row's fields looked up in ``strings`` (a NUL-padded table, from
+    :func:`_strings` or :func:`_digit_table`), filled into one record per line whose padding is
+    then deleted (bytes.translate: a pass at memory speed)."""
     rows = np.asarray(rows)
-    fields = [(strings[0][rows[:, j]], strings[1][rows[:, j]]) if strings is not None else _digits(rows[:, j])
-              for j in range(rows.shape[1])]
-    width = len(prefix) + sum(f[0].shape[1] + 1 for f in fields)
-    out = np.empty((len(rows), width), np.uint8)
-    keep = np.ones((len(rows), width), bool)
-    out[:, :len(prefix)] = np.frombuffer(prefix, np.uint8)
-    column = len(prefix)
-    for j, (text, mask) in enumerate(fields):
-        w = text.shape[1]
-        out[:, column:column + w], keep[:, column:column + w] = text, mask
-        out[:, column + w] = 10 if j == len(fields) - 1 else 32
-        column += w + 1
-    return np.compress(keep.ravel(), out.ravel())
+    field = np.dtype((np.void, strings.shape[1]))
+    table = np.ascontiguousarray(strings).view(field)[:, 0]  # the table's rows as single opaque items
+    layout = [("prefix", f"S{len(prefix)}")]
+    for j in range(rows.shape[1]):
+        layout += [(f"f{j}", field), (f"s{j}", "S1")]
+    line = np.empty(len(rows), layout)
+    line["prefix"] = prefix
+    for j in range(rows.shape[1]):
+        np.take(table, rows[:, j], out=line[f"f{j}"])
+        line[f"s{j}"] = b"\n" if j == rows.shape[1] - 1 else b" "
+    return line.tobytes().translate(None, b"\0")
+
+
+def _widened(groups: np.ndarray, width: int) -> np.ndarray:
+    """Digit groups padded on the left with NUL groups to ``width`` groups."""
+    if groups.shape[1] == width:
+        return groups
+    return np.concatenate([np.zeros((len(groups), width - groups.shape[1]), np.uint32), groups], axis=1)
 
 
 def read_ply(path: Path) -> tuple[np.ndarray, np.ndarray]:
