@@ -17,14 +17,12 @@ from __future__ import annotations
 import os
 import platform
 import shutil
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_soap import EVOLVER_DOCS, GROW_ONLY, ROOT, evolver_run, grow, process_wall  # noqa: E402
+from bench_soap import EVOLVER_DOCS, GROW_ONLY, ROOT, evolver_process, evolver_run, grow, process_wall  # noqa: E402
 
 IN_PROCESS = "--in-process" in sys.argv  # only the in-process columns (no whole-process runs)
 
@@ -36,23 +34,8 @@ MODELS = {  # cell: (folder, datafile, commands, reference area per unit cell)
 
 
 def evolver_to_level(docs: Path, datafile: str, commands: str, level: int) -> float:
-    """Wall time of a whole Evolver process that stops after ``report(level)``."""
-    work = Path(tempfile.mkdtemp(prefix="tpms-evolver-cut-"))
-    for f in docs.iterdir():
-        if f.is_file():
-            shutil.copy(f, work)
-    text = (Path(commands) if Path(commands).is_file() else docs / commands).read_text()
-    mark = next(m for m in (f"report({level});", f"level({level});") if m in text)
-    cut = text[: text.index(mark) + len(mark)] + "\nq\n"
-    (work / "cut.cmd").write_text(cut)
-    best = float("inf")
-    for _ in range(2):
-        started = time.perf_counter()
-        subprocess.run([shutil.which("evolver-nox-d"), "-i", "-x", "-fcut.cmd", datafile], cwd=work,
-                       capture_output=True, timeout=600)
-        best = min(best, time.perf_counter() - started)
-    shutil.rmtree(work, ignore_errors=True)
-    return best
+    """Wall time of a whole Evolver process that stops after ``report(level)`` (the better of two)."""
+    return min(evolver_process(datafile, commands, level, docs, repeats=2)[0])
 
 
 def cell_table(cell: str) -> None:

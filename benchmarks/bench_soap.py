@@ -1,22 +1,27 @@
 """Soap-mode speed against Surface Evolver, in one run.  Prints Markdown tables.
 
-    .venv/bin/python benchmarks/bench_soap.py [--quick] [--reach]
+    .venv/bin/python benchmarks/bench_soap.py [--quick] [--reach] [--processes-only] [--repeats N] [--million L]
 
 1. Surface Evolver's P run to level 5 (``evolver-nox-d -i -x -frun_p96_l5.cmd p96.fe`` in a copy of
    ``/work/shared/docs/evolver``; skipped with a note when it is not installed): its area errors and
    its own clock (process CPU seconds) at levels 4 and 5.
-2. Our growth from the 5-particle seed to the same errors, with the P preset's own settings (only
-   the target length changed): the largest target L/a of a few whose converged area error is at
-   most Evolver's, our ``seconds`` (Simulation.run, best of 3, the CLI's
-   figure) against Evolver's clock, and whole-process wall times (a fresh interpreter growing the
-   patch only, and the full CLI writing patch.obj, module.obj, growth.csv and report.json) beside
-   Evolver's whole process.
+2. Whole processes, P and D at Evolver's levels 4-7 (``run_p96b.cmd`` on ``p96.fe``, ``run_d48.cmd``
+   on ``d48.fe``): per level our growth to the same error with the preset's own settings (only the
+   target length changed: the L/a with the fewest particles whose converged area error is at most
+   Evolver's, searched by the error's h^2 law), our ``seconds`` (Simulation.run, best of 3) against
+   Evolver's clock, and whole processes, each the median of N (default 5) fresh ones, wall and CPU
+   (user + system, from wait4): a fresh interpreter growing the patch only, the full CLI writing
+   patch.obj, module.obj, growth.csv and report.json, and Evolver's whole process stopped after
+   that level.  ``--processes-only`` prints only this table.
 3. ms per Newton iteration (with and without refactoring) and per remeshing pass at about 1k, 10k
    and 100k particles.
 4. SuperLU's orderings (MMD_AT_PLUS_A, COLAMD) on P's final Hessians from 1k to 57k dofs: the crossover
    that shape.COLAMD_FROM encodes.
 5. Curvature sizing (core/sizing.py): error x triangles per unit cell, uniform against sized.
 6. The 100k-particle patch: convergence time and peak RSS (a fresh process).
+7. ``--million L`` (only): the CLI's run_growth at L/a = L (about 10^6 particles at 0.00028, below the
+   CLI's smallest supported 0.0008, so that bound and the particle cap are lifted in that process)
+   writing patch.ply and module.ply: growth seconds, writing seconds, peak RSS.
 
 ``--reach`` prints only an in-process table for P and D against Evolver's levels 4-6 (run_p96b.cmd,
 run_d48.cmd), each of our rows the best of 5 runs.
@@ -43,8 +48,17 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 EVOLVER_DOCS = Path("/work/shared/docs/evolver")
 P_EXACT = 2.345102884
+D_EXACT = 1.918892357
 QUICK = "--quick" in sys.argv
 REACH_ONLY = "--reach" in sys.argv  # only the in-process table against Evolver's levels 4-6 for P and D
+EVOLVER_MODELS = {"P": ("p96.fe", "run_p96b.cmd", P_EXACT), "D": ("d48.fe", "run_d48.cmd", D_EXACT)}
+
+
+def _option(name: str, default):
+    return type(default)(sys.argv[sys.argv.index(name) + 1]) if name in sys.argv else default
+
+
+REPEATS = _option("--repeats", 5)
 
 
 def evolver_run(datafile="p96.fe", commands="run_p96_l5.cmd", exact=P_EXACT, docs=EVOLVER_DOCS):
@@ -105,61 +119,131 @@ GROW_ONLY = ("import sys; from tpms_grower.core.settings import load_preset; "
              "s.run(); assert s.engine.converged")
 
 
-def process_wall(args: list[str], repeats: int = 3) -> float:
-    best = np.inf
+def timed_processes(args: list[str], repeats: int = REPEATS, cwd: Path = ROOT.parent) -> tuple[list, list]:
+    """Wall and CPU (user + system, from wait4) seconds of ``repeats`` fresh processes."""
+    walls, cpus = [], []
     for _ in range(repeats):
-        started = time.perf_counter()
-        subprocess.run(args, check=True, capture_output=True, cwd=ROOT.parent)
-        best = min(best, time.perf_counter() - started)
-    return best
+        with tempfile.TemporaryFile() as err:
+            started = time.perf_counter()
+            proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=err, cwd=cwd)
+            _, status, usage = os.wait4(proc.pid, 0)
+            walls.append(time.perf_counter() - started)
+            cpus.append(usage.ru_utime + usage.ru_stime)
+            if status:
+                err.seek(0)
+                raise RuntimeError(f"{args[:4]}...: {err.read().decode()[-500:]}")
+    return walls, cpus
 
 
-def reach_table(evolver):
-    rows = []
-    goals = [(4, 2.85e-5, (0.0072, 0.007, 0.0068, 0.0066, 0.0064, 0.0062, 0.006, 0.0058, 0.0056, 0.0054)),
-             (5, 7.11e-6, (0.0036, 0.0035, 0.0034, 0.0033, 0.0032, 0.0031, 0.003, 0.0029, 0.0028, 0.0027))]
-    for level, fallback, candidates in goals:
-        ev = evolver["levels"].get(level) if evolver else None
-        goal = ev["error"] if ev else fallback
-        chosen = None
-        reached = []
-        for target in candidates:  # the fewest particles that reach the goal (not monotonic in L: the
-            sim, _, _ = grow("P", target, repeats=1)  # schedule's first length is rounded to a power of 2)
+def process_wall(args: list[str], repeats: int = 3) -> float:
+    return min(timed_processes(args, repeats)[0])
+
+
+def evolver_process(datafile: str, commands: str, level: int, docs: Path = EVOLVER_DOCS,
+                    repeats: int = REPEATS) -> tuple[list, list]:
+    """Walls and CPUs of whole Evolver processes whose command file stops after ``report(level)``."""
+    work = Path(tempfile.mkdtemp(prefix="tpms-evolver-cut-"))
+    for f in docs.iterdir():
+        if f.is_file():
+            shutil.copy(f, work)
+    text = (Path(commands) if Path(commands).is_file() else docs / commands).read_text()
+    mark = next(m for m in (f"report({level});", f"level({level});") if m in text)
+    (work / "cut.cmd").write_text(text[: text.index(mark) + len(mark)] + "\nq\n")
+    try:
+        return timed_processes([shutil.which("evolver-nox-d"), "-i", "-x", "-fcut.cmd", datafile], repeats, work)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def matched_length(preset: str, goal: float, guess: float, tries: int = 4):
+    """The L/a with the fewest particles (of those tried) whose converged area error is at most
+    ``goal``: from ``guess``, each next try follows the error's h^2 law (aiming 3 % under the goal)."""
+    reached, target = [], guess
+    for _ in range(tries):
+        sim, _, _ = grow(preset, target, repeats=1)
+        m = sim.metrics()
+        if m["converged"] and 0 < m["area_error"] <= goal:
+            reached.append((m["particles"], target))
+        ratio = np.sqrt(0.97 * goal / abs(m["area_error"])) if m["area_error"] else 0.9
+        target = max(0.0008, float(f"{target * min(max(ratio, 0.7), 1.3):.3g}"))
+    return min(reached)[1] if reached else None
+
+
+GUESSES = {"P": {4: 0.0066, 5: 0.0033, 6: 0.00165, 7: 0.00083}, "D": {4: 0.0086, 5: 0.0043, 6: 0.0021, 7: 0.00107}}
+
+
+def _median(values) -> float:
+    return float(np.median(values))
+
+
+def reach_table(cells=("P", "D"), levels=(4, 5, 6, 7)):
+    print(f"### Time to Surface Evolver's errors, whole processes (medians of {REPEATS} fresh processes)\n")
+    print("Wall and CPU (user + system) seconds of each process; Evolver's clock is its own CPU time to that "
+          "level. Ratios: ours / Evolver's.\n")
+    print("| cell | Evolver level | its error | Evolver clock s | our L/a | particles | our error | our seconds "
+          "(in-process), wall / CPU | ratio to clock, wall / CPU | Evolver process wall / CPU s | our grow-only process wall / CPU s | "
+          "our CLI process wall / CPU s | CLI / Evolver process, wall / CPU |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for cell in cells:
+        datafile, commands, exact = EVOLVER_MODELS[cell]
+        evolver = evolver_run(datafile, commands, exact)
+        for level in levels:
+            ev = evolver["levels"].get(level) if evolver else None
+            if ev is None:
+                print(f"| {cell} | {level} | Evolver not installed or no such level |||||||||||")
+                continue
+            target = matched_length(cell, ev["error"], GUESSES[cell][level])
+            if target is None:
+                print(f"| {cell} | {level} | {ev['error']:.3e} | {ev['clock']:.3f} | not reached from "
+                      f"{GUESSES[cell][level]} |||||||||")
+                continue
+            sim, seconds, cpu = grow(cell, target)
             m = sim.metrics()
-            if m["converged"] and 0 < m["area_error"] <= goal:
-                reached.append((m["particles"], target))
-        if reached:
-            target = min(reached)[1]
-            sim, seconds, cpu = grow("P", target)
-            chosen = (target, sim, seconds, cpu, sim.metrics())
-        if chosen is None:
-            rows.append(f"| {level} | {goal:.3e} | not reached by L/a in {candidates} |||||||||")
-            continue
-        target, sim, seconds, cpu, m = chosen
-        grow_only = process_wall([sys.executable, "-c", GROW_ONLY, str(target)])
-        out = Path(tempfile.mkdtemp(prefix="tpms-bench-cli-"))
-        cli = process_wall([sys.executable, "-m", "tpms_grower", "grow", "--preset", "P", "--length", str(target),
-                            "--out", str(out / "o")])
-        shutil.rmtree(out, ignore_errors=True)
-        ev_clock = f"{ev['clock']:.3f}" if ev else "n/a"
-        ratio = f"{seconds / ev['clock']:.2f} / {cpu / ev['clock']:.2f}" if ev else "n/a"
-        ev_wall = f"{evolver['wall']:.3f}" if evolver else "n/a"
-        rows.append(f"| {level} | {goal:.3e} | {target:g} | {m['particles']} | {m['area_error']:.3e} | "
-                    f"{m['length_cv']:.3f} | {seconds:.3f} / {cpu:.3f} | {ev_clock} | {ratio} | {grow_only:.3f} | {cli:.3f} | "
-                    f"{ev_wall} |")
-    print("### Time to Surface Evolver's errors (Schwarz P, the P preset's settings, only L changed)\n")
-    if evolver:
-        print(f"Evolver whole process (wall, to level 5): {evolver['wall']:.3f} s; its clock is process CPU.\n")
-    else:
-        print("Surface Evolver (evolver-nox-d) is not installed: the comparison is skipped, goals from "
-              "references.md.\n")
-    print("| Evolver level | its error | our L/a | particles | our error | spacing CV | our seconds, wall / CPU | "
-          "Evolver clock s | ratio, wall / CPU | our process, grow only s | our CLI process s | "
-          "Evolver process (to level 5) s |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        print(r)
+            ev_wall, ev_cpu = evolver_process(datafile, commands, level)
+            grow_wall, grow_cpu = timed_processes([sys.executable, "-c", GROW_ONLY, str(target), cell])
+            out = Path(tempfile.mkdtemp(prefix="tpms-bench-cli-"))
+            cli_wall, cli_cpu = timed_processes([sys.executable, "-m", "tpms_grower", "grow", "--preset", cell,
+                                                 "--length", str(target), "--out", str(out / "o")])
+            shutil.rmtree(out, ignore_errors=True)
+            e_w, e_c, c_w, c_c = map(_median, (ev_wall, ev_cpu, cli_wall, cli_cpu))
+            print(f"| {cell} | {level} | {ev['error']:.3e} | {ev['clock']:.3f} | {target:g} | {m['particles']} | "
+                  f"{m['area_error']:.3e} | {seconds:.3f} / {cpu:.3f} | {seconds / ev['clock']:.2f} / {cpu / ev['clock']:.2f} | "
+                  f"{e_w:.2f} / {e_c:.2f} | "
+                  f"{_median(grow_wall):.2f} / {_median(grow_cpu):.2f} | {c_w:.2f} / {c_c:.2f} | "
+                  f"**{c_w / e_w:.2f}** / {c_c / e_c:.2f} |", flush=True)
     print()
+
+
+MILLION = ("import json, resource, sys; from dataclasses import replace; from pathlib import Path; "
+           "from tpms_grower import cli; from tpms_grower.core import settings as st; "
+           "st.MIN_LENGTH_BY_MODE['soap'] = float(sys.argv[1]); "
+           "s = replace(st.load_preset('P')[1].with_target(float(sys.argv[1])), max_particles=1_500_000); "
+           "r, _ = cli.run_growth('P', s, Path(sys.argv[2]), mesh_format='ply', meshes=('patch', 'module')); "
+           "print(json.dumps({k: r[k] for k in ('particles', 'converged', 'area_error', 'length_cv', 'seconds', "
+           "'output_seconds', 'module_triangles', 'iterations')} | "
+           "{'rss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))")
+
+
+def million_table(target: float):
+    print(f"### About 10^6 particles (Schwarz P, L/a = {target:g}, the CLI's run_growth writing patch.ply and "
+          "module.ply, a fresh process)\n")
+    out = Path(tempfile.mkdtemp(prefix="tpms-bench-million-"))
+    started = time.perf_counter()
+    run = subprocess.run([sys.executable, "-c", MILLION, str(target), str(out)], capture_output=True, text=True,
+                         cwd=ROOT.parent)
+    wall = time.perf_counter() - started
+    sizes = {p.name: p.stat().st_size for p in out.iterdir()}
+    shutil.rmtree(out, ignore_errors=True)
+    if run.returncode:
+        print(f"failed: {run.stderr.strip().splitlines()[-1]}\n")
+        return
+    r = __import__("json").loads(run.stdout)
+    print("| particles | converged | area error | spacing CV | growth s | writing patch.ply + module.ply s | "
+          "writing / growth | module triangles | module.ply MB | peak RSS MB | process wall s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print(f"| {r['particles']} | {r['converged']} | {r['area_error']:+.3e} | {r['length_cv']:.3f} | "
+          f"{r['seconds']:.1f} | {r['output_seconds']:.1f} | {r['output_seconds'] / r['seconds']:.2f} | "
+          f"{r['module_triangles']} | {sizes.get('module.ply', 0) / 1e6:.0f} | {r['rss_mb']:.0f} | {wall:.1f} |\n")
 
 
 def reach_in_process_table():
@@ -334,8 +418,12 @@ def main():
     if REACH_ONLY:
         reach_in_process_table()
         return
-    evolver = evolver_run()
-    reach_table(evolver)
+    if "--million" in sys.argv:
+        million_table(_option("--million", 0.00028))
+        return
+    reach_table(levels=(4, 5) if QUICK else (4, 5, 6, 7))
+    if "--processes-only" in sys.argv:
+        return
     presets_table()
     per_iteration_table()
     ordering_table()
