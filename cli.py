@@ -139,9 +139,10 @@ def render_options(args, size: float) -> dict | None:
             "struts": args.struts}
 
 
-def output_options(args, fabrication) -> tuple[str, tuple[str, ...]]:
+def output_options(args, settings, fabrication) -> tuple[str, tuple[str, ...]]:
     """The checked mesh format and the meshes to write; InputError for any that cannot be used."""
-    from .core.io import MESH_FORMATS
+    from .core.estimate import lattice_particles
+    from .core.io import MESH_FORMATS, PLY_MAX_VERTICES
 
     if args.mesh_format not in MESH_FORMATS:
         raise InputError(f"--format {args.mesh_format}: unknown format; available: {', '.join(MESH_FORMATS)}")
@@ -152,6 +153,10 @@ def output_options(args, fabrication) -> tuple[str, tuple[str, ...]]:
     if not 1 <= args.lattice <= 10:
         raise InputError(f"--lattice {args.lattice}: must be 1 to 10")
     outputs = tuple(name for name in MESHES if name in names)
+    largest = lattice_particles(settings, (args.lattice,) * 3 if "lattice" in outputs else (1, 1, 1))
+    if args.mesh_format == "ply" and largest > PLY_MAX_VERTICES:
+        raise InputError(f"about {largest:,} vertices estimated in the largest mesh, more than a PLY's "
+                         f"{PLY_MAX_VERTICES:,} (int32 indices): fewer modules or a longer target length")
     if fabrication is not None and (args.mesh_format != "obj" or outputs != DEFAULT_OUTPUTS):
         raise InputError("--format and --outputs choose the grown surface's meshes; with --standard-lengths or "
                          "--coverage the files are the kit's (patch.obj, module.obj)")
@@ -213,7 +218,7 @@ def grow(args) -> int:
     try:
         name, settings = resolve_settings(args)
         fabrication = resolve_fabrication(args, settings)
-        mesh_format, meshes = output_options(args, fabrication)
+        mesh_format, meshes = output_options(args, settings, fabrication)
         render = render_options(args, settings.size)  # before any folder is made
         out = outputs.target_folder(args.out if args.out is not None else outputs.default_folder(name))
         partial = outputs.partial_folder(out)

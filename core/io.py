@@ -12,7 +12,7 @@ import numpy as np
 
 MESH_FORMATS = ("obj", "ply")
 CHUNK = 200_000  # rows per formatting pass: bounds the memory of the bytes being written
-OBJ_CHUNK = CHUNK  # the name the OBJ tests patch
+PLY_MAX_VERTICES = 2**31 - 1  # its faces' int32 indices
 
 
 def write_obj(path: Path, vertices: np.ndarray, faces: np.ndarray, comment: str = "") -> None:
@@ -38,6 +38,8 @@ def write_mesh(path: Path, fmt: str, vertices, faces, comment: str = "", table: 
         vertices, faces = [vertices], [faces]
     if fmt not in MESH_FORMATS:
         raise ValueError(f"unknown mesh format {fmt!r}; available: {', '.join(MESH_FORMATS)}")
+    if fmt == "ply" and counts[0] > PLY_MAX_VERTICES:
+        raise ValueError(f"{counts[0]:,} vertices: more than a PLY's int32 indices reach")
     vertex_rows = (block for part in vertices for block in _chunks(part))
     face_rows = (block for part in faces for block in _chunks(part))
     pieces = (_obj_pieces if fmt == "obj" else _ply_pieces)(vertex_rows, face_rows, comment, table, counts)
@@ -93,8 +95,8 @@ def mesh_bytes(fmt: str, vertex_count: int, face_count: int, comment: str = "") 
 
 
 def _chunks(rows):
-    for start in range(0, len(rows), OBJ_CHUNK):
-        yield rows[start:start + OBJ_CHUNK]
+    for start in range(0, len(rows), CHUNK):
+        yield rows[start:start + CHUNK]
 
 
 def _strings(values: np.ndarray) -> np.ndarray:

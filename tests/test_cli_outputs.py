@@ -82,6 +82,8 @@ def run(tmp_path, capsys, *args):
     (["--format", "stl"], "--format stl: unknown format; available: obj, ply"),
     (["--outputs", "lattice", "--lattice", "11"], "--lattice 11: must be 1 to 10"),
     (["--format", "ply", "--standard-lengths", "4"], "--format and --outputs choose the grown surface's meshes"),
+    (["--format", "ply", "--outputs", "lattice", "--lattice", "10", "--length", "0.0008", "--preset", "P"],
+     "vertices estimated in the largest mesh, more than a PLY's 2,147,483,647 (int32 indices)"),
 ])
 def test_bad_output_options_get_one_line_and_exit_2(tmp_path, capsys, args, message):
     code, lines = run(tmp_path, capsys, *args)

@@ -17,11 +17,11 @@ def reference_obj(vertices, faces, comment):
     return "".join(line + "\n" for line in lines)
 
 
-@pytest.mark.parametrize("chunk", [io.OBJ_CHUNK, 7, 1])
+@pytest.mark.parametrize("chunk", [io.CHUNK, 7, 1])
 def test_the_obj_writer_is_byte_identical_to_the_plain_one(tmp_path, monkeypatch, grown_thesis, chunk):
     from tpms_grower.core.symmetry import reflect
 
-    monkeypatch.setattr(io, "OBJ_CHUNK", chunk)
+    monkeypatch.setattr(io, "CHUNK", chunk)
     rng = np.random.default_rng(5)
     meshes = [reflect(grown_thesis.cell, grown_thesis.state, grown_thesis.size),  # shared coordinates
               type("M", (), {"vertices": rng.normal(size=(50, 3)) * 1e-7, "faces": rng.integers(0, 50, (80, 3))}),
