@@ -1,6 +1,7 @@
 """Soap-mode speed against Surface Evolver, in one run.  Prints Markdown tables.
 
-    .venv/bin/python benchmarks/bench_soap.py [--quick] [--reach] [--processes-only] [--repeats N] [--million L]
+    .venv/bin/python benchmarks/bench_soap.py [--quick] [--reach] [--processes-only] [--cells P,D] [--levels 4,5,6,7]
+                                                 [--repeats N] [--million L]
 
 1. Surface Evolver's P run to level 5 (``evolver-nox-d -i -x -frun_p96_l5.cmd p96.fe`` in a copy of
    ``/work/shared/docs/evolver``; skipped with a note when it is not installed): its area errors and
@@ -421,7 +422,8 @@ def main():
     if "--million" in sys.argv:
         million_table(_option("--million", 0.00028))
         return
-    reach_table(levels=(4, 5) if QUICK else (4, 5, 6, 7))
+    levels = _option("--levels", "4,5" if QUICK else "4,5,6,7")
+    reach_table(_option("--cells", "P,D").split(","), tuple(int(v) for v in levels.split(",")))
     if "--processes-only" in sys.argv:
         return
     presets_table()
