@@ -19,10 +19,10 @@ from dataclasses import asdict, replace
 from pathlib import Path
 
 EXIT_BAD_INPUT = 2
+EXIT_GROWTH_FAILED = 1
 MESHES = ("patch", "module", "lattice")
 DEFAULT_OUTPUTS = ("patch", "module")
 SIZE_NOTICE = 100_000_000  # bytes: a mesh file larger than this is announced before it is written
-EXIT_GROWTH_FAILED = 1
 VALUE_OPTIONS = ("--size", "--length", "--k", "--seed", "--max-particles", "--time-limit", "--standard-lengths",
                  "--coverage", "--tolerance", "--surface-tolerance", "--hubs")
 
@@ -148,7 +148,7 @@ def output_options(args, settings, fabrication) -> tuple[str, tuple[str, ...]]:
         raise InputError(f"--format {args.mesh_format}: unknown format; available: {', '.join(MESH_FORMATS)}")
     names = [name.strip().lower() for name in args.outputs.split(",")]
     unknown = [name for name in names if name not in MESHES]
-    if unknown or not names:
+    if unknown:
         raise InputError(f"--outputs {args.outputs}: unknown output {unknown[0]!r}; available: {', '.join(MESHES)}")
     if not 1 <= args.lattice <= 10:
         raise InputError(f"--lattice {args.lattice}: must be 1 to 10")
