@@ -10,35 +10,177 @@ from pathlib import Path
 import numpy as np
 
 
+MESH_FORMATS = ("obj", "ply")
+CHUNK = 200_000  # rows per formatting pass: bounds the memory of the bytes being written
+PLY_MAX_VERTICES = 2**31 - 1  # its faces' int32 indices
+
+
 def write_obj(path: Path, vertices: np.ndarray, faces: np.ndarray, comment: str = "") -> None:
-    """Triangles as a Wavefront OBJ in the frame of docs/cells.md (Z up), coordinates with %.17g.
+    """Triangles as a Wavefront OBJ in the frame of docs/cells.md (Z up), coordinates with %.17g."""
+    write_mesh(path, "obj", vertices, faces, comment)
 
-    Each distinct coordinate is formatted once (a module's 48 copies are signed permutations of the
-    patch's: a few per cent of its numbers are distinct) and each vertex number once; the lines are
-    then filled by one %s pass per chunk of rows and streamed to the file.
+
+def write_mesh(path: Path, fmt: str, vertices, faces, comment: str = "", table: np.ndarray | None = None,
+               counts: tuple[int, int] | None = None) -> int:
+    """A triangle mesh as OBJ (text, %.17g: exact) or binary little-endian PLY (float64 vertices:
+    exact too, the same numbers as the OBJ; int32 vertex indices); returns the bytes written.
+
+    ``vertices`` and ``faces`` are arrays, or iterables of row blocks (a mesh produced copy by
+    copy, streamed: never one string or one array of the whole file); then ``counts`` gives the
+    total (vertices, faces) and, with ``table`` (the sorted distinct coordinate values), each
+    vertex block is (k, 3) indices into it.  In the OBJ each distinct coordinate magnitude is
+    formatted once (%.17g through Python) and every line is then assembled from NUL-padded byte
+    tables in numpy; a second thread writes each piece while the next one is made.
     """
-    vertices = np.asarray(vertices, float)
-    faces = np.asarray(faces)
-    values, inverse = np.unique(vertices.ravel(), return_inverse=True)
-    coordinates = _formatted("%.17g", values.tolist())[inverse]
-    numbers = _formatted("%d", range(1, len(vertices) + 1))[faces.ravel()]
-    with open(path, "w") as out:
-        out.write("".join(f"# {line}\n" for line in comment.splitlines()))
-        for row in range(0, len(vertices), OBJ_CHUNK):
-            part = coordinates[3 * row:3 * (row + OBJ_CHUNK)]
-            out.write(("v %s %s %s\n" * (len(part) // 3)) % tuple(part.tolist()))
-        for row in range(0, len(faces), OBJ_CHUNK):
-            part = numbers[3 * row:3 * (row + OBJ_CHUNK)]
-            out.write(("f %s %s %s\n" * (len(part) // 3)) % tuple(part.tolist()))
+    if counts is None:
+        vertices, faces = np.asarray(vertices, float).reshape(-1, 3), np.asarray(faces).reshape(-1, 3)
+        counts = (len(vertices), len(faces))
+        vertices, faces = [vertices], [faces]
+    if fmt not in MESH_FORMATS:
+        raise ValueError(f"unknown mesh format {fmt!r}; available: {', '.join(MESH_FORMATS)}")
+    if fmt == "ply" and counts[0] > PLY_MAX_VERTICES:
+        raise ValueError(f"{counts[0]:,} vertices: more than a PLY's int32 indices reach")
+    vertex_rows = (block for part in vertices for block in _chunks(part))
+    face_rows = (block for part in faces for block in _chunks(part))
+    pieces = (_obj_pieces if fmt == "obj" else _ply_pieces)(vertex_rows, face_rows, comment, table, counts)
+    from concurrent.futures import ThreadPoolExecutor
+    with open(path, "wb") as out, ThreadPoolExecutor(1) as disk:  # the disk writes while the next piece is made
+        writing = None
+        for piece in pieces:
+            if writing is not None:
+                writing.result()
+            writing = disk.submit(out.write, piece)
+        if writing is not None:
+            writing.result()
+        return out.tell()
 
 
-OBJ_CHUNK = 200_000  # rows per formatting pass: bounds the memory of the strings being written
+def _obj_pieces(vertex_rows, face_rows, comment, table, counts):
+    yield "".join(f"# {line}\n" for line in comment.splitlines()).encode()
+    strings = None if table is None else _strings(table)
+    for rows in vertex_rows:
+        if table is None:
+            values, codes = np.unique(rows, return_inverse=True)
+            yield _lines(b"v ", _strings(values), codes.reshape(-1, 3))
+        else:
+            yield _lines(b"v ", strings, rows)
+    numbers = _digit_table(counts[0])  # each vertex number's digits, made once
+    for rows in face_rows:
+        yield _lines(b"f ", numbers, rows)
 
 
-def _formatted(pattern: str, numbers) -> np.ndarray:
-    """(k,) object array of the numbers formatted with ``pattern``, from one % pass."""
-    numbers = list(numbers)
-    return np.array(((pattern + "\n") * len(numbers) % tuple(numbers)).split("\n")[:-1], dtype=object)
+def _ply_pieces(vertex_rows, face_rows, comment, table, counts):
+    yield ply_header(*counts, comment)
+    for rows in vertex_rows:
+        yield np.ascontiguousarray(rows if table is None else table[rows], "<f8").tobytes()
+    face = np.dtype([("n", "u1"), ("v", "<i4", (3,))])
+    for rows in face_rows:
+        record = np.empty(len(rows), face)
+        record["n"], record["v"] = 3, rows
+        yield record.tobytes()
+
+
+def ply_header(vertex_count: int, face_count: int, comment: str = "") -> bytes:
+    comments = "".join(f"comment {line}\n" for line in comment.splitlines())
+    return (f"ply\nformat binary_little_endian 1.0\n{comments}element vertex {vertex_count}\n"
+            "property double x\nproperty double y\nproperty double z\n"
+            f"element face {face_count}\nproperty list uchar int vertex_indices\nend_header\n").encode()
+
+
+def mesh_bytes(fmt: str, vertex_count: int, face_count: int, comment: str = "") -> int | None:
+    """The size of a PLY file before it is written (None for an OBJ: its lines' lengths vary)."""
+    if fmt != "ply":
+        return None
+    return len(ply_header(vertex_count, face_count, comment)) + 24 * vertex_count + 13 * face_count
+
+
+def _chunks(rows):
+    for start in range(0, len(rows), CHUNK):
+        yield rows[start:start + CHUNK]
+
+
+def _strings(values: np.ndarray) -> np.ndarray:
+    """(u, w) uint8: the values formatted with %.17g, left-aligned, padded with NUL.  Only the
+    distinct magnitudes go through Python's % (one pass): -x prints as '-' and x's digits."""
+    if not len(values):
+        return np.zeros((0, 1), np.uint8)
+    magnitudes, which = np.unique(np.abs(values), return_inverse=True)
+    text = np.frombuffer(("%.17g\n" * len(magnitudes) % tuple(magnitudes.tolist())).encode(), np.uint8)
+    ends = np.flatnonzero(text == 10)
+    starts = np.concatenate([[0], ends[:-1] + 1])
+    at = starts[:, None] + np.arange(int((ends - starts).max()))
+    digits = np.where(at < ends[:, None], text[np.minimum(at, len(text) - 1)], 0).astype(np.uint8)[which]
+    out = np.zeros((len(values), digits.shape[1] + 1), np.uint8)
+    negative = np.signbit(values)  # -0.0 prints as -0 too
+    out[~negative, :-1] = digits[~negative]
+    out[negative, 0] = ord("-")
+    out[negative, 1:] = digits[negative]
+    return out
+
+
+def _digits(numbers: np.ndarray) -> np.ndarray:
+    """(k, q) uint32: the decimal digits of positive integers below 10^(4q) as q groups of four
+    bytes, right-aligned, NUL before them; from a table (the leading group's without its zeros)."""
+    groups = max(1, -(-len(str(int(numbers.max(initial=0)))) // 4))
+    out = np.empty((len(numbers), groups), np.uint32)
+    rest = numbers.astype(np.uint32) if groups <= 2 else numbers  # below 10^8: 32-bit division
+    for q in range(groups - 1, -1, -1):
+        rest, group = np.divmod(rest, 10_000)
+        out[:, q] = np.where(rest > 0, _FOUR_DIGITS[group], _LEADING_DIGITS[group])
+    return out
+
+
+_FOUR_DIGITS = np.frombuffer("".join(f"{i:04d}" for i in range(10_000)).encode(), np.uint32)
+_LEADING_DIGITS = np.frombuffer("".join(f"{i:\0>4d}" if i else "\0" * 4 for i in range(10_000)).encode(), np.uint32)
+
+
+def _digit_table(count: int) -> np.ndarray:
+    """(count, 4q) uint8: the OBJ numbers 1..count (vertex i is number i + 1), NUL-padded on the left."""
+    width = 4 * max(1, -(-len(str(count)) // 4))
+    table = np.empty((count, width), np.uint8)
+    for start in range(0, count, CHUNK):
+        part = _digits(np.arange(start + 1, min(start + CHUNK, count) + 1, dtype=np.int64))
+        table[start:start + len(part)] = _widened(part, width // 4).view(np.uint8)
+    return table
+
+
+def _lines(prefix: bytes, strings: np.ndarray, rows: np.ndarray) -> bytes:
+    """Lines ``prefix a b c``: each row's fields looked up in ``strings`` (a NUL-padded table, from
+    :func:`_strings` or :func:`_digit_table`), filled into one record per line whose padding is
+    then deleted (bytes.translate: a pass at memory speed)."""
+    rows = np.asarray(rows)
+    field = np.dtype((np.void, strings.shape[1]))
+    table = np.ascontiguousarray(strings).view(field)[:, 0]  # the table's rows as single opaque items
+    layout = [("prefix", f"S{len(prefix)}")]
+    for j in range(rows.shape[1]):
+        layout += [(f"f{j}", field), (f"s{j}", "S1")]
+    line = np.empty(len(rows), layout)
+    line["prefix"] = prefix
+    for j in range(rows.shape[1]):
+        np.take(table, rows[:, j], out=line[f"f{j}"])
+        line[f"s{j}"] = b"\n" if j == rows.shape[1] - 1 else b" "
+    return line.tobytes().translate(None, b"\0")
+
+
+def _widened(groups: np.ndarray, width: int) -> np.ndarray:
+    """Digit groups padded on the left with NUL groups to ``width`` groups."""
+    if groups.shape[1] == width:
+        return groups
+    return np.concatenate([np.zeros((len(groups), width - groups.shape[1]), np.uint32), groups], axis=1)
+
+
+def read_ply(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices and triangles of a binary little-endian PLY as :func:`write_mesh` writes it."""
+    data = Path(path).read_bytes()
+    end = data.index(b"end_header\n") + len(b"end_header\n")
+    header = data[:end].decode().splitlines()
+    counts = {line.split()[1]: int(line.split()[2]) for line in header if line.startswith("element ")}
+    n, f = counts["vertex"], counts["face"]
+    vertices = np.frombuffer(data, "<f8", 3 * n, end).reshape(n, 3)
+    face = np.frombuffer(data, np.dtype([("n", "u1"), ("v", "<i4", (3,))]), f, end + 24 * n)
+    if not (face["n"] == 3).all() or end + 24 * n + 13 * f != len(data):
+        raise ValueError(f"{path}: not a triangle PLY as write_mesh writes it")
+    return vertices.astype(float), face["v"].astype(np.int64)
 
 
 def read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
