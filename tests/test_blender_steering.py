@@ -247,3 +247,23 @@ def test_convert_to_mesh_gives_what_was_shown_and_keeps_the_growth(scene, displa
     assert len(obj.data.vertices) == particles and ext("operators.stack").MODIFIER_NAME in obj.modifiers
     assert bpy.ops.tpms.grow(steps=10) == {'FINISHED'}
     assert cached(obj).iteration == iteration + 10  # the growth went on, not from the seed
+
+
+# --- 5: interruptible soap ticks ----------------------------------------------------------------------
+def test_a_live_tick_ends_with_its_level_and_starts_nothing_its_level_says_would_overrun(scene):
+    obj, session, op = start()  # soap P from the seed
+    obj.tpms.substeps = 100_000
+    obj.tpms.time_budget = 2000.0  # far more than a level takes: only the level's end stops the tick
+    assert modal(op, 'TIMER', 'NOTHING') == {'RUNNING_MODAL'}
+    first = session.sim
+    assert first.level == 1 and first.level_iteration == 0  # stopped where the net is refined next
+    ran = first.iteration
+    assert modal(op, 'TIMER', 'NOTHING') == {'RUNNING_MODAL'}
+    assert session.sim.level == 2 and session.sim.iteration > ran
+    # a budget shorter than the level's longest iteration so far: one iteration a tick
+    obj.tpms.time_budget = 1.0
+    longest = session.level_costs[1]
+    session.level_costs = (session.sim.level, max(longest, 0.002))
+    before = session.sim.iteration
+    assert modal(op, 'TIMER', 'NOTHING') == {'RUNNING_MODAL'}
+    assert session.sim.iteration == before + 1
