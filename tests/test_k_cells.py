@@ -17,8 +17,8 @@ from tpms_grower.core.metrics import intersecting_triangle_pairs, mesh_topology
 from tpms_grower.core.errors import SettingsError
 from tpms_grower.core.settings import Settings, load_preset
 from tpms_grower.core.shape import AreaNewton
-from tpms_grower.core.simulation import Simulation
 from tpms_grower.core.symmetry import reflect
+from test_soap import grown
 
 # cells.md: the corners (units of a), area, topology, index
 FACTS = {
@@ -29,15 +29,6 @@ FACTS = {
                     cube_chi=-42, torus_chi=-48, index=1, seed=6),
 }
 CELLS = sorted(FACTS)
-
-
-def grown(preset, target=None):
-    settings = load_preset(preset)[1]
-    if target is not None:
-        settings = settings.with_target(target)
-    sim = Simulation(settings)
-    sim.run()
-    return sim
 
 
 @pytest.fixture(scope="module")

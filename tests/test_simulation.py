@@ -1,11 +1,11 @@
-import json
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from tpms_grower.core.settings import Settings
+from tpms_grower.core.settings import load_preset
 from tpms_grower.core.errors import SolverDiverged
 from tpms_grower.core.simulation import Simulation
 
@@ -72,10 +72,6 @@ RELATIVE_FIGURES = ("area_error", "area_per_unit_cell", "length_cv", "mean_lengt
 
 @pytest.mark.parametrize("preset", ["P", "D", "P-thesis"])
 def test_the_same_preset_at_every_cell_size_grows_the_same_net(preset):
-    from dataclasses import replace
-
-    from tpms_grower.core.settings import load_preset
-
     _, settings = load_preset(preset)
     runs = []
     for size in SIZES:
@@ -96,8 +92,6 @@ def test_the_same_preset_at_every_cell_size_grows_the_same_net(preset):
 
 def test_a_snapshot_saved_at_the_cells_size_resumes_in_units_of_a(thesis_settings):
     """Snapshots from before the engine computed in units of a hold lengths at the cell's size."""
-    from dataclasses import replace
-
     settings = replace(thesis_settings, size=650.0)
     sim = Simulation(settings)
     sim.step(300)
