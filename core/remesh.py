@@ -11,6 +11,9 @@ sharp corner).  Edges on a boundary element or a line of the surface are never f
 collapsed along that element, so the boundary stays covered and the feature line stays a line of
 springs.  After every pass the net is a valid triangulated disk (the engine checks it).
 
+A level may instead be refined by :func:`subdivide` (the settings' ``subdivided_levels``): every edge
+split once, no other edit.
+
 With curvature sizing (sizing.py) the patch carries a target factor per particle, taken at the start
 of each level's pass (:func:`sized_patch`), and every length above is measured in units of its local
 target (:func:`sized_lengths`); a uniform patch (``target`` None) is remeshed exactly as before.
@@ -643,19 +646,34 @@ def even_out_spacing(patch: Patch, geo, rounds: int, band: float = 1.25, relax_i
     return patch, edits
 
 
-def remesh_stages(settings, L: float, spacing_rounds: int, final_relax: int) -> list:
+def remesh_stages(settings, L: float, spacing_rounds: int, final_relax: int, subdivided: bool = False) -> list:
     """A level's remeshing as steps ``step(patch, geo, counts) -> patch`` that a solver may run as
     separate iterations (each leaves a valid net): per pass (``remesh_passes``) the Botsch-Kobbelt
     :func:`refine_pass` at target length ``L`` and its :func:`settle_pass` (two steps: a live tick
-    holds one of them), and ``spacing_rounds`` :func:`spacing_round` rounds, then ``final_relax``
-    tangential relaxations when asked."""
+    holds one of them), or where the level is ``subdivided`` one :func:`subdivide` instead of the
+    passes; then ``spacing_rounds`` :func:`spacing_round` rounds, then ``final_relax`` tangential
+    relaxations when asked."""
     stages = []
-    for _ in range(settings.remesh_passes):
-        stages += [partial(refine_pass, L=L, settings=settings), partial(settle_pass, settings=settings)]
+    passes = 1 if subdivided else settings.remesh_passes
+    for _ in range(passes):
+        if subdivided:
+            stages.append(subdivide)
+        else:
+            stages += [partial(refine_pass, L=L, settings=settings), partial(settle_pass, settings=settings)]
         stages += [partial(spacing_round, settings=settings, last=k == spacing_rounds - 1) for k in range(spacing_rounds)]
     if final_relax:
         stages.append(lambda patch, geo, counts: relax_tangential(patch, geo, final_relax))
     return stages
+
+
+def subdivide(patch: Patch, geo, counts: dict) -> Patch:
+    """Midpoint subdivision: every edge split once (each triangle into four), the midpoints lifted to
+    the edge's curvature and projected onto their elements (:func:`split_long`).  The net at half the
+    length with the same triangle shapes, so the same spacing figures, at a fraction of a remeshing
+    pass's cost."""
+    patch, splits = split_long(patch, geo, 0, select=lambda X, tp, mask, target: np.ones(len(tp.E), bool))
+    _count(counts, splits=splits, collapses=0, flips=0, spacing_edits=0)
+    return patch
 
 
 def remesh_pass(patch: Patch, geo, L: float, settings, spacing_rounds: int, counts: dict | None = None) -> Patch:

@@ -65,6 +65,7 @@ BOUNDS = {
     "spacing_band": (1.01, 1.99),
     "max_particles": (1, 100_000_000),
     "saddle_levels": (0, 64),
+    "subdivided_levels": (0, 64),
     "sizing_exponent": (0.0, 2.0),
     "sizing_ratio": (1.0, 100.0),
     "sizing_gradation": (1.01, 4.0),
@@ -106,6 +107,8 @@ class Settings:
     final_spacing_rounds: int = 0  # the same in the last level's remeshing pass
     spacing_band: float = 1.25  # ... longer than this times the mean edge, or shorter than 2 minus it
     max_particles: int = 1_000_000  # the patch may not grow larger (estimated before, checked every iteration)
+    subdivided_levels: int = 0  # the last levels that refine by splitting every edge of the level before
+    # once (midpoint subdivision: each halves L and keeps the triangles' shapes) instead of remeshing
     saddle_levels: int = 0  # the last levels whose Newton steps take the Hessian as it is, the full (capped)
     # step (a saddle: the batwing); the others shift an indefinite Hessian and halve steps that raise the area
     # the remeshing's target length (core/sizing.py): L times a factor per particle, (curvature /
@@ -188,6 +191,15 @@ class Settings:
         if max(self.levels()) > MAX_LENGTH:
             raise SettingsError(f"ideal length L/a = {max(self.levels()):g} is larger than {MAX_LENGTH:g}: "
                                 f"longer springs do not fit the cell")
+        if self.mode == "soap" and self.subdivided_levels:
+            levels = self.levels()
+            if self.subdivided_levels >= len(levels):
+                raise SettingsError(f"subdivided_levels {self.subdivided_levels} must be below the schedule's "
+                                    f"{len(levels)} levels (the first grows from the seed)")
+            for i in range(len(levels) - self.subdivided_levels, len(levels)):
+                if abs(levels[i] / levels[i - 1] - 0.5) > 1e-9:
+                    raise SettingsError(f"subdivided_levels {self.subdivided_levels}: a subdivided level halves L, "
+                                        f"but level {i + 1} has L/a = {levels[i]:g} after {levels[i - 1]:g}")
         # The thesis's collapse has no long-edge check (the soap remeshing refuses a collapse that would
         # make an edge longer than split_threshold * L), so there the halves of a split must stay.
         if self.mode == "thesis" and 2 * self.collapse_threshold >= self.split_threshold:

@@ -28,6 +28,11 @@ The spacing rounds (remesh.even_out_spacing) run at every level with more than a
 and cost little there) and ``final_spacing_rounds`` in the last level's pass (the P presets: none,
 their last level only relaxes; a round there costs more than the rest of the level's remeshing).
 
+The last ``subdivided_levels`` levels (the batwing presets: 2) refine instead by midpoint subdivision
+(remesh.subdivide), as Surface Evolver's ``r`` does: every edge of the level before is split once, so
+the net keeps its triangles' shapes and spacing at half the length, and the level's Newton steps start
+from it at a fraction of a remeshing pass's cost.  Each such level must halve L (settings check it).
+
 Where the cell says the patch is made of two halves exchanged by the half-turn about a line of the
 surface (P: b-c), only one half is solved, with that line as a boundary of sliding particles, and
 the state is the unfolded whole patch: the half-turn symmetry is then exact, and the whole patch's
@@ -217,7 +222,8 @@ class SoapEngine:
             return []
         final = sim.level == last
         return remesh_stages(s, sim.level_length, s.final_spacing_rounds if final else s.spacing_rounds,
-                             s.final_relax_iterations if final else 0)
+                             s.final_relax_iterations if final else 0,
+                             subdivided=0 < sim.level and last - sim.level < s.subdivided_levels)
 
     def iterate(self, sim) -> tuple[NetState, Event]:
         """A level's first iterations are its remeshing steps (one each: a live tick is never more than

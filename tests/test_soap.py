@@ -177,6 +177,32 @@ def test_a_soap_target_length_keeps_the_schedule_halving():
         assert 2**-0.5 <= levels[0] / settings.length_levels[0] <= 2**0.5
 
 
+def test_a_subdivided_level_splits_every_edge_of_the_level_before_once():
+    """subdivided_levels: the level's remeshing is one midpoint subdivision (each triangle into four, the
+    old particles where they were), the spacing figures carried over, and Newton converges from it."""
+    from tpms_grower.core.mesh import edge_lengths
+    from tpms_grower.core.remesh import subdivide, topology_of
+
+    settings = replace(load_preset("P")[1], subdivided_levels=1, final_spacing_rounds=0, final_relax_iterations=0)
+    sim = Simulation(settings)
+    while sim.level < len(sim.levels) - 1:
+        sim.step(1)
+    engine = sim.engine
+    before = engine.patch
+    edges = len(topology_of(before.triangles, len(before.positions)).E)
+    assert engine.remesh_stages(sim) == [subdivide]
+    sim.step(1)
+    after = engine.patch
+    assert (len(after.positions), len(after.triangles)) == (len(before.positions) + edges, 4 * len(before.triangles))
+    assert np.array_equal(after.positions[:len(before.positions)], before.positions)
+    old, new = (edge_lengths(p.positions, topology_of(p.triangles, len(p.positions)).E) for p in (before, after))
+    assert abs(new.mean() / old.mean() - 0.5) < 0.01  # every length halved: the same spacing figures
+    assert abs(new.std() / new.mean() - old.std() / old.mean()) < 0.01
+    sim.run()
+    m = sim.metrics()
+    assert m["converged"] and 0 < m["area_error"] <= 1e-4 and m["hessian_index"] == 0
+
+
 # --- the D cell as data -------------------------------------------------------------------------
 def test_d_cell_seed_base_plane_and_group():
     cell = load_cell("D")
@@ -317,6 +343,9 @@ def test_bad_soap_input_gets_one_line_and_exit_2(tmp_path, args, message):
     ({"refactor_every": 0}, "refactor_every must be an integer in [1, 1000], got 0"),
     ({"relax_iterations": -1}, "relax_iterations must be an integer in [0, 10000], got -1"),
     ({"area_window": 1.5}, "area_window has the wrong type (float)"),
+    ({"subdivided_levels": 7}, "subdivided_levels 7 must be below the schedule's 7 levels (the first grows from the seed)"),
+    ({"subdivided_levels": 2, "length_levels": [0.384, 0.192, 0.096, 0.048, 0.024, 0.012, 0.008]},
+     "subdivided_levels 2: a subdivided level halves L, but level 7 has L/a = 0.008 after 0.012"),
 ])
 def test_bad_soap_preset_is_rejected(tmp_path, changes, message):
     data = json.loads(load_preset_path("P").read_text())
