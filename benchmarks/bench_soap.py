@@ -1,6 +1,6 @@
 """Soap-mode speed against Surface Evolver, in one run.  Prints Markdown tables.
 
-    .venv/bin/python benchmarks/bench_soap.py [--quick] [--reach] [--processes-only] [--cells P,D] [--levels 4,5,6,7]
+    .venv/bin/python benchmarks/bench_soap.py [--quick] [--reach] [--ordering] [--processes-only] [--cells P,D] [--levels 4,5,6,7]
                                                  [--repeats N] [--million L]
 
 1. Surface Evolver's P run to level 5 (``evolver-nox-d -i -x -frun_p96_l5.cmd p96.fe`` in a copy of
@@ -16,15 +16,15 @@
    that level.  ``--processes-only`` prints only this table.
 3. ms per Newton iteration (with and without refactoring) and per remeshing pass at about 1k, 10k
    and 100k particles.
-4. SuperLU's orderings (MMD_AT_PLUS_A, COLAMD) on P's final Hessians from 1k to 57k dofs: the crossover
-   that shape.COLAMD_FROM encodes.
+4. The orderings (SuperLU's MMD_AT_PLUS_A and COLAMD, ordering.py's nested dissection) on P's final
+   Hessians from 1k to 57k dofs: the crossover that shape.DISSECTION_FROM encodes.
 5. Curvature sizing (core/sizing.py): error x triangles per unit cell, uniform against sized.
 6. The 100k-particle patch: convergence time and peak RSS (a fresh process).
 7. ``--million L`` (only): the CLI's run_growth at L/a = L (about 10^6 particles at 0.00028, below the
    CLI's smallest supported 0.0008, so that bound and the particle cap are lifted in that process)
    writing patch.ply and module.ply: growth seconds, writing seconds, peak RSS.
 
-``--reach`` prints only an in-process table for P and D against Evolver's levels 4-6 (run_p96b.cmd,
+``--ordering`` prints only table 4.  ``--reach`` prints only an in-process table for P and D against Evolver's levels 4-6 (run_p96b.cmd,
 run_d48.cmd), each of our rows the best of 5 runs.
 
 Our times are wall and CPU seconds (the CPU time is what compares with Evolver's clock, its process CPU,
@@ -44,7 +44,12 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+# One BLAS thread unless asked, as the CLI runs (__main__.py) and as Evolver's clock is one core's: a
+# second thread only spins here.  Set before numpy loads (bench_cells.py imports this module first).
+for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 EVOLVER_DOCS = Path("/work/shared/docs/evolver")
@@ -338,18 +343,20 @@ def per_iteration_table():
 
 
 def ordering_table():
-    """SuperLU's fill-reducing orderings on P's final Hessians (the choice in shape.AreaNewton.factor)."""
+    """The Hessian's fill-reducing orderings on P's final Hessians (the choice in shape.AreaNewton.factor):
+    SuperLU's MMD_AT_PLUS_A and COLAMD, and the nested dissection of ordering.py (its own time apart)."""
     import scipy.sparse as sp
     from scipy.sparse.linalg import splu
 
-    from tpms_grower.core.shape import COLAMD_FROM, AreaNewton
+    from tpms_grower.core.ordering import nested_dissection
+    from tpms_grower.core.shape import DISSECTION_FROM, AreaNewton
 
-    print(f"### The factorization's ordering by size (P's final Hessian; shape.py uses COLAMD from {COLAMD_FROM} "
+    print(f"### The factorization's ordering by size (P's final Hessian; shape.py dissects from {DISSECTION_FROM} "
           f"dofs)\n")
-    print("| L/a | dofs | MMD_AT_PLUS_A factor ms (CPU) | its L+U nonzeros | COLAMD factor ms (CPU) | its L+U nonzeros | "
-          "solutions' relative difference |")
-    print("|---|---|---|---|---|---|---|")
-    targets = (0.006, 0.003) if QUICK else (0.006, 0.003, 0.0015, 0.0014, 0.0012, 0.00088)
+    print("| L/a | dofs | MMD_AT_PLUS_A factor ms (CPU) | its L+U nonzeros | COLAMD factor ms | its L+U nonzeros | "
+          "dissection: ordering ms | its factor ms | its L+U nonzeros | solutions' largest relative difference |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    targets = (0.006, 0.003) if QUICK else (0.006, 0.003, 0.0019, 0.0015, 0.0012, 0.00088)
     for target in targets:
         sim, _, _ = grow("P", target, repeats=1)
         eng = sim.engine
@@ -357,16 +364,30 @@ def ordering_table():
         newton = AreaNewton(eng.geometry, p.triangles, p.kind, p.constraint, eng.mean_edge)
         _, g, _, terms = newton.gradient(p.positions)
         matrix = sp.csc_matrix((newton.hessian(terms), newton.indices, newton.indptr), shape=(newton.m, newton.m))
+        rows = np.repeat(np.arange(newton.m), np.diff(newton.indptr))
+        upper = rows < newton.indices
+        edges = np.stack([rows[upper], newton.indices[upper]], 1)
+        best_order = np.inf
+        for _ in range(3):
+            started = time.process_time()
+            order = nested_dissection(p.positions[newton.moving], edges)
+            best_order = min(best_order, time.process_time() - started)
         cells, solutions = [], []
-        for spec in ("MMD_AT_PLUS_A", "COLAMD"):
+        for spec, m in (("MMD_AT_PLUS_A", matrix), ("COLAMD", matrix), ("NATURAL", matrix[order][:, order].tocsc())):
             best = np.inf
             for _ in range(3):
                 started = time.process_time()
-                lu = splu(matrix, permc_spec=spec, diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+                lu = splu(m, permc_spec=spec, diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
                 best = min(best, time.process_time() - started)
-            solutions.append(lu.solve(-g))
+            if spec == "NATURAL":
+                x = np.empty_like(g)
+                x[order] = lu.solve(-g[order])
+                cells.append(f"{1e3 * best_order:.1f}")
+            else:
+                x = lu.solve(-g)
+            solutions.append(x)
             cells += [f"{1e3 * best:.1f}", f"{lu.L.nnz + lu.U.nnz:,}"]
-        diff = np.abs(solutions[0] - solutions[1]).max() / np.abs(solutions[0]).max()
+        diff = max(np.abs(x - solutions[0]).max() for x in solutions[1:]) / np.abs(solutions[0]).max()
         print(f"| {target:g} | {newton.m:,} | {' | '.join(cells)} | {diff:.1e} |")
     print()
 
@@ -418,6 +439,9 @@ def main():
           f"Python {platform.python_version()})\n")
     if REACH_ONLY:
         reach_in_process_table()
+        return
+    if "--ordering" in sys.argv:
+        ordering_table()
         return
     if "--million" in sys.argv:
         million_table(_option("--million", 0.00028))

@@ -13,9 +13,11 @@ With one scalar per particle the area Hessian is a sparse SPD matrix of the size
 count (not three times it), assembled exactly from per-triangle 3x3 blocks.  Its structure is built
 once per topology and refilled with ``bincount``; SuperLU factors it in its symmetric mode
 (``diag_pivot_thresh=0``: with partial pivoting it is about 160x slower), ordered by minimum degree on
-A + A^T below COLAMD_FROM dofs and by COLAMD from there (measured on P's Hessians: MMD 70 ms against
-COLAMD 84 ms at 17 903 dofs, 133 against 112 ms at 21 102, 752 against 497 ms at 56 710; the solutions
-agree to 1e-13; docs/benchmarks.md).
+A + A^T below DISSECTION_FROM dofs and from there by a geometric nested dissection of the particles
+being factored at (ordering.py: taken from the positions, so a resumed run that refactors at the
+stored positions orders as the straight run did).  Measured on the batwing's final Hessians: 0.155 s
+with the ordering against COLAMD's 0.224 s and MMD's 0.356 s at 37 488 dofs, 26 against MMD's 31 ms at
+9 516; the solutions agree to 1e-12 (docs/benchmarks.md).
 The normal directions change with the shape, so the Newton step is in a moving frame; it still
 converges quadratically in practice because the tangential part of the gradient is second order.
 """
@@ -26,6 +28,7 @@ import numpy as np
 
 from .cells import FACE, FREE, SEGMENT, Cell
 from .mesh import cross_rows, dot_rows, lowest_bit, total_area, triangle_cross, unique_runs, vertex_normals
+from .ordering import nested_dissection
 
 
 class ElementGeometry:
@@ -130,7 +133,7 @@ def shape_gradient(geometry: ElementGeometry, positions, triangles, kind, cid):
     return area, g, d, normals, bary, geometry.has_shape_dof(kind, cid)
 
 
-COLAMD_FROM = 20_000  # dofs: the factorization's ordering changes from MMD_AT_PLUS_A to COLAMD here
+DISSECTION_FROM = 8_000  # dofs: the factorization's ordering changes from MMD_AT_PLUS_A to nested dissection
 
 
 class AreaNewton:
@@ -158,6 +161,8 @@ class AreaNewton:
         self.nnz = len(keys)
         self.mean_edge = float(mean_edge)
         self.lu = None
+        self.order = None  # the dissection's order of the dofs in the last factorization (None: MMD's own)
+        self._ordered_at = None  # the positions it was taken at
 
     def gradient(self, positions: np.ndarray):
         """(area, gradient per dof, directions, the triangle terms the Hessian is made of)."""
@@ -178,29 +183,44 @@ class AreaNewton:
             h[:, b, a] += q[:, k]
         return np.bincount(self.inverse, h.ravel()[self.valid], minlength=self.nnz)
 
-    def factor(self, values: np.ndarray, shift: float = 0.0) -> None:
+    def factor(self, values: np.ndarray, positions: np.ndarray, shift: float = 0.0) -> None:
+        """Factor the Hessian ``values`` taken at ``positions`` (n, 3) (their dissection orders it)."""
         import scipy.sparse as sp
         from scipy.sparse.linalg import splu
 
         matrix = sp.csc_matrix((values, self.indices, self.indptr), shape=(self.m, self.m))
         if shift:
             matrix = matrix + shift * sp.identity(self.m, format="csc")
-        self.lu = splu(matrix, permc_spec="MMD_AT_PLUS_A" if self.m < COLAMD_FROM else "COLAMD",
+        self.order = None
+        if self.m >= DISSECTION_FROM:
+            if self._ordered_at is not positions:
+                rows = np.repeat(np.arange(self.m), np.diff(self.indptr))
+                upper = rows < self.indices
+                edges = np.stack([rows[upper], self.indices[upper]], 1)
+                self._order, self._ordered_at = nested_dissection(positions[self.moving], edges), positions
+            self.order = self._order
+            matrix = matrix[self.order][:, self.order]
+        self.lu = splu(matrix, permc_spec="MMD_AT_PLUS_A" if self.order is None else "NATURAL",
                        diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
 
-    def negative_eigenvalues(self, values: np.ndarray) -> int:
+    def negative_eigenvalues(self, values: np.ndarray, positions: np.ndarray) -> int:
         """The Hessian's index (its number of negative eigenvalues), by Sylvester's law from the
         signs of its LDL^T pivots: the symmetric-mode factorization without pivoting permutes rows
         and columns alike, so U's diagonal is D."""
         if self.m == 0:
             return 0
-        self.factor(values)
+        self.factor(values, positions)
         if not np.array_equal(self.lu.perm_r, self.lu.perm_c):  # a pivot was swapped: no inertia
             raise ArithmeticError("the factorization pivoted; its diagonal does not give the inertia")
         return int((self.lu.U.diagonal() < 0).sum())
 
     def solve(self, g: np.ndarray) -> np.ndarray:
-        return self.lu.solve(-g)
+        """The Newton step -H^-1 g of the last factorization."""
+        if self.order is None:
+            return self.lu.solve(-g)
+        step = np.empty_like(g)
+        step[self.order] = self.lu.solve(-g[self.order])
+        return step
 
     def moved(self, positions: np.ndarray, d: np.ndarray, delta: np.ndarray) -> np.ndarray:
         out = positions.copy()
@@ -221,13 +241,13 @@ def newton_step(newton: AreaNewton, positions: np.ndarray, area: float, g: np.nd
     if newton.m == 0:
         return positions, 0.0
     if values is not None:
-        newton.factor(values)
+        newton.factor(values, positions)
     delta = newton.solve(g)
     if descent and g @ delta >= 0 and values is not None:
         scale = float(np.abs(values).max())
         shift = 1e-3 * scale
         while g @ delta >= 0 and shift < 1e3 * scale:
-            newton.factor(values, shift)
+            newton.factor(values, positions, shift)
             delta = newton.solve(g)
             shift *= 10
     cap = max_step * newton.mean_edge

@@ -258,7 +258,8 @@ class SoapEngine:
         refactor = self.since_factor % s.refactor_every == 0
         if not refactor and self.newton.lu is None:
             # resumed between refactorizations: rebuild the factorization the straight run reuses
-            self.newton.factor(self.newton.hessian(self.newton.gradient(self.factor_positions)[3]))
+            fp = self.factor_positions
+            self.newton.factor(self.newton.hessian(self.newton.gradient(fp)[3]), fp)
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # checked below
             area, g, d, terms = self.newton.gradient(X)
             gmax = float(np.abs(g).max()) if self.newton.m else 0.0
@@ -356,5 +357,5 @@ class SoapEngine:
         if self._index_of[0] is not X:
             e = X[T[:, [1, 2, 0]]] - X[T]
             newton = AreaNewton(self.geometry, T, kind, cid, float(np.sqrt(np.einsum("fkj,fkj->fk", e, e)).mean()))
-            self._index_of = (X, newton.negative_eigenvalues(newton.hessian(newton.gradient(X)[3])))
+            self._index_of = (X, newton.negative_eigenvalues(newton.hessian(newton.gradient(X)[3]), X))
         return self._index_of[1]

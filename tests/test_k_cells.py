@@ -133,7 +133,7 @@ def hessian_of(sim):
     X, T, kind, cid = p.positions, p.triangles, p.kind, p.constraint
     newton = AreaNewton(eng.geometry, T, kind, cid, 1.0)
     values = newton.hessian(newton.gradient(X)[3])
-    return newton, values, sp.csc_matrix((values, newton.indices, newton.indptr), shape=(newton.m, newton.m))
+    return newton, values, sp.csc_matrix((values, newton.indices, newton.indptr), shape=(newton.m, newton.m)), X
 
 
 @pytest.mark.parametrize("cell,quality", [(c, q) for c in CELLS for q in ("default", "fine")])
@@ -144,17 +144,17 @@ def test_hessian_index_with_b_c_held(metrics, cell, quality):
 @pytest.mark.parametrize("cell", CELLS)
 def test_the_inertia_count_agrees_with_the_eigenvalues(runs, cell):
     # on the coarser run the Hessian is small enough for a dense eigensolver: an independent count
-    newton, values, matrix = hessian_of(runs[cell]["coarser"])
+    newton, values, matrix, X = hessian_of(runs[cell]["coarser"])
     eigenvalues = np.linalg.eigvalsh(matrix.toarray())
-    assert int((eigenvalues < 0).sum()) == FACTS[cell]["index"] == newton.negative_eigenvalues(values)
+    assert int((eigenvalues < 0).sum()) == FACTS[cell]["index"] == newton.negative_eigenvalues(values, X)
     # and on the default run, shift-invert Lanczos: the lowest eigenvalues, negative ones included
-    newton, values, matrix = hessian_of(runs[cell]["default"])
+    newton, values, matrix, X = hessian_of(runs[cell]["default"])
     lowest = eigsh(matrix, k=4, sigma=min(1.5 * eigenvalues.min(), -1e-9), which="LM", return_eigenvectors=False)
     assert int((lowest < 0).sum()) == FACTS[cell]["index"] and (np.sort(lowest)[FACTS[cell]["index"]:] > 0).all()
     # a shift past the next eigenvalues adds exactly as many to the count
     shift = 0.5 * np.sort(lowest)[FACTS[cell]["index"]:][1:3].sum()
     diagonal = newton.indices == np.repeat(np.arange(newton.m), np.diff(newton.indptr))
-    assert newton.negative_eigenvalues(values - shift * diagonal) == FACTS[cell]["index"] + 2
+    assert newton.negative_eigenvalues(values - shift * diagonal, X) == FACTS[cell]["index"] + 2
 
 
 @pytest.mark.parametrize("cell", CELLS)

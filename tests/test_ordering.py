@@ -1,11 +1,15 @@
 """The area Hessian's factorization ordered by size (shape.AreaNewton.factor): MMD_AT_PLUS_A on small
-nets, COLAMD from shape.COLAMD_FROM dofs; both are symmetric permutations without pivoting, so the
-Newton step and the LDL^T inertia (the Hessian index) do not depend on the choice."""
+nets, a geometric nested dissection (core/ordering.py) from shape.DISSECTION_FROM dofs; both are
+symmetric permutations without pivoting, so the Newton step and the LDL^T inertia (the Hessian index)
+do not depend on the choice, and a resumed run orders its factorizations as the straight run did."""
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
 
 from tpms_grower.core import shape
+from tpms_grower.core.ordering import nested_dissection
 from tpms_grower.core.settings import load_preset
 from tpms_grower.core.simulation import Simulation
 
@@ -17,23 +21,80 @@ def newton_at_the_end():
     eng = sim.engine
     p = eng.patch
     newton = shape.AreaNewton(eng.geometry, p.triangles, p.kind, p.constraint, eng.mean_edge)
-    return newton, newton.gradient(p.positions)
+    return newton, newton.gradient(p.positions), p.positions
 
 
-def factored(newton, gradient, colamd_from, monkeypatch):
-    monkeypatch.setattr(shape, "COLAMD_FROM", colamd_from)
+def factored(newton, gradient, positions, dissection_from, monkeypatch):
+    monkeypatch.setattr(shape, "DISSECTION_FROM", dissection_from)
     _, g, _, terms = gradient
     values = newton.hessian(terms)
-    newton.factor(values)
-    return newton.lu, newton.solve(g), newton.negative_eigenvalues(values)
+    newton.factor(values, positions)
+    return newton.lu, newton.order, newton.solve(g), newton.negative_eigenvalues(values, positions)
 
 
 def test_both_orderings_give_the_same_step_and_inertia(newton_at_the_end, monkeypatch):
-    newton, gradient = newton_at_the_end
-    assert newton.m < shape.COLAMD_FROM  # P's default net: the minimum-degree ordering
-    mmd, step_mmd, index_mmd = factored(newton, gradient, shape.COLAMD_FROM, monkeypatch)
-    colamd, step_colamd, index_colamd = factored(newton, gradient, 0, monkeypatch)
-    assert not np.array_equal(mmd.perm_c, colamd.perm_c)  # the orderings differ
-    assert np.array_equal(colamd.perm_r, colamd.perm_c)  # and both are symmetric, unpivoted
-    assert np.abs(step_colamd - step_mmd).max() <= 1e-12 * np.abs(step_mmd).max()
-    assert index_mmd == index_colamd == 0
+    newton, gradient, positions = newton_at_the_end
+    assert newton.m < shape.DISSECTION_FROM  # P's default net: the minimum-degree ordering
+    mmd, no_order, step_mmd, index_mmd = factored(newton, gradient, positions, shape.DISSECTION_FROM, monkeypatch)
+    dissected, order, step_dissected, index_dissected = factored(newton, gradient, positions, 0, monkeypatch)
+    assert no_order is None and np.array_equal(np.sort(order), np.arange(newton.m))
+    assert np.array_equal(dissected.perm_r, dissected.perm_c)  # symmetric, unpivoted
+    assert np.abs(step_dissected - step_mmd).max() <= 1e-12 * np.abs(step_mmd).max()
+    assert index_mmd == index_dissected == 0
+
+
+def grid(k):
+    """A k x k grid of points in a slanted plane and its edges (with diagonals: a triangulated square)."""
+    i, j = np.divmod(np.arange(k * k), k)
+    points = np.stack([i, j, 0.3 * i + 0.1 * j], 1).astype(float)
+    right = np.flatnonzero(j < k - 1)
+    up = np.flatnonzero(i < k - 1)
+    diagonal = np.flatnonzero((i < k - 1) & (j < k - 1))
+    edges = np.concatenate([np.stack([right, right + 1], 1), np.stack([up, up + k], 1),
+                            np.stack([diagonal, diagonal + k + 1], 1)])
+    return points, edges
+
+
+def fill(edges, m, order):
+    laplacian = sp.coo_matrix((np.full(len(edges), -1.0), (edges[:, 0], edges[:, 1])), shape=(m, m))
+    laplacian = laplacian + laplacian.T
+    matrix = (laplacian + sp.diags(1.0 - np.asarray(laplacian.sum(1)).ravel())).tocsc()
+    matrix = matrix[order][:, order]
+    lu = splu(matrix.tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+    return lu.L.nnz + lu.U.nnz
+
+
+def test_nested_dissection_orders_a_grid_with_a_fraction_of_the_bands_fill():
+    points, edges = grid(96)
+    m = len(points)
+    order = nested_dissection(points, edges)
+    assert np.array_equal(np.sort(order), np.arange(m))
+    # George: O(n log n) fill against the row-by-row band's O(n^1.5)
+    assert fill(edges, m, order) < 0.4 * fill(edges, m, np.arange(m))
+    # the last k vertices are the first separator (a line across the middle): without them the grid
+    # falls into two halves, each ordered in one run before it
+    from scipy.sparse.csgraph import connected_components
+
+    rest = np.zeros(m, bool)
+    rest[order[:-96]] = True
+    kept = edges[rest[edges].all(1)]
+    count, label = connected_components(sp.coo_matrix((np.ones(len(kept)), kept.T), shape=(m, m)), directed=False)
+    halves = label[order[:-96]]
+    assert count - 96 == 2 and np.count_nonzero(np.diff(halves)) == 1
+
+
+def test_a_dissected_run_resumes_bit_identically(monkeypatch):
+    """Every factorization dissected (the threshold lowered): a run resumed from a snapshot between two
+    refactorizations orders and repeats them as the straight run does."""
+    monkeypatch.setattr(shape, "DISSECTION_FROM", 50)
+    settings = load_preset("P")[1]
+    straight = Simulation(settings)
+    straight.step(45)
+    straight.step(6)
+    part = Simulation(settings)
+    part.step(45)
+    resumed = Simulation.from_snapshot(settings, {k: np.array(v) for k, v in part.snapshot().items()})
+    resumed.step(6)
+    a, b = straight.snapshot(), resumed.snapshot()
+    for key in a:
+        assert np.array_equal(a[key], b[key], equal_nan=a[key].dtype.kind == "f"), key
