@@ -252,42 +252,48 @@ def million_table(target: float):
           f"{r['module_triangles']} | {sizes.get('module.ply', 0) / 1e6:.0f} | {r['rss_mb']:.0f} | {wall:.1f} |\n")
 
 
-def reach_in_process_table():
-    """In process, P and D: for each of Evolver's levels 4-6 the largest L/a (fewest particles) of a few
-    around the h^2 estimate whose converged error is at most Evolver's, our best wall and CPU seconds
-    against Evolver's clock (issue 14's in-process target: at most 0.15)."""
+def reach_in_process_table(presets=("P", "P-fast", "D", "D-fast")):
+    """In process, per preset (P and D: the uniform ones fabrication wants, and the fast ones): for each of
+    Evolver's levels 4-6 the largest L/a (fewest particles) of a few around the h^2 estimate whose converged
+    error is at most Evolver's, our best wall and CPU seconds against Evolver's clock (issue 14's in-process
+    target: at most 0.15)."""
     from tpms_grower.core.cells import load_cell
 
     print("### In process: time to Evolver's levels 4-6 (P: p96.fe with run_p96b.cmd; D: d48.fe with run_d48.cmd)\n")
-    print("| cell | Evolver level | its error | its clock s | our L/a | particles | our error | our seconds, wall / CPU "
+    print("| preset | Evolver level | its error | its clock s | our L/a | particles | our error | our seconds, wall / CPU "
           "| ratio, wall / CPU |")
     print("|---|---|---|---|---|---|---|---|---|")
-    for cell, datafile, commands in (("P", "p96.fe", "run_p96b.cmd"), ("D", "d48.fe", "run_d48.cmd")):
-        evolver = evolver_run(datafile, commands, load_cell(cell).reference_area)
+    evolvers = {}
+    for preset in presets:
+        cell = settings_for(preset).cell
+        datafile, commands, _ = EVOLVER_MODELS[cell]
+        if cell not in evolvers:
+            evolvers[cell] = evolver_run(datafile, commands, load_cell(cell).reference_area)
+        evolver = evolvers[cell]
         if evolver is None:
-            print(f"| {cell} | Surface Evolver is not installed: skipped |||||||||")
+            print(f"| {preset} | Surface Evolver is not installed: skipped |||||||||")
             continue
-        base, _, _ = grow(cell, repeats=1)
+        base, _, _ = grow(preset, repeats=1)
         constant = base.metrics()["area_error"] / base.settings.levels()[-1] ** 2  # error ~ C L^2
         for level in (4, 5, 6):
             ev = evolver["levels"][level]
             estimate = (ev["error"] / constant) ** 0.5
             reached = []
             for factor in (1.06, 1.03, 1.0, 0.97, 0.94, 0.91, 0.88):
-                sim, _, _ = grow(cell, estimate * factor, repeats=1)
+                sim, _, _ = grow(preset, estimate * factor, repeats=1)
                 m = sim.metrics()
                 if m["converged"] and 0 < m["area_error"] <= ev["error"]:
                     reached.append((m["particles"], estimate * factor))
             if not reached:
-                print(f"| {cell} | {level} | {ev['error']:.3e} | {ev['clock']:.3f} | not reached near "
+                print(f"| {preset} | {level} | {ev['error']:.3e} | {ev['clock']:.3f} | not reached near "
                       f"{estimate:.5f} |||||")
                 continue
             target = min(reached)[1]
-            sim, wall, cpu = grow(cell, target, repeats=5)
+            sim, wall, cpu = grow(preset, target, repeats=5)
             m = sim.metrics()
-            print(f"| {cell} | {level} | {ev['error']:.3e} | {ev['clock']:.3f} | {sim.settings.levels()[-1]:.5f} | "
+            print(f"| {preset} | {level} | {ev['error']:.3e} | {ev['clock']:.3f} | {sim.settings.levels()[-1]:.5f} | "
                   f"{m['particles']} | {m['area_error']:.3e} | {wall:.3f} / {cpu:.3f} | {wall / ev['clock']:.2f} / "
-                  f"{cpu / ev['clock']:.2f} |")
+                  f"{cpu / ev['clock']:.2f} |", flush=True)
     print()
 
 

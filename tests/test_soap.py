@@ -39,6 +39,8 @@ def soap_runs():
         "P": grown("P"), "P-fine": grown("P-fine"), "D": grown("D"), "D-fine": grown("D-fine"),
         "P-coarse": grown("P", 0.012), "D-coarse": grown("D", 0.012),
         "P-finer": grown("P", 0.003),  # the third resolution of the halving series 0.012, 0.006, 0.003
+        "P-fast": grown("P-fast"), "D-fast": grown("D-fast"),
+        "P-fast-coarse": grown("P-fast", 0.012), "P-fast-finer": grown("P-fast", 0.003),
     }
 
 
@@ -53,7 +55,8 @@ def reflected(sim, counts=(1, 1, 1)):
 
 
 # --- accuracy -----------------------------------------------------------------------------------
-@pytest.mark.parametrize("name,tolerance", [("P", 1e-4), ("D", 1e-4), ("P-fine", 7e-6), ("D-fine", 7e-6)])
+@pytest.mark.parametrize("name,tolerance", [("P", 1e-4), ("D", 1e-4), ("P-fine", 7e-6), ("D-fine", 7e-6),
+                                            ("P-fast", 1e-4), ("D-fast", 1e-4)])
 def test_area_per_unit_cell_is_within_the_preset_tolerance(soap_metrics, name, tolerance):
     m = soap_metrics[name]
     assert m["converged"] is True and m["finished"] is True
@@ -61,7 +64,8 @@ def test_area_per_unit_cell_is_within_the_preset_tolerance(soap_metrics, name, t
     assert m["area_error"] > 0  # a discrete surface inscribed in the exact one has more area, not less
 
 
-@pytest.mark.parametrize("runs", [("P-coarse", "P", "P-finer"), ("D-coarse", "D", "D-fine")])
+@pytest.mark.parametrize("runs", [("P-coarse", "P", "P-finer"), ("D-coarse", "D", "D-fine"),
+                                  ("P-fast-coarse", "P-fast", "P-fast-finer")])
 def test_area_error_falls_like_h_squared(soap_metrics, runs):
     errors = [soap_metrics[r]["area_error"] for r in runs]
     lengths = [soap_metrics[r]["ideal_length"] for r in runs]
@@ -77,7 +81,8 @@ def test_p_corner_and_half_turn(soap_metrics):
         assert soap_metrics[name]["half_turn_residual"] <= 1e-9
 
 
-@pytest.mark.parametrize("name,angle", [("P", 1.5), ("D", 1.5), ("P-fine", 0.5), ("D-fine", 0.5)])
+@pytest.mark.parametrize("name,angle", [("P", 1.5), ("D", 1.5), ("P-fine", 0.5), ("D-fine", 0.5), ("P-fast", 1.5),
+                                        ("D-fast", 1.5)])
 def test_boundary_particles_on_their_elements_and_mirrors_met_at_right_angles(soap_runs, soap_metrics, name, angle):
     m = soap_metrics[name]
     assert m["boundary_distance_max_a"] <= 1e-12
@@ -163,7 +168,7 @@ def test_d_lattice_has_no_interior_boundary_edge(soap_runs):
 def test_the_triangles_stay_well_shaped(soap_runs):
     from tpms_grower.core.topology import triangle_angles
 
-    for name in ("P", "D", "P-fine", "D-fine"):
+    for name in ("P", "D", "P-fine", "D-fine", "P-fast", "D-fast"):
         sim = soap_runs[name]
         assert triangle_angles(sim.state.positions, sim.state.triangles).min() >= 10.0, name
 
@@ -304,7 +309,8 @@ def run_cli(*args, cwd=None):
 
 
 @pytest.mark.parametrize("args,preset", [((), "P"), (("--cell", "P"), "P"),
-                                         (("--cell", "d", "--quality", "fine", "--length", "0.012"), "D-fine")])
+                                         (("--cell", "d", "--quality", "fine", "--length", "0.012"), "D-fine"),
+                                         (("--preset", "D-fast"), "D-fast")])
 def test_cli_runs_soap_by_default(tmp_path, args, preset):
     result = run_cli("grow", *args, "--out", str(tmp_path / "o"))
     assert result.returncode == 0, result.stderr
