@@ -1,31 +1,32 @@
 """Soap-mode speed against Surface Evolver, in one run.  Prints Markdown tables.
 
-    .venv/bin/python benchmarks/bench_soap.py [--quick] [--reach] [--ordering] [--processes-only] [--cells P,D] [--levels 4,5,6,7]
+    .venv/bin/python benchmarks/bench_soap.py [--quick] [--reach] [--ordering] [--processes-only] [--presets P-fast,D-fast] [--levels 4,5,6,7]
                                                  [--repeats N] [--million L]
 
 1. Surface Evolver's P run to level 5 (``evolver-nox-d -i -x -frun_p96_l5.cmd p96.fe`` in a copy of
    ``/work/shared/docs/evolver``; skipped with a note when it is not installed): its area errors and
    its own clock (process CPU seconds) at levels 4 and 5.
-2. Whole processes, P and D at Evolver's levels 4-7 (``run_p96b.cmd`` on ``p96.fe``, ``run_d48.cmd``
-   on ``d48.fe``): per level our growth to the same error with the preset's own settings (only the
-   target length changed: the L/a with the fewest particles whose converged area error is at most
-   Evolver's, searched by the error's h^2 law), our ``seconds`` (Simulation.run, best of 3) against
-   Evolver's clock, and whole processes, each the median of N (default 5) fresh ones, wall and CPU
-   (user + system, from wait4): a fresh interpreter growing the patch only, the full CLI writing
-   patch.obj, module.obj, growth.csv and report.json, and Evolver's whole process stopped after
-   that level.  ``--processes-only`` prints only this table.
+2. Whole processes, the presets P-fast and D-fast (``--presets``) at Evolver's levels 4-7
+   (``run_p96b.cmd`` on ``p96.fe``, ``run_d48.cmd`` on ``d48.fe``): per level our growth to the same
+   error with the preset's own settings (only the target length changed: the L/a with the fewest
+   particles whose converged area error is at most Evolver's, searched by the error's h^2 law), our
+   ``seconds`` (Simulation.run, best of 3) against Evolver's clock, and whole processes, each the
+   median of N (default 5) fresh ones, wall and CPU (user + system, from wait4): a fresh interpreter
+   growing the patch only, the full CLI writing patch.obj, module.obj, growth.csv and report.json,
+   and Evolver's whole process stopped after that level.  Our modules' bytecode is compiled first
+   (compile_bytecode).  ``--processes-only`` prints only this table.
 3. ms per Newton iteration (with and without refactoring) and per remeshing pass at about 1k, 10k
    and 100k particles.
 4. The orderings (SuperLU's MMD_AT_PLUS_A and COLAMD, ordering.py's nested dissection) on P's final
    Hessians from 1k to 57k dofs: the crossover that shape.DISSECTION_FROM encodes.
 5. Curvature sizing (core/sizing.py): error x triangles per unit cell, uniform against sized.
 6. The 100k-particle patch: convergence time and peak RSS (a fresh process).
-7. ``--million L`` (only): the CLI's run_growth at L/a = L (about 10^6 particles at 0.00028, below the
-   CLI's smallest supported 0.0008, so that bound and the particle cap are lifted in that process)
-   writing patch.ply and module.ply: growth seconds, writing seconds, peak RSS.
+7. ``--million L`` (only): the CLI's run_growth at L/a = L (about 10^6 particles at 0.00028, the
+   particle cap raised to 1.5 million in that process) writing patch.ply and module.ply: growth
+   seconds, writing seconds, peak RSS.
 
-``--ordering`` prints only table 4.  ``--reach`` prints only an in-process table for P and D against Evolver's levels 4-6 (run_p96b.cmd,
-run_d48.cmd), each of our rows the best of 5 runs.
+``--ordering`` prints only table 4.  ``--reach`` prints only an in-process table for P, P-fast, D and
+D-fast against Evolver's levels 4-6 (run_p96b.cmd, run_d48.cmd), each of our rows the best of 5 runs.
 
 Our times are wall and CPU seconds (the CPU time is what compares with Evolver's clock, its process CPU,
 on a loaded machine).
@@ -175,44 +176,47 @@ def matched_length(preset: str, goal: float, guess: float, tries: int = 4):
     return min(reached)[1] if reached else None
 
 
-GUESSES = {"P": {4: 0.0066, 5: 0.0033, 6: 0.00165, 7: 0.00083}, "D": {4: 0.0086, 5: 0.0043, 6: 0.0021, 7: 0.00107}}
 
 
 def _median(values) -> float:
     return float(np.median(values))
 
 
-def reach_table(cells=("P", "D"), levels=(4, 5, 6, 7)):
+def reach_table(presets=("P-fast", "D-fast"), levels=(4, 5, 6, 7)):
     print(f"### Time to Surface Evolver's errors, whole processes (medians of {REPEATS} fresh processes)\n")
     print("Wall and CPU (user + system) seconds of each process; Evolver's clock is its own CPU time to that "
           "level. Ratios: ours / Evolver's.\n")
-    print("| cell | Evolver level | its error | Evolver clock s | our L/a | particles | our error | our seconds "
+    print("| preset | Evolver level | its error | Evolver clock s | our L/a | particles | our error | our seconds "
           "(in-process), wall / CPU | ratio to clock, wall / CPU | Evolver process wall / CPU s | our grow-only process wall / CPU s | "
           "our CLI process wall / CPU s | CLI / Evolver process, wall / CPU |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for cell in cells:
+    compile_bytecode()
+    for preset in presets:
+        cell = settings_for(preset).cell
         datafile, commands, exact = EVOLVER_MODELS[cell]
         evolver = evolver_run(datafile, commands, exact)
+        base, _, _ = grow(preset, repeats=1)
+        constant = base.metrics()["area_error"] / base.settings.levels()[-1] ** 2  # error ~ C L^2
         for level in levels:
             ev = evolver["levels"].get(level) if evolver else None
             if ev is None:
-                print(f"| {cell} | {level} | Evolver not installed or no such level |||||||||||")
+                print(f"| {preset} | {level} | Evolver not installed or no such level |||||||||||")
                 continue
-            target = matched_length(cell, ev["error"], GUESSES[cell][level])
+            guess = float(f"{(0.97 * ev['error'] / constant) ** 0.5:.3g}")
+            target = matched_length(preset, ev["error"], guess)
             if target is None:
-                print(f"| {cell} | {level} | {ev['error']:.3e} | {ev['clock']:.3f} | not reached from "
-                      f"{GUESSES[cell][level]} |||||||||")
+                print(f"| {preset} | {level} | {ev['error']:.3e} | {ev['clock']:.3f} | not reached from {guess} |||||||||")
                 continue
-            sim, seconds, cpu = grow(cell, target)
+            sim, seconds, cpu = grow(preset, target)
             m = sim.metrics()
             ev_wall, ev_cpu = evolver_process(datafile, commands, level)
-            grow_wall, grow_cpu = timed_processes([sys.executable, "-c", GROW_ONLY, str(target), cell])
+            grow_wall, grow_cpu = timed_processes([sys.executable, "-c", GROW_ONLY, str(target), preset])
             out = Path(tempfile.mkdtemp(prefix="tpms-bench-cli-"))
-            cli_wall, cli_cpu = timed_processes([sys.executable, "-m", "tpms_grower", "grow", "--preset", cell,
+            cli_wall, cli_cpu = timed_processes([sys.executable, "-m", "tpms_grower", "grow", "--preset", preset,
                                                  "--length", str(target), "--out", str(out / "o")])
             shutil.rmtree(out, ignore_errors=True)
             e_w, e_c, c_w, c_c = map(_median, (ev_wall, ev_cpu, cli_wall, cli_cpu))
-            print(f"| {cell} | {level} | {ev['error']:.3e} | {ev['clock']:.3f} | {target:g} | {m['particles']} | "
+            print(f"| {preset} | {level} | {ev['error']:.3e} | {ev['clock']:.3f} | {target:g} | {m['particles']} | "
                   f"{m['area_error']:.3e} | {seconds:.3f} / {cpu:.3f} | {seconds / ev['clock']:.2f} / {cpu / ev['clock']:.2f} | "
                   f"{e_w:.2f} / {e_c:.2f} | "
                   f"{_median(grow_wall):.2f} / {_median(grow_cpu):.2f} | {c_w:.2f} / {c_c:.2f} | "
@@ -220,9 +224,16 @@ def reach_table(cells=("P", "D"), levels=(4, 5, 6, 7)):
     print()
 
 
+def compile_bytecode():
+    """Our modules' bytecode, written once, as any Python writes it on the first import: where
+    PYTHONDONTWRITEBYTECODE is set (this VM sets it) every fresh process would compile them again (about
+    75 ms), a cost a user's installation pays once."""
+    subprocess.run([sys.executable, "-m", "compileall", "-q", "-x", r"[/\\]\.venv", str(ROOT)], check=True,
+                   stdout=subprocess.DEVNULL)
+
+
 MILLION = ("import json, resource, sys; from dataclasses import replace; from pathlib import Path; "
            "from tpms_grower import cli; from tpms_grower.core import settings as st; "
-           "st.MIN_LENGTH_BY_MODE['soap'] = float(sys.argv[1]); "
            "s = replace(st.load_preset('P')[1].with_target(float(sys.argv[1])), max_particles=1_500_000); "
            "r, _ = cli.run_growth('P', s, Path(sys.argv[2]), mesh_format='ply', meshes=('patch', 'module')); "
            "print(json.dumps({k: r[k] for k in ('particles', 'converged', 'area_error', 'length_cv', 'seconds', "
@@ -453,7 +464,7 @@ def main():
         million_table(_option("--million", 0.00028))
         return
     levels = _option("--levels", "4,5" if QUICK else "4,5,6,7")
-    reach_table(_option("--cells", "P,D").split(","), tuple(int(v) for v in levels.split(",")))
+    reach_table(_option("--presets", "P-fast,D-fast").split(","), tuple(int(v) for v in levels.split(",")))
     if "--processes-only" in sys.argv:
         return
     presets_table()

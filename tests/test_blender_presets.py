@@ -36,7 +36,7 @@ BAD = {
     "bool for a number": ('{"schema_version": 1, "cell": "P", "seed": true}', "seed has the wrong type"),
     "NaN": ('{"schema_version": 1, "cell": "P", "k": NaN}', "cannot be read as JSON"),
     "schema version": ('{"schema_version": 99, "cell": "P"}', "schema_version"),
-    "too short": ('{"schema_version": 1, "cell": "P", "length_levels": [0.2, 0.0005]}', "below"),  # soap: 0.0008
+    "too short": ('{"schema_version": 1, "cell": "P", "length_levels": [0.2, 0.0002]}', "below"),  # soap: 0.00025
     "lattice": ('{"schema_version": 1, "cell": "P", "blender": {"lattice": [11, 1, 1]}}', "more than 10 cells"),
     "particles": ('{"schema_version": 1, "cell": "P", "length_levels": [0.2, 0.01], '
                   '"max_particles": 100}', "more than max_particles 100"),

@@ -89,7 +89,7 @@ BAD = [
     (["--length", "0"], "--length must be a positive number, got 0.0"),
     (["--length", "nan"], "--length must be a positive number, got nan"),
     (["--length", "-0.1"], "--length must be a positive number, got -0.1"),
-    (["--length", "0.0005"], "ideal length L/a = 0.0005 is below the smallest supported 0.0008"),
+    (["--length", "0.0002"], "ideal length L/a = 0.0002 is below the smallest supported 0.00025"),
     (["--mode", "thesis", "--length", "0.001"], "ideal length L/a = 0.001 is below the smallest supported 0.002"),
     (["--k", "0"], "k must be a number in [1e-09, 1e+06], got 0.0"),
     (["--k", "inf"], "k must be a number in [1e-09, 1e+06], got inf"),
