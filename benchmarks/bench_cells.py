@@ -4,7 +4,7 @@
 
 For each preset of the cell (default and fine): our converged area error, and the first Evolver level
 whose error is at most ours.  Times: our ``seconds`` (Simulation.run, best of 3, the CLI's figure)
-against Evolver's own clock at that level; whole-process wall times (a fresh interpreter growing the
+against Evolver's own clock at that level (the best of 3 runs); whole-process wall times (a fresh interpreter growing the
 patch only, and the full CLI writing every output) against a whole Evolver process that stops at that
 level (its command file cut after that level's report).  Evolver's models: ``neo96.fe`` with
 ``run_neo.cmd`` (shared/docs/evolver, from its 7-vertex start), ``batwing96.fe`` (shared/docs/batwing, a
@@ -22,7 +22,8 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_soap import EVOLVER_DOCS, GROW_ONLY, ROOT, evolver_process, evolver_run, grow, process_wall  # noqa: E402
+from bench_soap import (EVOLVER_DOCS, GROW_ONLY, ROOT, compile_bytecode, evolver_process, evolver_run, grow,  # noqa: E402
+                        process_wall)
 
 IN_PROCESS = "--in-process" in sys.argv  # only the in-process columns (no whole-process runs)
 
@@ -38,9 +39,20 @@ def evolver_to_level(docs: Path, datafile: str, commands: str, level: int) -> fl
     return min(evolver_process(datafile, commands, level, docs, repeats=2)[0])
 
 
+def evolver_best(datafile: str, commands: str, exact: float, docs: Path, repeats: int = 3):
+    """Evolver's run, each level's clock the best of ``repeats`` runs (as ours is the best of 3)."""
+    runs = [evolver_run(datafile, commands, exact, docs) for _ in range(repeats)]
+    if runs[0] is None:
+        return None
+    best = runs[0]
+    for level, ev in best["levels"].items():
+        ev["clock"] = min(run["levels"][level]["clock"] for run in runs)
+    return best
+
+
 def cell_table(cell: str) -> None:
     docs, datafile, commands, exact = MODELS[cell]
-    evolver = evolver_run(datafile, commands, exact, docs)
+    evolver = evolver_best(datafile, commands, exact, docs)
     print(f"### {cell} against Surface Evolver ({datafile}, {commands})\n")
     if evolver is None:
         print("Surface Evolver (evolver-nox-d) is not installed: skipped.\n")
@@ -80,6 +92,8 @@ def cell_table(cell: str) -> None:
 def main():
     print(f"## Cells against Surface Evolver ({platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()})\n")
+    if not IN_PROCESS:
+        compile_bytecode()
     for cell in [a for a in sys.argv[1:] if not a.startswith("--")] or ["NEOVIUS", "BATWING"]:
         cell_table(cell.upper())
 

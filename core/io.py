@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -43,15 +44,15 @@ def write_mesh(path: Path, fmt: str, vertices, faces, comment: str = "", table: 
     vertex_rows = (block for part in vertices for block in _chunks(part))
     face_rows = (block for part in faces for block in _chunks(part))
     pieces = (_obj_pieces if fmt == "obj" else _ply_pieces)(vertex_rows, face_rows, comment, table, counts)
-    from concurrent.futures import ThreadPoolExecutor
-    with open(path, "wb") as out, ThreadPoolExecutor(1) as disk:  # the disk writes while the next piece is made
+    with open(path, "wb") as out:  # a second thread writes each piece while the next one is made
         writing = None
         for piece in pieces:
             if writing is not None:
-                writing.result()
-            writing = disk.submit(out.write, piece)
+                writing.join()
+            writing = threading.Thread(target=out.write, args=(piece,))
+            writing.start()
         if writing is not None:
-            writing.result()
+            writing.join()
         return out.tell()
 
 
@@ -130,8 +131,17 @@ def _digits(numbers: np.ndarray) -> np.ndarray:
     return out
 
 
-_FOUR_DIGITS = np.frombuffer("".join(f"{i:04d}" for i in range(10_000)).encode(), np.uint32)
-_LEADING_DIGITS = np.frombuffer("".join(f"{i:\0>4d}" if i else "\0" * 4 for i in range(10_000)).encode(), np.uint32)
+def _four_digit_tables() -> tuple[np.ndarray, np.ndarray]:
+    """(10 000,) uint32 each: the four ASCII digits of 0..9999 as one word, zero-padded, and the same
+    with NUL for the leading zeros (all four for 0)."""
+    number = np.arange(10_000)
+    digits = (number[:, None] // np.array([1000, 100, 10, 1]) % 10 + ord("0")).astype(np.uint8)
+    width = np.searchsorted([1, 10, 100, 1000], number, side="right")  # its digits' count (0 has none)
+    leading = np.where(np.arange(4) >= 4 - width[:, None], digits, 0).astype(np.uint8)
+    return digits.view(np.uint32).ravel(), leading.view(np.uint32).ravel()
+
+
+_FOUR_DIGITS, _LEADING_DIGITS = _four_digit_tables()
 
 
 def _digit_table(count: int) -> np.ndarray:
