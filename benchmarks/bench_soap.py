@@ -21,9 +21,9 @@
    Hessians from 1k to 57k dofs: the crossover that shape.DISSECTION_FROM encodes.
 5. Curvature sizing (core/sizing.py): error x triangles per unit cell, uniform against sized.
 6. The 100k-particle patch: convergence time and peak RSS (a fresh process).
-7. ``--million L`` (only): the CLI's run_growth at L/a = L (about 10^6 particles at 0.00028, the
-   particle cap raised to 1.5 million in that process) writing patch.ply and module.ply: growth
-   seconds, writing seconds, peak RSS.
+7. ``--million L [--preset NAME]`` (only): the CLI on NAME (default P-fast) at L/a = L (about 10^6
+   particles at 0.00028, ``--max-particles 1500000``) writing patch.ply and module.ply: growth seconds,
+   writing seconds, peak RSS.
 
 ``--ordering`` prints only table 4.  ``--reach`` prints only an in-process table for P, P-fast, D and
 D-fast against Evolver's levels 4-6 (run_p96b.cmd, run_d48.cmd), each of our rows the best of 5 runs.
@@ -232,35 +232,37 @@ def compile_bytecode():
                    stdout=subprocess.DEVNULL)
 
 
-MILLION = ("import json, resource, sys; from dataclasses import replace; from pathlib import Path; "
-           "from tpms_grower import cli; from tpms_grower.core import settings as st; "
-           "s = replace(st.load_preset('P')[1].with_target(float(sys.argv[1])), max_particles=1_500_000); "
-           "r, _ = cli.run_growth('P', s, Path(sys.argv[2]), mesh_format='ply', meshes=('patch', 'module')); "
-           "print(json.dumps({k: r[k] for k in ('particles', 'converged', 'area_error', 'length_cv', 'seconds', "
-           "'output_seconds', 'module_triangles', 'iterations')} | "
-           "{'rss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))")
+def million_table(target: float, preset: str = "P-fast"):
+    """The whole CLI on about 10^6 particles (``grow --preset P-fast --length L --max-particles 1500000
+    --format ply --outputs patch,module``), a fresh process: its report's growth and writing seconds, and
+    the process's peak RSS (wait4)."""
+    import json
 
-
-def million_table(target: float):
-    print(f"### About 10^6 particles (Schwarz P, L/a = {target:g}, the CLI's run_growth writing patch.ply and "
-          "module.ply, a fresh process)\n")
+    print(f"### About 10^6 particles ({preset}, L/a = {target:g}, the CLI writing patch.ply and module.ply, "
+          "a fresh process)\n")
     out = Path(tempfile.mkdtemp(prefix="tpms-bench-million-"))
-    started = time.perf_counter()
-    run = subprocess.run([sys.executable, "-c", MILLION, str(target), str(out)], capture_output=True, text=True,
-                         cwd=ROOT.parent)
-    wall = time.perf_counter() - started
-    sizes = {p.name: p.stat().st_size for p in out.iterdir()}
-    shutil.rmtree(out, ignore_errors=True)
-    if run.returncode:
-        print(f"failed: {run.stderr.strip().splitlines()[-1]}\n")
+    with tempfile.TemporaryFile() as err:
+        started = time.perf_counter()
+        proc = subprocess.Popen([sys.executable, "-m", "tpms_grower", "grow", "--preset", preset, "--length", str(target),
+                                 "--max-particles", "1500000", "--format", "ply", "--outputs", "patch,module",
+                                 "--out", str(out / "o")], stdout=subprocess.DEVNULL, stderr=err, cwd=ROOT.parent)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - started
+        err.seek(0)
+        message = err.read().decode().strip().splitlines()
+    if status:
+        shutil.rmtree(out, ignore_errors=True)
+        print(f"failed: {message[-1] if message else status}\n")
         return
-    r = __import__("json").loads(run.stdout)
-    print("| particles | converged | area error | spacing CV | growth s | writing patch.ply + module.ply s | "
+    r = json.loads((out / "o" / "report.json").read_text())
+    sizes = {p.name: p.stat().st_size for p in (out / "o").iterdir()}
+    shutil.rmtree(out, ignore_errors=True)
+    print("| particles | converged | area error | Hessian index | spacing CV | growth s | writing patch.ply + module.ply s | "
           "writing / growth | module triangles | module.ply MB | peak RSS MB | process wall s |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
-    print(f"| {r['particles']} | {r['converged']} | {r['area_error']:+.3e} | {r['length_cv']:.3f} | "
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print(f"| {r['particles']} | {r['converged']} | {r['area_error']:+.3e} | {r['hessian_index']} | {r['length_cv']:.3f} | "
           f"{r['seconds']:.1f} | {r['output_seconds']:.1f} | {r['output_seconds'] / r['seconds']:.2f} | "
-          f"{r['module_triangles']} | {sizes.get('module.ply', 0) / 1e6:.0f} | {r['rss_mb']:.0f} | {wall:.1f} |\n")
+          f"{r['module_triangles']} | {sizes.get('module.ply', 0) / 1e6:.0f} | {usage.ru_maxrss / 1024:.0f} | {wall:.1f} |\n")
 
 
 def reach_in_process_table(presets=("P", "P-fast", "D", "D-fast")):
@@ -461,7 +463,7 @@ def main():
         ordering_table()
         return
     if "--million" in sys.argv:
-        million_table(_option("--million", 0.00028))
+        million_table(_option("--million", 0.00028), _option("--preset", "P-fast"))
         return
     levels = _option("--levels", "4,5" if QUICK else "4,5,6,7")
     reach_table(_option("--presets", "P-fast,D-fast").split(","), tuple(int(v) for v in levels.split(",")))
