@@ -45,14 +45,26 @@ def write_mesh(path: Path, fmt: str, vertices, faces, comment: str = "", table: 
     face_rows = (block for part in faces for block in _chunks(part))
     pieces = (_obj_pieces if fmt == "obj" else _ply_pieces)(vertex_rows, face_rows, comment, table, counts)
     with open(path, "wb") as out:  # a second thread writes each piece while the next one is made
+        failed = []
+
+        def write(piece):
+            try:
+                out.write(piece)
+            except BaseException as exc:  # raised again in this thread (a full disk, a closed pipe)
+                failed.append(exc)
+
         writing = None
         for piece in pieces:
             if writing is not None:
                 writing.join()
-            writing = threading.Thread(target=out.write, args=(piece,))
+            if failed:
+                raise failed[0]
+            writing = threading.Thread(target=write, args=(piece,))
             writing.start()
         if writing is not None:
             writing.join()
+        if failed:
+            raise failed[0]
         return out.tell()
 
 
