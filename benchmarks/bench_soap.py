@@ -383,9 +383,7 @@ def ordering_table():
         newton = AreaNewton(eng.geometry, p.triangles, p.kind, p.constraint, eng.mean_edge)
         _, g, _, terms = newton.gradient(p.positions)
         matrix = sp.csc_matrix((newton.hessian(terms), newton.indices, newton.indptr), shape=(newton.m, newton.m))
-        rows = np.repeat(np.arange(newton.m), np.diff(newton.indptr))
-        upper = rows < newton.indices
-        edges = np.stack([rows[upper], newton.indices[upper]], 1)
+        edges = newton.dof_edges()
         best_order = np.inf
         for _ in range(3):
             started = time.process_time()

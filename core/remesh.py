@@ -653,14 +653,10 @@ def remesh_stages(settings, L: float, spacing_rounds: int, final_relax: int, sub
     holds one of them), or where the level is ``subdivided`` one :func:`subdivide` instead of the
     passes; then ``spacing_rounds`` :func:`spacing_round` rounds, then ``final_relax`` tangential
     relaxations when asked."""
-    stages = []
-    passes = 1 if subdivided else settings.remesh_passes
-    for _ in range(passes):
-        if subdivided:
-            stages.append(subdivide)
-        else:
-            stages += [partial(refine_pass, L=L, settings=settings), partial(settle_pass, settings=settings)]
-        stages += [partial(spacing_round, settings=settings, last=k == spacing_rounds - 1) for k in range(spacing_rounds)]
+    refine = [subdivide] if subdivided else [partial(refine_pass, L=L, settings=settings),
+                                             partial(settle_pass, settings=settings)]
+    spacing = [partial(spacing_round, settings=settings, last=k == spacing_rounds - 1) for k in range(spacing_rounds)]
+    stages = (refine + spacing) * (1 if subdivided else settings.remesh_passes)
     if final_relax:
         stages.append(lambda patch, geo, counts: relax_tangential(patch, geo, final_relax))
     return stages
@@ -671,7 +667,7 @@ def subdivide(patch: Patch, geo, counts: dict) -> Patch:
     the edge's curvature and projected onto their elements (:func:`split_long`).  The net at half the
     length with the same triangle shapes, so the same spacing figures, at a fraction of a remeshing
     pass's cost."""
-    patch, splits = split_long(patch, geo, 0, select=lambda X, tp, mask, target: np.ones(len(tp.E), bool))
+    patch, splits = split_long(patch, geo, 0.0)  # every edge is longer than 0
     _count(counts, splits=splits, collapses=0, flips=0, spacing_edits=0)
     return patch
 

@@ -163,6 +163,7 @@ class AreaNewton:
         self.lu = None
         self.order = None  # the dissection's order of the dofs in the last factorization (None: MMD's own)
         self._ordered_at = None  # the positions it was taken at
+        self._dof_edges = None
 
     def gradient(self, positions: np.ndarray):
         """(area, gradient per dof, directions, the triangle terms the Hessian is made of)."""
@@ -194,14 +195,19 @@ class AreaNewton:
         self.order = None
         if self.m >= DISSECTION_FROM:
             if self._ordered_at is not positions:
-                rows = np.repeat(np.arange(self.m), np.diff(self.indptr))
-                upper = rows < self.indices
-                edges = np.stack([rows[upper], self.indices[upper]], 1)
-                self._order, self._ordered_at = nested_dissection(positions[self.moving], edges), positions
+                self._order, self._ordered_at = nested_dissection(positions[self.moving], self.dof_edges()), positions
             self.order = self._order
             matrix = matrix[self.order][:, self.order]
         self.lu = splu(matrix, permc_spec="MMD_AT_PLUS_A" if self.order is None else "NATURAL",
                        diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+
+    def dof_edges(self) -> np.ndarray:
+        """(k, 2): the pairs of dofs the Hessian couples (its structure's upper triangle), once per topology."""
+        if self._dof_edges is None:
+            rows = np.repeat(np.arange(self.m), np.diff(self.indptr))
+            upper = rows < self.indices
+            self._dof_edges = np.stack([rows[upper], self.indices[upper]], 1)
+        return self._dof_edges
 
     def negative_eigenvalues(self, values: np.ndarray, positions: np.ndarray) -> int:
         """The Hessian's index (its number of negative eigenvalues), by Sylvester's law from the
