@@ -42,6 +42,19 @@ class SeedParticle:
 
 
 @dataclass(frozen=True)
+class CurvatureGrid:
+    """The solved part in its curvature-line coordinates (curvature_grid.py): a convex polygon whose
+    sides are axis-parallel (on a mirror) or diagonal (on a straight line of the surface)."""
+    corners: np.ndarray  # (m, 2): the corners, each on the lattice of spacing 1/divisor
+    side_bits: np.ndarray  # (m,) int64: the element mask bit of side i (corner i to corner i + 1)
+    divisor: int  # the smallest grid divisions that put every corner on the lattice
+
+
+# a curvature grid's corners lie on a lattice of spacing 1/k for some k up to this
+GRID_DIVISOR_LIMIT = 64
+
+
+@dataclass(frozen=True)
 class Cell:
     name: str
     title: str
@@ -74,6 +87,7 @@ class Cell:
     half_seed_triangles: np.ndarray | None = None  # seed triangles of one half (indices into seed)
     placement_point: np.ndarray | None = None  # a point of the patch that places each copy in the module box
     thesis_unavailable: str | None = None  # why the thesis's projected Delaunay cannot grow this patch
+    curvature_grid: CurvatureGrid | None = None  # the solved part in curvature-line coordinates; None: unknown
 
     @property
     def face_count(self) -> int:
@@ -272,4 +286,35 @@ def _build_cell(data: dict) -> Cell:
                              if half else None),
         placement_point=np.asarray(data["placement_point"], float) if "placement_point" in data else None,
         thesis_unavailable=data.get("thesis_unavailable"),
+        curvature_grid=_curvature_grid(data["curvature_grid"], face_names, segment_names)
+        if "curvature_grid" in data else None,
     )
+
+
+def _curvature_grid(data: dict, face_names, segment_names) -> CurvatureGrid:
+    """The cell's ``curvature_grid``: ``corners`` [[u, v], ...] and ``sides`` (the element of each side,
+    corner i to corner i + 1); ValueError unless the polygon is convex, its corners on a lattice and
+    its sides axis-parallel or diagonal."""
+    corners = np.asarray(data["corners"], float)
+    sides = list(data["sides"])
+    if corners.ndim != 2 or corners.shape[1] != 2 or len(corners) < 3 or len(sides) != len(corners):
+        raise ValueError("curvature_grid needs at least 3 corners [u, v] and one side element per corner")
+    bits = []
+    for name in sides:
+        if name in face_names:
+            bits.append(1 << face_names.index(name))
+        elif name in segment_names:
+            bits.append(1 << (len(face_names) + segment_names.index(name)))
+        else:
+            raise ValueError(f"curvature_grid side {name!r} is neither a face nor a segment")
+    divisor = next((k for k in range(1, GRID_DIVISOR_LIMIT + 1)
+                    if np.allclose(corners * k, np.rint(corners * k), atol=1e-12)), None)
+    if divisor is None:
+        raise ValueError(f"curvature_grid corners lie on no lattice of spacing 1/k for k <= {GRID_DIVISOR_LIMIT}")
+    d = np.roll(corners, -1, axis=0) - corners
+    turns = d[:, 0] * np.roll(d, -1, axis=0)[:, 1] - d[:, 1] * np.roll(d, -1, axis=0)[:, 0]
+    if not ((turns > 0).all() or (turns < 0).all()):
+        raise ValueError("curvature_grid corners must make a convex polygon")
+    if not ((np.abs(d) < 1e-12).any(axis=1) | np.isclose(np.abs(d[:, 0]), np.abs(d[:, 1]))).all():
+        raise ValueError("curvature_grid sides must be axis-parallel or diagonal")
+    return CurvatureGrid(corners, np.array(bits, np.int64), divisor)

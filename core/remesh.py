@@ -646,13 +646,19 @@ def even_out_spacing(patch: Patch, geo, rounds: int, band: float = 1.25, relax_i
     return patch, edits
 
 
-def remesh_stages(settings, L: float, spacing_rounds: int, final_relax: int, subdivided: bool = False) -> list:
+def remesh_stages(settings, L: float, spacing_rounds: int, final_relax: int, subdivided: bool = False,
+                  grid: bool = False) -> list:
     """A level's remeshing as steps ``step(patch, geo, counts) -> patch`` that a solver may run as
     separate iterations (each leaves a valid net): per pass (``remesh_passes``) the Botsch-Kobbelt
     :func:`refine_pass` at target length ``L`` and its :func:`settle_pass` (two steps: a live tick
     holds one of them), or where the level is ``subdivided`` one :func:`subdivide` instead of the
     passes; then ``spacing_rounds`` :func:`spacing_round` rounds, then ``final_relax`` tangential
-    relaxations when asked."""
+    relaxations when asked.  A ``grid`` level is one step, the net rebuilt as a curvature-line grid
+    (curvature_grid.py), and nothing else: any relaxation would move it off the grid."""
+    if grid:
+        from .curvature_grid import rebuild_as_grid
+
+        return [partial(rebuild_as_grid, L=L)]
     refine = [subdivide] if subdivided else [partial(refine_pass, L=L, settings=settings),
                                              partial(settle_pass, settings=settings)]
     spacing = [partial(spacing_round, settings=settings, last=k == spacing_rounds - 1) for k in range(spacing_rounds)]

@@ -66,6 +66,7 @@ BOUNDS = {
     "max_particles": (1, 100_000_000),
     "saddle_levels": (0, 64),
     "subdivided_levels": (0, 64),
+    "curvature_grid_levels": (0, 64),
     "sizing_exponent": (0.0, 2.0),
     "sizing_ratio": (1.0, 100.0),
     "sizing_gradation": (1.01, 4.0),
@@ -109,6 +110,8 @@ class Settings:
     max_particles: int = 1_000_000  # the patch may not grow larger (estimated before, checked every iteration)
     subdivided_levels: int = 0  # the last levels that refine by splitting every edge of the level before
     # once (midpoint subdivision: each halves L and keeps the triangles' shapes) instead of remeshing
+    curvature_grid_levels: int = 0  # the last levels built as a square grid in the surface's curvature-line
+    # coordinates (core/curvature_grid.py: the least area error per triangle; cells with curvature_grid data)
     saddle_levels: int = 0  # the last levels whose Newton steps take the Hessian as it is, the full (capped)
     # step (a saddle: the batwing); the others shift an indefinite Hessian and halve steps that raise the area
     # the remeshing's target length (core/sizing.py): L times a factor per particle, (curvature /
@@ -200,6 +203,18 @@ class Settings:
                 if abs(levels[i] / levels[i - 1] - 0.5) > 1e-9:
                     raise SettingsError(f"subdivided_levels {self.subdivided_levels}: a subdivided level halves L, "
                                         f"but level {i + 1} has L/a = {levels[i]:g} after {levels[i - 1]:g}")
+        if self.mode == "soap" and self.curvature_grid_levels:
+            from .cells import load_cell
+
+            if self.curvature_grid_levels >= self.level_count():
+                raise SettingsError(f"curvature_grid_levels {self.curvature_grid_levels} must be below the schedule's "
+                                    f"{self.level_count()} levels (a grid is built from the level before)")
+            if self.subdivided_levels:
+                raise SettingsError("curvature_grid_levels and subdivided_levels exclude each other: a level is "
+                                    "either a grid or a subdivision")
+            if load_cell(self.cell).curvature_grid is None:
+                raise SettingsError(f"cell {self.cell} has no curvature-line grid (no curvature_grid in its data): "
+                                    f"set curvature_grid_levels 0")
         # The thesis's collapse has no long-edge check (the soap remeshing refuses a collapse that would
         # make an edge longer than split_threshold * L), so there the halves of a split must stay.
         if self.mode == "thesis" and 2 * self.collapse_threshold >= self.split_threshold:

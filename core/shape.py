@@ -50,6 +50,7 @@ class ElementGeometry:
         self.segment_bits = ((1 << self.segment_count) - 1) << self.face_count
         self.face_bits = (1 << self.face_count) - 1
         self.mirror_bits = cell.mirror_bits
+        self.curvature_grid = cell.curvature_grid  # the solved part in curvature-line coordinates (or None)
 
     def combined_mask(self, on_faces: np.ndarray, on_segments: np.ndarray) -> np.ndarray:
         return on_faces | (on_segments << self.face_count)

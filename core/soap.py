@@ -223,7 +223,8 @@ class SoapEngine:
         final = sim.level == last
         return remesh_stages(s, sim.level_length, s.final_spacing_rounds if final else s.spacing_rounds,
                              s.final_relax_iterations if final else 0,
-                             subdivided=0 < sim.level and last - sim.level < s.subdivided_levels)
+                             subdivided=0 < sim.level and last - sim.level < s.subdivided_levels,
+                             grid=0 < sim.level and last - sim.level < s.curvature_grid_levels)
 
     def iterate(self, sim) -> tuple[NetState, Event]:
         """A level's first iterations are its remeshing steps (one each: a live tick is never more than

@@ -1,0 +1,192 @@
+"""Curvature-line grids: the solved patch rebuilt as a square grid in its curvature-line coordinates.
+
+Why.  On a minimal surface the Hopf differential Q is holomorphic, and w = u + iv = integral of sqrt(Q)
+is a conformal coordinate in which the lines of curvature are the u and v lines and the asymptotic
+lines the diagonals; the metric is lambda^2 |dw|^2 with principal curvatures +-1/lambda^2.  A square
+grid in w, each square cut along a diagonal, gives right isosceles triangles whose legs follow the
+curvature lines and whose long side an asymptotic line, of size h ~ kappa^-1/2.  For a saddle with
+principal curvatures +-kappa the linear interpolant's energy error (what a discrete minimal surface
+pays in area) is kappa^2 |T|^2 / 6 per such triangle against 0.192 kappa^2 |T|^2 for an equilateral one
+of the same area (13 % less), and h ~ kappa^-1/2 is the size field that minimises the error for a
+triangle count (docs/benchmarks.md).
+
+The map.  A mirror meets the surface along a planar geodesic, a line of curvature: a side on a
+mirror is a u or v line.  A straight line of the surface is asymptotic: a diagonal.  A corner at a
+flat point (a branch point of the Gauss map, order m) opens by (m + 2) / 2 in w.  So the solved part
+maps onto a polygon of axis-parallel and diagonal sides, which the cell's data gives (``curvature_grid``
+in its JSON, cells.md: corners in w and the element of each side), and w is the conformal map of the
+patch onto that polygon with its corners matched.  That map minimises the Dirichlet energy among maps
+that take each side onto its side (the energy is at least the polygon's area, with equality for a
+conformal map), so it is one sparse linear solve: the cotangent Dirichlet energy of the grown net with
+every boundary particle sliding on its side's line and the corners held.
+
+The grid.  The polygon's corners lie on the lattice of spacing 1/n for n a multiple of the cell's
+``divisor``; each square of the lattice inside the polygon gives two triangles, cut along a diagonal
+side where one crosses it.  The grid's particles take their positions from the grown net (linear
+interpolation in w) and their constraints from the side or corner they lie on; Newton then solves the
+shape (its moves are normal, so the grid's tangential layout stays).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .cells import FREE
+from .estimate import MEAN_EDGE, PARTICLE_AREA
+from .mesh import triangle_cross
+from .state import Patch
+
+
+def cotangent_stiffness(X: np.ndarray, T: np.ndarray):
+    """(n, n) sparse CSR: the P1 stiffness (cotangent Laplacian) of the net ``X`` (n, 3), ``T`` (t, 3)."""
+    import scipy.sparse as sp
+
+    n = len(X)
+    twice = np.linalg.norm(triangle_cross(X, T), axis=1)
+    rows, cols, weights = [], [], []
+    for k in range(3):
+        i, j = T[:, (k + 1) % 3], T[:, (k + 2) % 3]
+        u, v = X[i] - X[T[:, k]], X[j] - X[T[:, k]]
+        w = 0.5 * np.einsum("ij,ij->i", u, v) / np.maximum(twice, 1e-300)  # cot of the angle at k, halved
+        rows += [i, j, i, j]
+        cols += [j, i, i, j]
+        weights += [-w, -w, w, w]
+    return sp.csr_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+
+
+def conformal_coordinates(X: np.ndarray, T: np.ndarray, side: np.ndarray, corner: np.ndarray,
+                          corners: np.ndarray) -> np.ndarray:
+    """(n, 2): the net ``X`` (n, 3), ``T`` (t, 3) mapped conformally onto the polygon ``corners`` (m, 2).
+
+    ``corner`` (n,) is the polygon corner a particle sits at (-1: none), ``side`` (n,) the side
+    (corner i to corner i + 1) a particle slides on (-1: inside).  Minimises the cotangent Dirichlet
+    energy of (u, v) with the corners held and every side particle on its side's line."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import spsolve
+
+    n, m = len(X), len(corners)
+    base = np.zeros((n, 2))
+    at_corner = corner >= 0
+    base[at_corner] = corners[corner[at_corner]]
+    # (u, v) = base + P z: a side particle has one unknown along its side, a free one two
+    on_side = ~at_corner & (side >= 0)
+    inside = ~at_corner & (side < 0)
+    direction = np.roll(corners, -1, axis=0) - corners
+    direction /= np.linalg.norm(direction, axis=1)[:, None]
+    s_idx, f_idx = np.flatnonzero(on_side), np.flatnonzero(inside)
+    base[s_idx] = corners[side[s_idx]]
+    unknowns = len(s_idx) + 2 * len(f_idx)
+    col_s = np.arange(len(s_idx))
+    col_f = len(s_idx) + 2 * np.arange(len(f_idx))
+    rows = np.concatenate([2 * s_idx, 2 * s_idx + 1, 2 * f_idx, 2 * f_idx + 1])
+    cols = np.concatenate([col_s, col_s, col_f, col_f + 1])
+    vals = np.concatenate([direction[side[s_idx], 0], direction[side[s_idx], 1], np.ones(2 * len(f_idx))])
+    P = sp.csr_matrix((vals, (rows, cols)), shape=(2 * n, unknowns))
+    K = sp.kron(cotangent_stiffness(X, T), sp.identity(2), format="csr")  # (u0, v0, u1, v1, ...)
+    q = base.ravel()
+    z = spsolve((P.T @ K @ P).tocsc(), -(P.T @ (K @ q)))
+    return (P @ z + q).reshape(n, 2)
+
+
+def grid_net(corners: np.ndarray, divisions: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The square grid of spacing 1/``divisions`` inside the convex polygon ``corners`` (m, 2), whose
+    corners lie on it and whose sides are axis-parallel or diagonal: (points (k, 2), triangles (t, 3)
+    counter-clockwise in the plane, side (k, m) bool: the sides each point lies on)."""
+    n = divisions
+    lattice = np.rint(corners * n).astype(np.int64)
+    lo, hi = lattice.min(axis=0), lattice.max(axis=0)
+    i, j = np.meshgrid(np.arange(lo[0], hi[0]), np.arange(lo[1], hi[1]), indexing="ij")
+    c00 = np.stack([i.ravel(), j.ravel()], 1)
+    c10, c01, c11 = c00 + [1, 0], c00 + [0, 1], c00 + [1, 1]
+    start, end = lattice, np.roll(lattice, -1, axis=0)
+    d = end - start
+
+    def offset(points):  # (k, m): the cross product of each side with the point (0: on its line)
+        rel = points[:, None, :] - start[None]
+        return d[None, :, 0] * rel[..., 1] - d[None, :, 1] * rel[..., 0]
+
+    # a square whose rising diagonal lies on a side is cut along it; every other along the falling one
+    rising = ((offset(c00) == 0) & (offset(c11) == 0)).any(axis=1)
+    first = np.where(rising[:, None, None], np.stack([c00, c10, c11], 1), np.stack([c00, c10, c01], 1))
+    second = np.where(rising[:, None, None], np.stack([c00, c11, c01], 1), np.stack([c10, c11, c01], 1))
+    triangles = np.concatenate([first, second])
+    orientation = np.sign(d[0, 0] * d[1, 1] - d[0, 1] * d[1, 0])  # the polygon's: +1 counter-clockwise
+    # inside: the centroid strictly on the inner side of every side (3 x the centroid: integer, exact)
+    rel = triangles.sum(axis=1)[:, None, :] - 3 * start[None]
+    keep = ((orientation * (d[None, :, 0] * rel[..., 1] - d[None, :, 1] * rel[..., 0])) > 0).all(axis=1)
+    triangles = triangles[keep]
+    width = hi[1] - lo[1] + 1
+    key = (triangles[..., 0] - lo[0]) * width + (triangles[..., 1] - lo[1])
+    unique, inverse = np.unique(key.ravel(), return_inverse=True)
+    points = np.stack([unique // width + lo[0], unique % width + lo[1]], 1)
+    return points / n, inverse.reshape(-1, 3).astype(np.int32), offset(points) == 0
+
+
+def divisions_for(corners: np.ndarray, divisor: int, particles: float) -> int:
+    """The grid's divisions (a multiple of ``divisor``) that give about ``particles`` lattice points."""
+    x, y = corners[:, 0], corners[:, 1]
+    area = 0.5 * abs(x @ np.roll(y, -1) - y @ np.roll(x, -1))
+    return max(divisor, divisor * int(round(np.sqrt(particles / area) / divisor)))
+
+
+def rebuild_as_grid(patch: Patch, geo, counts: dict, L: float) -> Patch:
+    """A level's remeshing step: the converged ``patch`` rebuilt as the curvature-line grid with about the
+    particles a remeshed net at the ideal length ``L`` would have (estimate.py's density), so the cap
+    estimated before the growth holds; ``counts`` gets the grid's divisions."""
+    area = float(np.linalg.norm(triangle_cross(patch.positions, patch.triangles), axis=1).sum()) / 2
+    particles = area / (PARTICLE_AREA * (MEAN_EDGE["soap"] * L) ** 2)
+    grid = geo.curvature_grid
+    divisions = divisions_for(grid.corners, grid.divisor, particles)
+    counts["grid_divisions"] = divisions
+    return grid_patch(patch, geo, divisions)
+
+
+def grid_patch(patch: Patch, geo, divisions: int) -> Patch:
+    """The solved patch rebuilt as the curvature-line grid of ``divisions`` (geo.curvature_grid: the
+    cell's polygon); positions from ``patch`` (a converged net) by linear interpolation in w, the
+    corners' particles as they were, the sides' particles on their sides' elements."""
+    from scipy.spatial import Delaunay
+
+    grid = geo.curvature_grid
+    X, T, mask = patch.positions, patch.triangles, patch.mask
+    m = len(grid.corners)
+    on = (mask[:, None] & grid.side_bits[None, :]) != 0  # (n, m)
+    at = on & np.roll(on, 1, axis=1)  # corner i: on side i - 1 and side i
+    corner = np.where(at.any(axis=1), at.argmax(axis=1), -1)
+    side = np.where(on.sum(axis=1) == 1, on.argmax(axis=1), -1)
+    old_corner = np.array([np.flatnonzero(corner == i)[0] for i in range(m)])
+    w = conformal_coordinates(X, T, side, corner, grid.corners)
+
+    points, triangles, sides = grid_net(grid.corners, divisions)
+    # the grown net's orientation in w decides the grid's
+    a, b = w[T[:, 1]] - w[T[:, 0]], w[T[:, 2]] - w[T[:, 0]]
+    if (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum() < 0:
+        triangles = triangles[:, [0, 2, 1]]
+    mesh = Delaunay(w)
+    simplex = mesh.find_simplex(points)
+    outside = simplex < 0  # on the polygon's sides, lost to rounding: the nearest inward
+    if outside.any():
+        centre = grid.corners.mean(axis=0)
+        simplex[outside] = mesh.find_simplex(points[outside] + 1e-9 * (centre - points[outside]))
+    affine = mesh.transform[simplex]
+    bary = np.einsum("kij,kj->ki", affine[:, :2], points - affine[:, 2])
+    bary = np.column_stack([bary, 1 - bary.sum(axis=1)])
+    positions = np.einsum("ki,kij->kj", bary, X[mesh.simplices[simplex]])
+
+    k = len(points)
+    kind = np.full(k, FREE, np.int8)
+    cid = np.full(k, -1, np.int32)
+    new_mask = np.zeros(k, mask.dtype)
+    count = sides.sum(axis=1)
+    for i in range(m):
+        # a side's particles lie on what both its corners lie on (as a split of a constrained edge)
+        along = (count == 1) & sides[:, i]
+        new_mask[along] = mask[old_corner[i]] & mask[old_corner[(i + 1) % m]]
+        corner_point = (count >= 2) & sides[:, i] & sides[:, i - 1]
+        c = old_corner[i]
+        positions[corner_point] = X[c]
+        kind[corner_point], cid[corner_point], new_mask[corner_point] = patch.kind[c], patch.constraint[c], mask[c]
+    along = (count == 1)
+    kind[along], cid[along] = geo.constraint_of_mask(new_mask[along])
+    positions = geo.project(positions, kind, cid)
+    return Patch(positions, triangles, kind, cid, new_mask)
