@@ -212,7 +212,11 @@ class Settings:
             if self.subdivided_levels:
                 raise SettingsError("curvature_grid_levels and subdivided_levels exclude each other: a level is "
                                     "either a grid or a subdivision")
-            if load_cell(self.cell).curvature_grid is None:
+            try:
+                grid = load_cell(self.cell).curvature_grid
+            except CellError as exc:  # a malformed cell file: its own line
+                raise SettingsError(str(exc)) from None
+            if grid is None:
                 raise SettingsError(f"cell {self.cell} has no curvature-line grid (no curvature_grid in its data): "
                                     f"set curvature_grid_levels 0")
         # The thesis's collapse has no long-edge check (the soap remeshing refuses a collapse that would
