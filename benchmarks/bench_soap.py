@@ -1,6 +1,6 @@
 """Soap-mode speed against Surface Evolver, in one run.  Prints Markdown tables.
 
-    .venv/bin/python benchmarks/bench_soap.py [--quick] [--reach] [--ordering] [--processes-only] [--presets P-fast,D-fast] [--levels 4,5,6,7]
+    .venv/bin/python benchmarks/bench_soap.py [--quick] [--reach] [--ordering] [--sizing] [--processes-only] [--presets P-fast,D-fast] [--levels 4,5,6,7]
                                                  [--repeats N] [--million L]
 
 1. Surface Evolver's P run to level 5 (``evolver-nox-d -i -x -frun_p96_l5.cmd p96.fe`` in a copy of
@@ -19,7 +19,8 @@
    and 100k particles.
 4. The orderings (SuperLU's MMD_AT_PLUS_A and COLAMD, ordering.py's nested dissection) on P's final
    Hessians from 1k to 57k dofs: the crossover that shape.DISSECTION_FROM encodes.
-5. Curvature sizing (core/sizing.py): error x triangles per unit cell, uniform against sized.
+5. Error x triangles per unit cell: uniform spacing, curvature sizing (core/sizing.py) and the
+   curvature-line grid (core/curvature_grid.py).  ``--sizing`` prints only this table.
 6. The 100k-particle patch: convergence time and peak RSS (a fresh process).
 7. ``--million L [--preset NAME]`` (only): the CLI on NAME (default P-fast) at L/a = L (about 10^6
    particles at 0.00028, ``--max-particles 1500000``) writing patch.ply and module.ply: growth seconds,
@@ -409,23 +410,31 @@ def ordering_table():
     print()
 
 
+GRID = dict(curvature_grid_levels=3, sizing_exponent=0.0, spacing_rounds=0, final_spacing_rounds=0,
+            final_relax_iterations=0, subdivided_levels=0)  # a preset's schedule with its last levels as grids
+
+
 def sizing_table():
-    """Error x triangles per unit cell (48 patches), uniform spacing against curvature sizing (sizing.py)."""
-    print("### Curvature sizing: error x triangles per unit cell (uniform: the preset; sized: the same with "
-          "sizing_exponent 0.5)\n")
-    print("| preset | sizing | particles | triangles per cell | area error | error x triangles per cell | "
+    """Error x triangles per unit cell (48 patches): uniform spacing, curvature sizing (sizing.py) and the
+    curvature-line grid (curvature_grid.py: P-fast and D-fast, and Neovius's schedule with grids)."""
+    print("### Error x triangles per unit cell: uniform spacing, curvature sizing, curvature-line grid\n")
+    print("| preset | net | particles | triangles per cell | area error | error x triangles per cell | "
           "mirror angle max deg | spacing CV |")
     print("|---|---|---|---|---|---|---|---|")
+    rows = []
     for preset in ("P", "D", "P-fine", "D-fine", "NEOVIUS", "BATWING"):
         exponent = settings_for(preset).sizing_exponent
-        variants = [("uniform", dict(sizing_exponent=0.0))]
-        variants.append(("preset's", {}) if exponent else ("0.5", dict(sizing_exponent=0.5)))
-        for label, changes in variants:
-            sim, _, _ = grow(preset, repeats=1, **changes)
-            m = sim.metrics()
-            cell_triangles = 48 * m["triangles"]
-            print(f"| {preset} | {label} | {m['particles']} | {cell_triangles:,} | {m['area_error']:+.3e} | "
-                  f"{m['area_error'] * cell_triangles:.2f} | {m['mirror_angle_max_deg']:.2f} | {m['length_cv']:.3f} |")
+        rows.append((preset, "uniform", dict(sizing_exponent=0.0)))
+        rows.append((preset, "preset's sizing", {}) if exponent else (preset, "sizing 0.5", dict(sizing_exponent=0.5)))
+    rows += [("P-fast", "curvature grid", {}), ("D-fast", "curvature grid", {}),
+             ("NEOVIUS", "curvature grid (last 3 levels)", GRID)]
+    for preset, label, changes in rows:
+        sim, _, _ = grow(preset, repeats=1, **changes)
+        m = sim.metrics()
+        cell_triangles = 48 * m["triangles"]
+        print(f"| {preset} | {label} | {m['particles']} | {cell_triangles:,} | {m['area_error']:+.3e} | "
+              f"{m['area_error'] * cell_triangles:.2f} | {m['mirror_angle_max_deg']:.2f} | {m['length_cv']:.3f} |",
+              flush=True)
     print()
 
 
@@ -459,6 +468,9 @@ def main():
         return
     if "--ordering" in sys.argv:
         ordering_table()
+        return
+    if "--sizing" in sys.argv:
+        sizing_table()
         return
     if "--million" in sys.argv:
         million_table(_option("--million", 0.00028), _option("--preset", "P-fast"))
