@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from .cells import FREE
+from .errors import TopologyError
 from .estimate import MEAN_EDGE, PARTICLE_AREA
 from .mesh import triangle_cross
 from .state import Patch
@@ -168,6 +169,8 @@ def grid_patch(patch: Patch, geo, divisions: int) -> Patch:
     if outside.any():
         centre = grid.corners.mean(axis=0)
         simplex[outside] = mesh.find_simplex(points[outside] + 1e-9 * (centre - points[outside]))
+        if (simplex < 0).any():  # the map missed part of the polygon: the level before stays
+            raise TopologyError("the curvature-line map of the net does not cover its polygon")
     affine = mesh.transform[simplex]
     bary = np.einsum("kij,kj->ki", affine[:, :2], points - affine[:, 2])
     bary = np.column_stack([bary, 1 - bary.sum(axis=1)])

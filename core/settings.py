@@ -148,6 +148,8 @@ class Settings:
             # to halve down to the target from about the same first length
             first = self.levels()[0]
             k = max(0, round(math.log2(first / target)))
+            if k and target * 2.0**k > MAX_LENGTH:  # rounded up past the longest spring the cell takes
+                k -= 1
             return replace(self, length_levels=tuple(target * 2.0**i for i in range(k, -1, -1)))
         if self.length_levels:
             kept = tuple(l for l in self.length_levels if l > target * (1 + 1e-12))

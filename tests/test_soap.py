@@ -179,7 +179,18 @@ def test_a_soap_target_length_keeps_the_schedule_halving():
         levels = settings.with_target(target).length_levels
         assert levels[-1] == target
         assert np.allclose(np.array(levels[:-1]) / np.array(levels[1:]), 2.0, rtol=1e-12, atol=0)
-        assert 2**-0.5 <= levels[0] / settings.length_levels[0] <= 2**0.5
+        # the nearest first length to the preset's, unless doubling past 0.5 (the longest spring)
+        assert 2**-0.5 <= levels[0] / settings.length_levels[0] <= 2**0.5 or 2 * levels[0] > 0.5
+
+
+@pytest.mark.parametrize("preset", ["P", "P-fast", "D", "BATWING"])
+def test_a_soap_target_length_never_starts_the_schedule_above_the_longest_spring(preset):
+    """``--length 0.0079`` on P rounded its schedule up to start at L/a = 0.506, which the settings then
+    refused (longer than 0.5): every target length from the preset's first level down is grown."""
+    settings = load_preset(preset)[1]
+    for target in np.geomspace(0.0075, 0.0099, 13):
+        levels = settings.with_target(float(target)).validated().length_levels
+        assert levels[-1] == target and levels[0] <= 0.5 and levels[0] >= settings.length_levels[0] / 2 ** 1.5
 
 
 def test_a_subdivided_level_splits_every_edge_of_the_level_before_once():
