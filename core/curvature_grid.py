@@ -123,6 +123,47 @@ def grid_net(corners: np.ndarray, divisions: int) -> tuple[np.ndarray, np.ndarra
     return points / n, inverse.reshape(-1, 3).astype(np.int32), offset(points) == 0
 
 
+def locate(w: np.ndarray, T: np.ndarray, lattice: np.ndarray, divisions: int) -> tuple[np.ndarray, np.ndarray]:
+    """For each lattice point ``lattice`` (k, 2) (integers: the point is lattice / divisions) the triangle
+    of ``T`` (t, 3) it lies in, with the net mapped to ``w`` (n, 2), and its barycentric coordinates
+    (k, 3): every triangle's bounding box is scanned for the lattice points in it (numpy only, without
+    a search structure); a point on several triangles, or one just outside them all (rounding on the
+    polygon's sides), takes the triangle it is deepest in.  TopologyError when a point is in none."""
+    lo = lattice.min(axis=0)
+    extent = lattice.max(axis=0) - lo + 1
+    index = np.full(extent, -1, np.int64)
+    index[lattice[:, 0] - lo[0], lattice[:, 1] - lo[1]] = np.arange(len(lattice))
+    scaled = w[T] * divisions  # (t, 3, 2) in lattice units
+    slack = 1e-9 * divisions
+    first = np.maximum(np.ceil(scaled.min(axis=1) - slack).astype(np.int64), lo)
+    last = np.minimum(np.floor(scaled.max(axis=1) + slack).astype(np.int64), lo + extent - 1)
+    size = np.maximum(last - first + 1, 0)
+    count = size[:, 0] * size[:, 1]
+    tri = np.repeat(np.arange(len(T)), count)
+    offset = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+    ij = first[tri] + np.stack([offset // np.maximum(size[tri, 1], 1), offset % np.maximum(size[tri, 1], 1)], 1)
+    point = index[ij[:, 0] - lo[0], ij[:, 1] - lo[1]]
+    keep = point >= 0
+    tri, ij, point = tri[keep], ij[keep], point[keep]
+    a, b, c = scaled[tri, 0], scaled[tri, 1], scaled[tri, 2]
+    e1, e2, r = b - a, c - a, ij - a
+    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        l1 = (r[:, 0] * e2[:, 1] - r[:, 1] * e2[:, 0]) / det
+        l2 = (e1[:, 0] * r[:, 1] - e1[:, 1] * r[:, 0]) / det
+    bary = np.stack([1 - l1 - l2, l1, l2], 1)
+    depth = np.where(det != 0, bary.min(axis=1), -np.inf)
+    # per point the candidate it is deepest in: sort by (point, depth) and take each point's last
+    order = np.lexsort((depth, point))
+    last_of = np.flatnonzero(np.append(point[order][1:] != point[order][:-1], True))
+    best = order[last_of]
+    found = np.full(len(lattice), -1, np.int64)
+    found[point[best]] = best
+    if (found < 0).any() or (depth[found] < -1e-6).any():  # the map missed part of the polygon
+        raise TopologyError("the curvature-line map of the net does not cover its polygon")
+    return tri[found], bary[found]
+
+
 def divisions_for(corners: np.ndarray, divisor: int, particles: float) -> int:
     """The grid's divisions (a multiple of ``divisor``) that give about ``particles`` lattice points."""
     x, y = corners[:, 0], corners[:, 1]
@@ -146,8 +187,6 @@ def grid_patch(patch: Patch, geo, divisions: int) -> Patch:
     """The solved patch rebuilt as the curvature-line grid of ``divisions`` (geo.curvature_grid: the
     cell's polygon); positions from ``patch`` (a converged net) by linear interpolation in w, the
     corners' particles as they were, the sides' particles on their sides' elements."""
-    from scipy.spatial import Delaunay
-
     grid = geo.curvature_grid
     X, T, mask = patch.positions, patch.triangles, patch.mask
     m = len(grid.corners)
@@ -163,18 +202,8 @@ def grid_patch(patch: Patch, geo, divisions: int) -> Patch:
     a, b = w[T[:, 1]] - w[T[:, 0]], w[T[:, 2]] - w[T[:, 0]]
     if (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum() < 0:
         triangles = triangles[:, [0, 2, 1]]
-    mesh = Delaunay(w)
-    simplex = mesh.find_simplex(points)
-    outside = simplex < 0  # on the polygon's sides, lost to rounding: the nearest inward
-    if outside.any():
-        centre = grid.corners.mean(axis=0)
-        simplex[outside] = mesh.find_simplex(points[outside] + 1e-9 * (centre - points[outside]))
-        if (simplex < 0).any():  # the map missed part of the polygon: the level before stays
-            raise TopologyError("the curvature-line map of the net does not cover its polygon")
-    affine = mesh.transform[simplex]
-    bary = np.einsum("kij,kj->ki", affine[:, :2], points - affine[:, 2])
-    bary = np.column_stack([bary, 1 - bary.sum(axis=1)])
-    positions = np.einsum("ki,kij->kj", bary, X[mesh.simplices[simplex]])
+    triangle, bary = locate(w, T, np.rint(points * divisions).astype(np.int64), divisions)
+    positions = np.einsum("ki,kij->kj", bary, X[T[triangle]])
 
     k = len(points)
     kind = np.full(k, FREE, np.int8)

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from tpms_grower.core.cells import FREE, load_cell
-from tpms_grower.core.curvature_grid import conformal_coordinates, grid_net, grid_patch
+from tpms_grower.core.curvature_grid import conformal_coordinates, grid_net, grid_patch, locate
+from tpms_grower.core.errors import TopologyError
 from tpms_grower.core.remesh import topology_of
 from tpms_grower.core.settings import load_preset
 from tpms_grower.core.simulation import Simulation
@@ -61,6 +62,26 @@ def test_the_grid_fills_the_polygon_with_right_isosceles_triangles_along_its_axe
         at = np.flatnonzero(np.isclose(uv, corner).all(axis=1))
         assert len(at) == 1 and sides[at[0], k] and sides[at[0], k - 1]
     assert sides.sum(axis=1).max() == 2
+
+
+def test_every_lattice_point_is_located_in_the_triangle_it_lies_in():
+    """A jittered triangulated square: each point's triangle contains it and its barycentric coordinates
+    give it back; a polygon the net does not cover is refused."""
+    rng = np.random.default_rng(1)
+    k = 7
+    g = np.stack(np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij"), -1).reshape(-1, 2) / k
+    inner = (g > 0).all(axis=1) & (g < 1).all(axis=1)
+    w = g + inner[:, None] * rng.uniform(-0.3 / k, 0.3 / k, g.shape)
+    v = lambda i, j: i * (k + 1) + j
+    T = np.array([t for i in range(k) for j in range(k)
+                  for t in ((v(i, j), v(i + 1, j), v(i + 1, j + 1)), (v(i, j), v(i + 1, j + 1), v(i, j + 1)))])
+    divisions = 13
+    lattice = np.stack(np.meshgrid(np.arange(divisions + 1), np.arange(divisions + 1), indexing="ij"), -1).reshape(-1, 2)
+    triangle, bary = locate(w, T, lattice, divisions)
+    assert bary.min() >= -1e-12 and np.allclose(bary.sum(axis=1), 1)
+    assert np.allclose(np.einsum("ki,kij->kj", bary, w[T[triangle]]), lattice / divisions, rtol=0, atol=1e-12)
+    with pytest.raises(TopologyError, match="does not cover its polygon"):
+        locate(w * 0.9, T, lattice, divisions)
 
 
 def test_the_map_of_a_grown_net_onto_the_polygon_is_conformal(runs):
