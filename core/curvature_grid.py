@@ -48,10 +48,10 @@ def cotangent_stiffness(X: np.ndarray, T: np.ndarray):
     for k in range(3):
         i, j = T[:, (k + 1) % 3], T[:, (k + 2) % 3]
         u, v = X[i] - X[T[:, k]], X[j] - X[T[:, k]]
-        w = 0.5 * np.einsum("ij,ij->i", u, v) / np.maximum(twice, 1e-300)  # cot of the angle at k, halved
+        half_cot = 0.5 * np.einsum("ij,ij->i", u, v) / np.maximum(twice, 1e-300)  # of the angle at corner k
         rows += [i, j, i, j]
         cols += [j, i, i, j]
-        weights += [-w, -w, w, w]
+        weights += [-half_cot, -half_cot, half_cot, half_cot]
     return sp.csr_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
 
 
@@ -65,7 +65,7 @@ def conformal_coordinates(X: np.ndarray, T: np.ndarray, side: np.ndarray, corner
     import scipy.sparse as sp
     from scipy.sparse.linalg import spsolve
 
-    n, m = len(X), len(corners)
+    n = len(X)
     base = np.zeros((n, 2))
     at_corner = corner >= 0
     base[at_corner] = corners[corner[at_corner]]

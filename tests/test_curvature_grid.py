@@ -18,6 +18,8 @@ from tpms_grower.core.remesh import topology_of
 from tpms_grower.core.settings import load_preset
 from tpms_grower.core.simulation import Simulation
 
+from run_helpers import assert_resumes_bit_identically
+
 ROOT = Path(__file__).resolve().parent.parent
 EVOLVER_ERROR_X_TRIANGLES = {"P": 4.2, "D": 2.3}  # Surface Evolver's uniform refinement (issue 14)
 
@@ -156,18 +158,8 @@ def test_neovius_grows_on_its_grid_with_less_error_per_triangle_than_its_sized_p
 
 
 def test_a_run_resumed_after_a_grid_level_repeats_the_straight_run_bit_for_bit():
-    settings = load_preset("D-fast")[1]
-    straight = Simulation(settings)
-    straight.step(14)
-    straight.step(5)
-    part = Simulation(settings)
-    part.step(14)
-    assert part.engine.last_counts.get("grid_divisions")  # a grid level has been built
-    resumed = Simulation.from_snapshot(settings, {k: np.array(v) for k, v in part.snapshot().items()})
-    resumed.step(5)
-    a, b = straight.snapshot(), resumed.snapshot()
-    for key in a:
-        assert np.array_equal(a[key], b[key], equal_nan=a[key].dtype.kind == "f"), key
+    part = assert_resumes_bit_identically(load_preset("D-fast")[1], 14, 5)
+    assert part.engine.last_counts.get("grid_divisions")  # saved after a grid level was built
 
 
 # --- refusals -------------------------------------------------------------------------------------

@@ -13,6 +13,8 @@ from tpms_grower.core.ordering import nested_dissection
 from tpms_grower.core.settings import load_preset
 from tpms_grower.core.simulation import Simulation
 
+from run_helpers import assert_resumes_bit_identically
+
 
 @pytest.fixture(scope="module")
 def newton_at_the_end():
@@ -87,14 +89,4 @@ def test_a_dissected_run_resumes_bit_identically(monkeypatch):
     """Every factorization dissected (the threshold lowered): a run resumed from a snapshot between two
     refactorizations orders and repeats them as the straight run does."""
     monkeypatch.setattr(shape, "DISSECTION_FROM", 50)
-    settings = load_preset("P")[1]
-    straight = Simulation(settings)
-    straight.step(45)
-    straight.step(6)
-    part = Simulation(settings)
-    part.step(45)
-    resumed = Simulation.from_snapshot(settings, {k: np.array(v) for k, v in part.snapshot().items()})
-    resumed.step(6)
-    a, b = straight.snapshot(), resumed.snapshot()
-    for key in a:
-        assert np.array_equal(a[key], b[key], equal_nan=a[key].dtype.kind == "f"), key
+    assert_resumes_bit_identically(load_preset("P")[1], 45, 6)

@@ -1,0 +1,21 @@
+"""Helpers of the engine tests that run a growth."""
+
+import numpy as np
+
+from tpms_grower.core.simulation import Simulation
+
+
+def assert_resumes_bit_identically(settings, before: int, after: int) -> Simulation:
+    """A run saved after ``before`` iterations and resumed for ``after`` more ends, array for array, where
+    a straight run of the same iterations does; returns the saved run (for checks on where it stopped)."""
+    straight = Simulation(settings)
+    straight.step(before)
+    straight.step(after)
+    part = Simulation(settings)
+    part.step(before)
+    resumed = Simulation.from_snapshot(settings, {k: np.array(v) for k, v in part.snapshot().items()})
+    resumed.step(after)
+    a, b = straight.snapshot(), resumed.snapshot()
+    for key in a:
+        assert np.array_equal(a[key], b[key], equal_nan=a[key].dtype.kind == "f"), key
+    return part
