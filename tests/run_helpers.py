@@ -4,6 +4,11 @@ import numpy as np
 
 from tpms_grower.core.simulation import Simulation
 
+# Neovius's settings sized by the curvature (core/sizing.py), as its presets were before they took
+# curvature-line grids: the sizing tests' net, and the grid tests' comparison
+SIZED_NEOVIUS = dict(curvature_grid_levels=0, sizing_exponent=0.5, sizing_ratio=4.0, sizing_gradation=1.2,
+                     sizing_mirror=0.6, spacing_rounds=5, final_relax_iterations=10)
+
 
 def assert_resumes_bit_identically(settings, before: int, after: int) -> Simulation:
     """A run saved after ``before`` iterations and resumed for ``after`` more ends, array for array, where

@@ -18,7 +18,7 @@ from tpms_grower.core.remesh import topology_of
 from tpms_grower.core.settings import load_preset
 from tpms_grower.core.simulation import Simulation
 
-from run_helpers import assert_resumes_bit_identically
+from run_helpers import SIZED_NEOVIUS, assert_resumes_bit_identically
 
 ROOT = Path(__file__).resolve().parent.parent
 EVOLVER_ERROR_X_TRIANGLES = {"P": 4.2, "D": 2.3}  # Surface Evolver's uniform refinement (issue 14)
@@ -149,12 +149,15 @@ def test_the_grid_levels_keep_their_layout_through_newton(runs):
     assert len(sim.engine.patch.positions) == (n + 1) * (n + 2) // 2
 
 
-def test_neovius_grows_on_its_grid_with_less_error_per_triangle_than_its_sized_preset():
-    sized = grown("NEOVIUS", 0.0112)
-    grid = grown("NEOVIUS", 0.0112, curvature_grid_levels=3, sizing_exponent=0.0, spacing_rounds=0,
-                 final_spacing_rounds=0, final_relax_iterations=0)
+def test_neovius_on_its_grid_has_less_error_per_triangle_and_a_smaller_mirror_angle_than_sized():
+    """The NEOVIUS preset's grid against the curvature-sized net it had before (measured at 0.0056:
+    11.97 against 15.2, 1.06 deg against 1.3)."""
+    grid = grown("NEOVIUS", 0.0056)
+    sized = grown("NEOVIUS", 0.0056, **SIZED_NEOVIUS)
+    assert grid.settings.curvature_grid_levels == 4
     assert grid.metrics()["converged"] and grid.metrics()["hessian_index"] == 0
     assert error_x_triangles(grid) <= 0.85 * error_x_triangles(sized), (error_x_triangles(grid), error_x_triangles(sized))
+    assert grid.metrics()["mirror_angle_max_deg"] < sized.metrics()["mirror_angle_max_deg"]
 
 
 def test_a_run_resumed_after_a_grid_level_repeats_the_straight_run_bit_for_bit():

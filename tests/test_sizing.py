@@ -13,6 +13,8 @@ from tpms_grower.core.settings import load_preset
 from tpms_grower.core.simulation import Simulation
 from tpms_grower.core.sizing import CurvatureSizing, sizing_of
 
+from run_helpers import SIZED_NEOVIUS
+
 COARSE = 0.0112  # L/a: about 4 000 particles, enough to resolve Neovius's curvature
 
 
@@ -24,9 +26,8 @@ def grown(settings):
 
 @pytest.fixture(scope="module")
 def neovius():
-    """Neovius at L/a 0.0056, sized (the preset's exponent 0.5) and uniform (exponent 0)."""
-    sized = load_preset("NEOVIUS")[1].with_target(0.0056)
-    assert sized.sizing_exponent == 0.5
+    """Neovius at L/a 0.0056, sized (exponent 0.5) and uniform (exponent 0)."""
+    sized = replace(load_preset("NEOVIUS")[1], **SIZED_NEOVIUS).with_target(0.0056)
     return {"sized": grown(sized), "uniform": grown(replace(sized, sizing_exponent=0.0))}
 
 
@@ -71,7 +72,7 @@ def test_sizing_gains_accuracy_per_triangle(neovius):
 
 
 def test_a_sized_run_resumes_bit_identically_within_a_level():
-    settings = load_preset("NEOVIUS")[1].with_target(COARSE)
+    settings = replace(load_preset("NEOVIUS")[1], **SIZED_NEOVIUS).with_target(COARSE)
     straight = Simulation(settings)
     while straight.engine.patch is None or straight.engine.patch.target is None or \
             straight.engine.patch.target.std() == 0 or straight.level_iteration != 2:  # within a sized remeshing
