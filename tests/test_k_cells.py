@@ -85,7 +85,8 @@ def test_corners_at_their_positions(metrics, cell, quality):
 @pytest.mark.parametrize("cell,quality", [(c, q) for c in CELLS for q in ("default", "fine")])
 def test_boundary_on_the_mirrors_at_right_angles(metrics, cell, quality):
     # the angle falls like the edge length times the curvature (about 16/a at Neovius's neck by c and
-    # the batwing's lobe tip, P's: about 4/a): the presets' curvature sizing shortens the edges there
+    # the batwing's lobe tip, P's: about 4/a): the presets' curvature sizing (the batwing) or curvature-line
+    # grid (Neovius) shortens the edges there
     m = metrics[cell][quality]
     assert m["boundary_distance_max_a"] <= 1e-12 and m["constraint_residual_max_a"] <= 1e-12
     assert m["mirror_angle_max_deg"] <= (1.5 if quality == "default" else 0.5)
