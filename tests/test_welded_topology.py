@@ -13,7 +13,7 @@ from tpms_grower.core.symmetry import (copy_classes, fixed_vertex_mask, reflect,
                                        welded_topology)
 
 
-@pytest.fixture(scope="module", params=["P", "D"])
+@pytest.fixture(scope="module", params=["P", "D", "P-fast", "D-fast"])  # the fast ones: curvature-line grids
 def grown(request):
     sim = Simulation(load_preset(request.param)[1])
     sim.run()
