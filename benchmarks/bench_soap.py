@@ -410,24 +410,26 @@ def ordering_table():
     print()
 
 
-GRID = dict(curvature_grid_levels=3, sizing_exponent=0.0, spacing_rounds=0, final_spacing_rounds=0,
-            final_relax_iterations=0, subdivided_levels=0)  # a preset's schedule with its last levels as grids
+# Neovius sized by the curvature, as its presets were before they took curvature-line grids
+SIZED_NEOVIUS = dict(curvature_grid_levels=0, sizing_exponent=0.5, sizing_ratio=4.0, sizing_gradation=1.2,
+                     sizing_mirror=0.6, spacing_rounds=5, final_relax_iterations=10)
 
 
 def sizing_table():
     """Error x triangles per unit cell (48 patches): uniform spacing, curvature sizing (sizing.py) and the
-    curvature-line grid (curvature_grid.py: P-fast and D-fast, and Neovius's schedule with grids)."""
+    curvature-line grid (curvature_grid.py: P-fast, D-fast and the NEOVIUS presets)."""
     print("### Error x triangles per unit cell: uniform spacing, curvature sizing, curvature-line grid\n")
     print("| preset | net | particles | triangles per cell | area error | error x triangles per cell | "
           "mirror angle max deg | spacing CV |")
     print("|---|---|---|---|---|---|---|---|")
     rows = []
-    for preset in ("P", "D", "P-fine", "D-fine", "NEOVIUS", "BATWING"):
-        exponent = settings_for(preset).sizing_exponent
-        rows.append((preset, "uniform", dict(sizing_exponent=0.0)))
-        rows.append((preset, "preset's sizing", {}) if exponent else (preset, "sizing 0.5", dict(sizing_exponent=0.5)))
-    rows += [("P-fast", "curvature grid", {}), ("D-fast", "curvature grid", {}),
-             ("NEOVIUS", "curvature grid (last 3 levels)", GRID)]
+    for preset in ("P", "D", "P-fine", "D-fine"):
+        rows += [(preset, "uniform (the preset)", {}), (preset, "sizing 0.5", dict(sizing_exponent=0.5))]
+    rows += [("P-fast", "curvature grid (the preset)", {}), ("D-fast", "curvature grid (the preset)", {})]
+    rows += [("NEOVIUS", "uniform", dict(curvature_grid_levels=0)), ("NEOVIUS", "sizing 0.5, 0.6 on the mirrors",
+                                                                        SIZED_NEOVIUS),
+             ("NEOVIUS", "curvature grid (the preset)", {})]
+    rows += [("BATWING", "uniform", dict(sizing_exponent=0.0)), ("BATWING", "the preset's sizing", {})]
     for preset, label, changes in rows:
         sim, _, _ = grow(preset, repeats=1, **changes)
         m = sim.metrics()
