@@ -28,6 +28,19 @@ def test_each_shipped_preset_loads_and_grows(scene, name):
     assert len(obj.data.vertices) > 5
 
 
+def test_a_curvature_grid_preset_grows_its_grid_in_blender(scene):
+    """P-fast's curvature_grid_levels (no panel property: the object's extra settings) reach the engine:
+    the finished net is the last level's grid, n^2 triangles in the solved half."""
+    obj = add_surface()
+    assert bpy.ops.tpms.preset_apply(name="P-fast") == {'FINISHED'}
+    assert json.loads(obj.tpms.extra_settings)["curvature_grid_levels"] == 4
+    assert bpy.ops.tpms.grow(steps=300) == {'FINISHED'}
+    sim = ext("operators.registry").cached(obj)
+    assert sim.finished and sim.settings.curvature_grid_levels == 4
+    n = sim.engine.last_counts["grid_divisions"]
+    assert len(sim.engine.patch.triangles) == n * n and len(obj.data.polygons) == 2 * n * n
+
+
 BAD = {
     "not json": ("{cell: P", "cannot be read as JSON"),
     "not an object": ("[1, 2]", "not a JSON object"),
