@@ -111,7 +111,8 @@ class Settings:
     subdivided_levels: int = 0  # the last levels that refine by splitting every edge of the level before
     # once (midpoint subdivision: each halves L and keeps the triangles' shapes) instead of remeshing
     curvature_grid_levels: int = 0  # the last levels built as a square grid in the surface's curvature-line
-    # coordinates (core/curvature_grid.py: the least area error per triangle; cells with curvature_grid data)
+    # coordinates (core/curvature_grid.py: the least area error per triangle; cells with curvature_grid data),
+    # never the first (a grid is built from the level before): a shorter schedule has fewer
     saddle_levels: int = 0  # the last levels whose Newton steps take the Hessian as it is, the full (capped)
     # step (a saddle: the batwing); the others shift an indefinite Hessian and halve steps that raise the area
     # the remeshing's target length (core/sizing.py): L times a factor per particle, (curvature /
@@ -208,9 +209,6 @@ class Settings:
         if self.mode == "soap" and self.curvature_grid_levels:
             from .cells import load_cell
 
-            if self.curvature_grid_levels >= self.level_count():
-                raise SettingsError(f"curvature_grid_levels {self.curvature_grid_levels} must be below the schedule's "
-                                    f"{self.level_count()} levels (a grid is built from the level before)")
             if self.subdivided_levels:
                 raise SettingsError("curvature_grid_levels and subdivided_levels exclude each other: a level is "
                                     "either a grid or a subdivision")

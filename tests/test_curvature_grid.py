@@ -160,6 +160,24 @@ def test_neovius_on_its_grid_has_less_error_per_triangle_and_a_smaller_mirror_an
     assert grid.metrics()["mirror_angle_max_deg"] < sized.metrics()["mirror_angle_max_deg"]
 
 
+@pytest.mark.parametrize("preset", ["P-fast", "D-fast", "NEOVIUS"])
+@pytest.mark.parametrize("target", [0.1, 0.05, 0.02])
+def test_a_grid_preset_grows_at_a_coarse_target_with_grids_on_all_but_the_first_level(preset, target):
+    """``--length 0.05`` on P-fast was refused (four grid levels in a schedule of four): a shorter
+    schedule builds grids on every level after the seed's."""
+    settings = load_preset(preset)[1].with_target(target)
+    sim = Simulation(settings)
+    grid_levels = 0
+    while not sim.finished:
+        level = sim.level
+        sim.step(1)
+        if sim.engine.last_counts.get("grid_divisions") and sim.level_iteration == 1 and sim.level == level:
+            grid_levels += 1
+    m = sim.metrics()
+    assert grid_levels == min(settings.curvature_grid_levels, len(settings.length_levels) - 1) >= 1
+    assert m["converged"] and m["area_error"] > 0 and m["hessian_index"] == 0
+
+
 def test_a_run_resumed_after_a_grid_level_repeats_the_straight_run_bit_for_bit():
     part = assert_resumes_bit_identically(load_preset("D-fast")[1], 14, 5)
     assert part.engine.last_counts.get("grid_divisions")  # saved after a grid level was built

@@ -363,8 +363,6 @@ def test_bad_soap_input_gets_one_line_and_exit_2(tmp_path, args, message):
     ({"subdivided_levels": 7}, "subdivided_levels 7 must be below the schedule's 7 levels (the first grows from the seed)"),
     ({"subdivided_levels": 2, "length_levels": [0.384, 0.192, 0.096, 0.048, 0.024, 0.012, 0.008]},
      "subdivided_levels 2: a subdivided level halves L, but level 7 has L/a = 0.008 after 0.012"),
-    ({"curvature_grid_levels": 7},
-     "curvature_grid_levels 7 must be below the schedule's 7 levels (a grid is built from the level before)"),
     ({"curvature_grid_levels": 2, "subdivided_levels": 2},
      "curvature_grid_levels and subdivided_levels exclude each other: a level is either a grid or a subdivision"),
     ({"cell": "BATWING", "curvature_grid_levels": 2},
