@@ -33,8 +33,8 @@ import numpy as np
 
 from .cells import FREE
 from .errors import TopologyError
-from .estimate import MEAN_EDGE, PARTICLE_AREA
-from .mesh import triangle_cross
+from .estimate import MEAN_EDGE, particles_on
+from .mesh import total_area, triangle_cross
 from .state import Patch
 
 
@@ -175,8 +175,7 @@ def rebuild_as_grid(patch: Patch, geo, counts: dict, L: float) -> Patch:
     """A level's remeshing step: the converged ``patch`` rebuilt as the curvature-line grid with about the
     particles a remeshed net at the ideal length ``L`` would have (estimate.py's density), so the cap
     estimated before the growth holds; ``counts`` gets the grid's divisions."""
-    area = float(np.linalg.norm(triangle_cross(patch.positions, patch.triangles), axis=1).sum()) / 2
-    particles = area / (PARTICLE_AREA * (MEAN_EDGE["soap"] * L) ** 2)
+    particles = particles_on(total_area(patch.positions, patch.triangles), MEAN_EDGE["soap"] * L)
     grid = geo.curvature_grid
     divisions = divisions_for(grid.corners, grid.divisor, particles)
     counts["grid_divisions"] = divisions

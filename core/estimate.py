@@ -29,7 +29,12 @@ def patch_particles(settings) -> int:
     if settings.ring_radii:
         edge *= min(1.0, 2 * min(settings.ring_radii))
     patch_area = cell.reference_area / cell.copies_per_unit_cell
-    return max(len(cell.seed), int(round(patch_area / (PARTICLE_AREA * edge * edge))))
+    return max(len(cell.seed), int(round(particles_on(patch_area, edge))))
+
+
+def particles_on(area: float, edge: float) -> float:
+    """About how many particles a net of near-equilateral triangles with mean edge ``edge`` puts on ``area``."""
+    return area / (PARTICLE_AREA * edge * edge)
 
 
 def module_copies(settings) -> int:

@@ -8,7 +8,7 @@ import sys
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
-from .cells import cell_name, data_files
+from .cells import cell_name, data_files, load_cell
 from .errors import CellError, SettingsError
 
 PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
@@ -207,8 +207,6 @@ class Settings:
                     raise SettingsError(f"subdivided_levels {self.subdivided_levels}: a subdivided level halves L, "
                                         f"but level {i + 1} has L/a = {levels[i]:g} after {levels[i - 1]:g}")
         if self.mode == "soap" and self.curvature_grid_levels:
-            from .cells import load_cell
-
             if self.subdivided_levels:
                 raise SettingsError("curvature_grid_levels and subdivided_levels exclude each other: a level is "
                                     "either a grid or a subdivision")
@@ -388,8 +386,6 @@ def parse_preset_text(text: str, source: str):
 
 def mode_unavailable(cell: str, mode: str) -> str | None:
     """The one line saying why a cell cannot be grown in this mode (its cell data says so), or None."""
-    from .cells import load_cell
-
     reason = load_cell(cell).thesis_unavailable if mode == "thesis" else None
     return f"the thesis mode is not available for cell {load_cell(cell).name}: {reason}" if reason else None
 
