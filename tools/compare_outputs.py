@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_PRESETS = ("P", "D", "P-thesis", "P-thesis-multi")
+DEFAULT_PRESETS = ("P", "D", "P-thesis", "P-thesis-multi", "NEOVIUS", "BATWING", "P-fast", "D-fast")
 TIMINGS = {"seconds"}
 
 
