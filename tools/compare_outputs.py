@@ -4,7 +4,7 @@
     python tools/compare_outputs.py check FILE                 grow them again, compare, exit 1 on a difference
 
 A fingerprint is the SHA-256 of patch.obj, module.obj and growth.csv and every report.json figure
-except the timings.
+except the timings (keys ending in "seconds").
 """
 
 from __future__ import annotations
@@ -18,7 +18,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_PRESETS = ("P", "D", "P-thesis", "P-thesis-multi", "NEOVIUS", "BATWING", "P-fast", "D-fast")
-TIMINGS = {"seconds"}
+
+
+def untimed(report: dict) -> dict:
+    return {k: v for k, v in report.items() if not k.endswith("seconds")}
 
 
 def fingerprint(preset: str) -> dict:
@@ -29,7 +32,7 @@ def fingerprint(preset: str) -> dict:
         prints = {name: hashlib.sha256((out / name).read_bytes()).hexdigest()
                   for name in ("patch.obj", "module.obj", "growth.csv")}
         report = json.loads((out / "report.json").read_text())
-        prints["report"] = {k: v for k, v in report.items() if k not in TIMINGS}
+        prints["report"] = untimed(report)
         return prints
 
 
@@ -46,6 +49,7 @@ def main(argv: list[str]) -> int:
     recorded = json.loads(path.read_text())
     differ = []
     for preset, before in recorded.items():
+        before["report"] = untimed(before["report"])
         now = fingerprint(preset)
         for key in before:
             if before[key] != now.get(key):
