@@ -141,8 +141,8 @@ def render_options(args, size: float) -> dict | None:
 
 def output_options(args, settings, fabrication) -> tuple[str, tuple[str, ...]]:
     """The checked mesh format and the meshes to write; InputError for any that cannot be used."""
-    from .core.estimate import lattice_particles
-    from .core.io import MESH_FORMATS, PLY_MAX_VERTICES
+    from .core.model.estimate import lattice_particles
+    from .core.product.io import MESH_FORMATS, PLY_MAX_VERTICES
 
     if args.mesh_format not in MESH_FORMATS:
         raise InputError(f"--format {args.mesh_format}: unknown format; available: {', '.join(MESH_FORMATS)}")
@@ -164,7 +164,7 @@ def output_options(args, settings, fabrication) -> tuple[str, tuple[str, ...]]:
 
 
 def resolve_settings(args):
-    from .core.settings import DEFAULT_MODE, DEFAULT_PRESET, load_preset, preset_for
+    from .core.model.settings import DEFAULT_MODE, DEFAULT_PRESET, load_preset, preset_for
 
     for option in ("preset", "cell", "mode", "quality"):
         value = getattr(args, option)
@@ -200,7 +200,7 @@ def resolve_fabrication(args, settings):
         if given:
             raise InputError(f"{given[0]} needs --standard-lengths K or --coverage C")
         return None
-    from .core.fabrication import DEFAULT_TOLERANCE, FabricationSettings  # only now: 0.07 s of imports
+    from .core.product.fabrication import DEFAULT_TOLERANCE, FabricationSettings  # only now: 0.07 s of imports
 
     if args.hubs is not None and not 0 < args.hubs <= settings.size:
         raise InputError(f"--hubs must be a strut diameter in (0, a = {settings.size:g}], got {args.hubs!r}")
@@ -213,7 +213,7 @@ def resolve_fabrication(args, settings):
 
 def grow(args) -> int:
     from . import outputs
-    from .core.errors import SettingsError
+    from .core.model.errors import SettingsError
 
     try:
         name, settings = resolve_settings(args)
@@ -261,10 +261,10 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
     the patch and the seam map (symmetry.welded_topology).  With ``fabrication``
     (core.fabrication.FabricationSettings) the patch and the module are written as rationalized,
     with the parts' files beside them.  Returns the report and the Simulation (for a render)."""
-    from .core import io
-    from .core.simulation import HISTORY_COLUMNS, Simulation
-    from .core.errors import LimitExceeded, SolverDiverged, TopologyError
-    from .core.symmetry import welded_topology
+    from .core.product import io
+    from .core.product.simulation import HISTORY_COLUMNS, Simulation
+    from .core.model.errors import LimitExceeded, SolverDiverged, TopologyError
+    from .core.product.symmetry import welded_topology
 
     sim = Simulation(settings)
     levels = len(sim.lengths)
@@ -287,13 +287,13 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
     kit = None
     extra = {}
     if fabrication is not None:
-        from .core.fabrication import make_kit
-        from .core.fabrication.export import write_parts
+        from .core.product.fabrication import make_kit
+        from .core.product.fabrication.export import write_parts
 
         kit = make_kit(sim, fabrication)
         ring_set = None
         if rings:
-            from .core.fabrication.rings import make_rings
+            from .core.product.fabrication.rings import make_rings
 
             ring_set = make_rings(kit)
         started_export = time.perf_counter()
@@ -355,7 +355,7 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
 
 def _write_mesh(path: Path, fmt: str, vertices, faces, comment: str, table=None, counts=None) -> None:
     """One mesh file; above SIZE_NOTICE bytes its size is said first (exact for a PLY, estimated for an OBJ)."""
-    from .core.io import mesh_bytes, write_mesh
+    from .core.product.io import mesh_bytes, write_mesh
 
     n, f = counts if counts is not None else (len(vertices), len(faces))
     size = mesh_bytes(fmt, n, f, comment)
@@ -369,7 +369,7 @@ def _write_mesh(path: Path, fmt: str, vertices, faces, comment: str, table=None,
 
 def _write_welded(path: Path, fmt: str, sim, state, counts, comment: str) -> None:
     """The welded module or lattice, streamed copy by copy."""
-    from .core.symmetry import WeldedBlocks
+    from .core.product.symmetry import WeldedBlocks
 
     blocks = WeldedBlocks(sim.cell, state, sim.size, counts)
     table, vertices = blocks.coordinate_blocks()

@@ -43,7 +43,7 @@ def render_grown(sim, path: Path, engine: str, resolution: tuple[int, int], samp
         stored_state = sys.modules[MODULE + ".operators.stored_state"]
         presentation = sys.modules[MODULE + ".operators.presentation"]
         stack = sys.modules[MODULE + ".operators.stack"]
-        errors = sys.modules[MODULE + ".core.errors"]
+        errors = sys.modules[MODULE + ".core.model.errors"]
         assert ext is not None
         bpy.ops.tpms.add_surface(cell=sim.settings.cell.upper(), mode=sim.settings.mode.upper())
         obj = bpy.context.active_object
@@ -55,7 +55,7 @@ def render_grown(sim, path: Path, engine: str, resolution: tuple[int, int], samp
         props.lattice_x, props.lattice_y, props.lattice_z = counts
         props.use_solidify, props.thickness = thickness > 0, thickness
         # the grown state becomes the surface's (as if grown in Blender)
-        engine_sim = ext.core.simulation.Simulation.from_snapshot(
+        engine_sim = ext.core.product.simulation.Simulation.from_snapshot(
             props_settings.settings_from_props(props), sim.snapshot())
         registry.remember(registry.ensure_uid(obj), engine_sim)
         registry.write(obj, engine_sim, force_topology=True)
@@ -65,7 +65,7 @@ def render_grown(sim, path: Path, engine: str, resolution: tuple[int, int], samp
             written = presentation.render_presentation(bpy.context, obj, str(path), engine.upper(), resolution,
                                                        samples, struts)
         except errors.SettingsError as exc:
-            from .core.errors import SettingsError
+            from .core.model.errors import SettingsError
 
             raise SettingsError(str(exc)) from None
         return Path(written)

@@ -8,10 +8,10 @@ fractions of the cell size ``a`` (L/a); the cell size itself is a scene distance
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
-from .core.cells import available_cells, load_cell
-from .core.settings import DEFAULT_MODE
+from .core.model.cells import available_cells, load_cell
+from .core.model.settings import DEFAULT_MODE
 
-# every cell the engine has, from its data (core/cells/ and TPMS_DATA)
+# every cell the engine has, from its data (core/model/cells/ and TPMS_DATA)
 CELL_ITEMS = [(name, load_cell(name).title, f"{load_cell(name).title}: grown in its kaleidoscopic cell, "
                f"{load_cell(name).group_order} copies per module") for name in available_cells()]
 MODE_ITEMS = [

@@ -40,8 +40,8 @@ def enable():
 
 
 def synthetic_state(ext, n_side: int, size: float):
-    cells = sys.modules[MODULE + ".core.cells"]
-    state_mod = sys.modules[MODULE + ".core.state"]
+    cells = sys.modules[MODULE + ".core.model.cells"]
+    state_mod = sys.modules[MODULE + ".core.model.state"]
     cell = cells.load_cell("P")
     y, z = np.meshgrid(np.linspace(0, 0.25, n_side), np.linspace(0.25, 0.5, n_side), indexing="ij")
     pos = np.stack([np.full(y.size, 0.25), y.ravel(), z.ravel()], axis=1)

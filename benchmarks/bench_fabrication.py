@@ -23,12 +23,12 @@ QUICK = "--quick" in sys.argv
 CASE = r'''
 import json, resource, sys, tempfile, time
 from pathlib import Path
-from tpms_grower.core.fabrication import FabricationSettings, half_turn_unfold, make_kit, reference_surface
-from tpms_grower.core.fabrication.export import write_parts
-from tpms_grower.core.fabrication.joints import JOINT_TOLERANCES_DEG, full_stars, joint_types
-from tpms_grower.core.fabrication.standard_lengths import rationalize, solved_part
-from tpms_grower.core.settings import load_preset
-from tpms_grower.core.simulation import Simulation
+from tpms_grower.core.product.fabrication import FabricationSettings, half_turn_unfold, make_kit, reference_surface
+from tpms_grower.core.product.fabrication.export import write_parts
+from tpms_grower.core.product.fabrication.joints import JOINT_TOLERANCES_DEG, full_stars, joint_types
+from tpms_grower.core.product.fabrication.standard_lengths import rationalize, solved_part
+from tpms_grower.core.model.settings import load_preset
+from tpms_grower.core.product.simulation import Simulation
 
 preset, k, coverage, starts, repeat = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
 sim = Simulation(load_preset(preset)[1])

@@ -95,7 +95,7 @@ def evolver_run(datafile="p96.fe", commands="run_p96_l5.cmd", exact=P_EXACT, doc
 
 def settings_for(preset: str, target: float | None = None):
     """A preset's own settings, with only the target length changed (as ``grow --preset --length``)."""
-    from tpms_grower.core.settings import load_preset
+    from tpms_grower.core.model.settings import load_preset
 
     settings = load_preset(preset)[1]
     return settings if target is None else settings.with_target(target)
@@ -107,7 +107,7 @@ def grow(preset: str, target: float | None = None, repeats: int = 3, **changes):
     loaded machine."""
     from dataclasses import replace
 
-    from tpms_grower.core.simulation import Simulation
+    from tpms_grower.core.product.simulation import Simulation
 
     settings = replace(settings_for(preset, target), **changes)
     wall = cpu = np.inf
@@ -121,8 +121,8 @@ def grow(preset: str, target: float | None = None, repeats: int = 3, **changes):
     return sim, wall, cpu
 
 
-GROW_ONLY = ("import sys; from tpms_grower.core.settings import load_preset; "
-             "from tpms_grower.core.simulation import Simulation; "
+GROW_ONLY = ("import sys; from tpms_grower.core.model.settings import load_preset; "
+             "from tpms_grower.core.product.simulation import Simulation; "
              "s = Simulation(load_preset(sys.argv[2] if len(sys.argv) > 2 else 'P')[1].with_target(float(sys.argv[1]))); "
              "s.run(); assert s.engine.converged")
 
@@ -271,7 +271,7 @@ def reach_in_process_table(presets=("P", "P-fast", "D", "D-fast")):
     Evolver's levels 4-6 the largest L/a (fewest particles) of a few around the h^2 estimate whose converged
     error is at most Evolver's, our best wall and CPU seconds against Evolver's clock (issue 14's in-process
     target: at most 0.15)."""
-    from tpms_grower.core.cells import load_cell
+    from tpms_grower.core.model.cells import load_cell
 
     print("### In process: time to Evolver's levels 4-6 (P: p96.fe with run_p96b.cmd; D: d48.fe with run_d48.cmd)\n")
     print("| preset | Evolver level | its error | its clock s | our L/a | particles | our error | our seconds, wall / CPU "
@@ -325,8 +325,8 @@ def presets_table():
 
 
 def per_iteration_table():
-    from tpms_grower.core.remesh import relax_tangential, remesh_pass
-    from tpms_grower.core.shape import AreaNewton, newton_step
+    from tpms_grower.core.soap.remesh import relax_tangential, remesh_pass
+    from tpms_grower.core.soap.shape import AreaNewton, newton_step
 
     print("### Cost per iteration (Schwarz P, the solved half of the patch)\n")
     print("| particles (patch) | Newton iteration, refactor ms | Newton iteration, reused factor ms | "
@@ -368,8 +368,8 @@ def ordering_table():
     import scipy.sparse as sp
     from scipy.sparse.linalg import splu
 
-    from tpms_grower.core.ordering import nested_dissection
-    from tpms_grower.core.shape import DISSECTION_FROM, AreaNewton
+    from tpms_grower.core.soap.ordering import nested_dissection
+    from tpms_grower.core.soap.shape import DISSECTION_FROM, AreaNewton
 
     print(f"### The factorization's ordering by size (P's final Hessian; shape.py dissects from {DISSECTION_FROM} "
           f"dofs)\n")
@@ -440,8 +440,8 @@ def sizing_table():
     print()
 
 
-BIG = ("import resource, sys, time; from tpms_grower.core.settings import load_preset; "
-       "from tpms_grower.core.simulation import Simulation; t = time.perf_counter(); "
+BIG = ("import resource, sys, time; from tpms_grower.core.model.settings import load_preset; "
+       "from tpms_grower.core.product.simulation import Simulation; t = time.perf_counter(); "
        "s = Simulation(load_preset('P')[1].with_target(float(sys.argv[1]))); s.run(); t = time.perf_counter() - t; "
        "m = s.metrics(); print(m['particles'], t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "
        "m['converged'], m['area_error'], m['iterations'], m['length_cv'], m['half_turn_residual'])")

@@ -10,10 +10,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from tpms_grower.core.thesis import grow_pass
-from tpms_grower.core.settings import load_preset
-from tpms_grower.core.simulation import Simulation
-from tpms_grower.core.topology import check_disk
+from tpms_grower.core.thesis.engine import grow_pass
+from tpms_grower.core.model.settings import load_preset
+from tpms_grower.core.product.simulation import Simulation
+from tpms_grower.core.model.disk import check_disk
 
 
 def best_of(fn, repeat):

@@ -13,10 +13,10 @@ from pathlib import Path
 os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp())
 import bpy  # noqa: E402
 
-from tpms_grower.core.io import read_obj  # noqa: E402
-from tpms_grower.core.settings import load_preset  # noqa: E402
-from tpms_grower.core.simulation import Simulation  # noqa: E402
-from tpms_grower.core.symmetry import reflect  # noqa: E402
+from tpms_grower.core.product.io import read_obj  # noqa: E402
+from tpms_grower.core.model.settings import load_preset  # noqa: E402
+from tpms_grower.core.product.simulation import Simulation  # noqa: E402
+from tpms_grower.core.product.symmetry import reflect  # noqa: E402
 
 
 def d_lattice():

@@ -5,8 +5,8 @@ from __future__ import annotations
 import bpy
 from bpy.props import EnumProperty, FloatProperty
 
-from ..core.errors import GROWTH_ERRORS
-from ..core.settings import DEFAULT_MODE, Settings, check_cell_and_mode, load_preset, preset_for
+from ..core.model.errors import GROWTH_ERRORS
+from ..core.model.settings import DEFAULT_MODE, Settings, check_cell_and_mode, load_preset, preset_for
 from ..properties import CELL_ITEMS, DISPLAY_ITEMS, MODE_ITEMS
 from . import registry, stack
 from .props_settings import apply_settings, applying, remember_exact, settings_from_props

@@ -15,10 +15,10 @@ import bpy
 import numpy as np
 from bpy.props import EnumProperty
 
-from ..core.cells import load_cell
-from ..core.errors import GROWTH_ERRORS, SettingsError
-from ..core.structure import StructureMesh, structure_mesh
-from ..core.symmetry import reflect
+from ..core.model.cells import load_cell
+from ..core.model.errors import GROWTH_ERRORS, SettingsError
+from ..core.product.structure import StructureMesh, structure_mesh
+from ..core.product.symmetry import reflect
 from . import registry, stack
 from .display import available_memory
 from .mesh_sync import plain_mesh_attributes, write_structure

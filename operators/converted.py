@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import bpy
 
-from ..core.errors import GROWTH_ERRORS
-from ..core.simulation import Simulation
-from ..core.structure import patch_mesh
+from ..core.model.errors import GROWTH_ERRORS
+from ..core.product.simulation import Simulation
+from ..core.product.structure import patch_mesh
 from . import registry, stack
 from .bake import bake_objects, plain_mesh
 from .props_settings import settings_from_props

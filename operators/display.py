@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import os
 
-from ..core.cells import load_cell
+from ..core.model.cells import load_cell
 
 # Faces above which a display level falls back to the next smaller one.
 VIEW_FACE_LIMIT = {False: 8_000_000, True: 2_000_000}  # live instances, welded (realized) geometry

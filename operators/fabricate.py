@@ -19,10 +19,10 @@ import bpy
 import numpy as np
 from bpy.props import FloatProperty, IntProperty, StringProperty
 
-from ..core.errors import GROWTH_ERRORS, SettingsError
-from ..core.fabrication import FabricationSettings, make_kit
-from ..core.fabrication.export import SPECIAL, class_names, strut_table, write_parts
-from ..core.structure import triangle_mesh
+from ..core.model.errors import GROWTH_ERRORS, SettingsError
+from ..core.product.fabrication import FabricationSettings, make_kit
+from ..core.product.fabrication.export import SPECIAL, class_names, strut_table, write_parts
+from ..core.product.structure import triangle_mesh
 from . import cache, registry
 from .bake import face_cap, plain_mesh
 from .props_settings import settings_from_props
@@ -132,7 +132,7 @@ class TPMS_OT_export_parts(SurfaceOperator, bpy.types.Operator):
             kit, message = surface_kit(obj)
             ring_set = None
             if self.rings:
-                from ..core.fabrication.rings import make_rings
+                from ..core.product.fabrication.rings import make_rings
 
                 ring_set = make_rings(kit)
             if not 0 <= self.hub_diameter <= kit.size:

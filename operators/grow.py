@@ -20,8 +20,8 @@ import time
 import bpy
 from bpy.props import BoolProperty, IntProperty
 
-from ..core.errors import GROWTH_ERRORS, SettingsError
-from ..core.simulation import Simulation
+from ..core.model.errors import GROWTH_ERRORS, SettingsError
+from ..core.product.simulation import Simulation
 from . import cache, registry, stack
 from .bake import record_stage
 from .converted import repair_converted

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.shell import SIDE_RIM
-from ..core.structure import StructureMesh
-from ..core.symmetry import seam_normals, seam_vertex_mask
+from ..core.product.shell import SIDE_RIM
+from ..core.product.structure import StructureMesh
+from ..core.product.symmetry import seam_normals, seam_vertex_mask
 from .compat import FREE_NORMALS
 
 

@@ -13,8 +13,8 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from ..core.simulation import HISTORY_COLUMNS
-from ..core.mesh import edge_lengths
+from ..core.product.simulation import HISTORY_COLUMNS
+from ..core.model.mesh import edge_lengths
 from .registry import ensure_uid
 
 WIDTH, HEIGHT = 192, 96

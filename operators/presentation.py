@@ -18,8 +18,8 @@ import numpy as np
 from bpy.props import BoolProperty, EnumProperty, IntProperty, IntVectorProperty, StringProperty
 from mathutils import Matrix, Vector
 
-from ..core.symmetry import symmetry_group
-from ..core.errors import SettingsError
+from ..core.product.symmetry import symmetry_group
+from ..core.model.errors import SettingsError
 from . import registry, stack
 from .compat import eevee_engine, set_modifier_input
 from .display import render_memory_message
@@ -134,7 +134,7 @@ def _light(scene, name, kind, energy, location, target, size=None):
 
 def _struts(scene, obj, sim, radius: float):
     """The struts of what is displayed as tubes: an edge mesh turned into curves with a round profile."""
-    from ..core.structure import structure_mesh
+    from ..core.product.structure import structure_mesh
     from .mesh_sync import write_structure
 
     props = obj.tpms
@@ -294,7 +294,7 @@ def render_presentation(context, obj, filepath: str, engine: str = "CYCLES", res
 
 
 def _mean_edge(sim) -> float:
-    from ..core.mesh import edge_lengths
+    from ..core.model.mesh import edge_lengths
 
     return float(edge_lengths(sim.state.positions, sim.state.springs).mean()) if len(sim.state.springs) else 1.0
 

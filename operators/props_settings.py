@@ -15,8 +15,8 @@ from dataclasses import fields
 import bpy
 import numpy as np
 
-from ..core.errors import SettingsError
-from ..core.settings import Settings, check_cell_and_mode, parse_preset_text
+from ..core.model.errors import SettingsError
+from ..core.model.settings import Settings, check_cell_and_mode, parse_preset_text
 
 
 def _floats(text: str, what: str) -> tuple[float, ...]:
@@ -76,7 +76,7 @@ def applying():
 def mode_changed(obj) -> None:
     """The user switched the mode: that mode's default preset for the cell, keeping the cell size,
     the display and the lattice (``Object.tpms.mode``'s update)."""
-    from ..core.settings import load_preset, preset_for
+    from ..core.model.settings import load_preset, preset_for
 
     props = obj.tpms
     if _applying or not props.is_surface:

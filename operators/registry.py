@@ -13,10 +13,10 @@ import uuid
 import bpy
 import numpy as np
 
-from ..core.errors import SettingsError
-from ..core.settings import Settings
-from ..core.simulation import Simulation
-from ..core.state import STATE_ARRAYS
+from ..core.model.errors import SettingsError
+from ..core.model.settings import Settings
+from ..core.product.simulation import Simulation
+from ..core.model.state import STATE_ARRAYS
 from . import cache
 from .display import needs_seam_normals
 from .mesh_sync import read_net, read_positions, topology_matches, write_mesh

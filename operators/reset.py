@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import bpy
 
-from ..core.errors import GROWTH_ERRORS
+from ..core.model.errors import GROWTH_ERRORS
 from . import registry
 from .grow import RUNNING
 from .props_settings import settings_from_props

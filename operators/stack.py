@@ -51,8 +51,8 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from ..core.cells import load_cell
-from ..core.symmetry import copy_orientation, symmetry_group
+from ..core.model.cells import load_cell
+from ..core.product.symmetry import copy_orientation, symmetry_group
 from . import registry, thickness, weld
 from .compat import FREE_NORMALS, modifier_input, set_modifier_input
 from .display import effective_display

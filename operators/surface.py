@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from ..core.settings import Settings
-from ..core.simulation import Simulation
+from ..core.model.settings import Settings
+from ..core.product.simulation import Simulation
 from . import plots, stack
 
 
@@ -42,7 +42,7 @@ def figures(sim: Simulation) -> str:
 
 def stored_status(obj) -> str:
     """The status line of a surface from its stored state alone (a reopened file); "" when it has none."""
-    from ..core.simulation import HISTORY_COLUMNS
+    from ..core.product.simulation import HISTORY_COLUMNS
     from .stored_state import StoredStateError, stored_snapshot
 
     try:

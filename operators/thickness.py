@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.mesh import triangle_cross
-from ..core.shell import SIDE_RIM, open_copies, patch_rims, shell_patch, thickness_bound
+from ..core.model.mesh import triangle_cross
+from ..core.product.shell import SIDE_RIM, open_copies, patch_rims, shell_patch, thickness_bound
 from . import cache, registry
-from ..core.symmetry import seam_normals, symmetry_group
+from ..core.product.symmetry import seam_normals, symmetry_group
 from .mesh_sync import set_normals
 from .weld import helper_object
 

@@ -36,9 +36,9 @@ def _same(entry, state, counts, thick) -> bool:
 
 def update_welded(uid: str, sim, counts: tuple[int, int, int], thickness: float = 0.0) -> bpy.types.Object:
     """The helper object with the welded module/lattice (a solid with ``thickness`` > 0) of the current state."""
-    from ..core.shell import copy_signs
-    from ..core.structure import structure_mesh
-    from ..core.symmetry import reflect, seam_normals, symmetry_group
+    from ..core.product.shell import copy_signs
+    from ..core.product.structure import structure_mesh
+    from ..core.product.symmetry import reflect, seam_normals, symmetry_group
     from .mesh_sync import plain_mesh_attributes, write_structure
 
     obj = helper_object(uid)

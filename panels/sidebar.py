@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import bpy
 
-from ..core import estimate
-from ..core.settings import MODE_FIELDS
-from ..core.errors import SettingsError
-from ..core.settings import mode_unavailable
+from ..core.model import estimate
+from ..core.model.settings import MODE_FIELDS
+from ..core.model.errors import SettingsError
+from ..core.model.settings import mode_unavailable
 from ..operators import plots, registry, thickness
 from ..operators.grow import running_session
 from ..operators.props_settings import settings_from_props

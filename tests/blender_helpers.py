@@ -16,8 +16,8 @@ MODULE = f"bl_ext.{REPO}.tpms_grower"
 
 def iterations_to_level(preset: str, levels: int) -> int:
     """How many iterations the preset's growth takes to finish its first ``levels`` levels."""
-    from tpms_grower.core.settings import load_preset
-    from tpms_grower.core.simulation import Simulation
+    from tpms_grower.core.model.settings import load_preset
+    from tpms_grower.core.product.simulation import Simulation
 
     sim = Simulation(load_preset(preset)[1])
     while sim.level < levels:

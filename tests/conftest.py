@@ -7,8 +7,8 @@ os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="tpms-blender-use
 import numpy as np
 import pytest
 
-from tpms_grower.core.settings import load_preset
-from tpms_grower.core.simulation import Simulation
+from tpms_grower.core.model.settings import load_preset
+from tpms_grower.core.product.simulation import Simulation
 
 THESIS_TABLE = [(150, 5, 8), (90, 10, 19), (60, 14, 29), (40, 30, 71), (25, 55, 138), (20, 79, 205)]
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from tpms_grower.core.simulation import Simulation
+from tpms_grower.core.product.simulation import Simulation
 
 # Neovius's settings sized by the curvature (core/sizing.py), as its presets were before they took
 # curvature-line grids: the sizing tests' net, and the grid tests' comparison

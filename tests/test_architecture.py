@@ -1,5 +1,6 @@
-"""The package's layering, read from its source: no import cycle, core on numpy/scipy/stdlib only,
-nothing below the panels imports them; and a cell added by data alone."""
+"""The package's layering, read from its source: no import cycle, core on numpy/scipy/stdlib only, core's
+layers (model, engines, product) importing only downwards, nothing below the panels imports them; and a
+cell added by data alone."""
 
 import ast
 import json
@@ -23,7 +24,7 @@ def module_name(path: Path) -> str:
 def package_modules() -> dict[str, Path]:
     files = [ROOT / "__init__.py", ROOT / "__main__.py", ROOT / "cli.py", ROOT / "properties.py"]
     for layer in LAYERS:
-        files += sorted((ROOT / layer).glob("*.py"))
+        files += sorted((ROOT / layer).rglob("*.py"))
     return {module_name(p): p for p in files}
 
 
@@ -89,6 +90,25 @@ def test_core_imports_only_numpy_scipy_and_the_standard_library():
     assert offenders == []
 
 
+# core's layers (each folder's README): what each may import besides itself
+CORE_LAYERS = {"model": set(), "soap": {"model"}, "thesis": {"model"}, "product": {"model", "soap", "thesis"}}
+
+
+def core_layer(name: str) -> str | None:
+    parts = name.split(".")
+    return parts[2] if len(parts) > 2 and parts[1] == "core" else None
+
+
+def test_core_layers_import_only_downwards():
+    modules = package_modules()
+    layered = [name for name in modules if core_layer(name)]
+    assert {core_layer(name) for name in layered} == set(CORE_LAYERS)  # every module is in a layer
+    assert [name for name in modules if name.startswith(f"{PACKAGE}.core.") and not core_layer(name) in CORE_LAYERS] == []
+    offenders = [f"{name}: {m}" for name in layered for m in imports_of(name, modules[name], modules)[0]
+                 if core_layer(m) not in CORE_LAYERS[core_layer(name)] | {core_layer(name)}]
+    assert offenders == []
+
+
 def test_nothing_below_the_panels_imports_them():
     modules = package_modules()
     offenders = [f"{name}: {m}" for name, path in modules.items()
@@ -101,7 +121,7 @@ def test_the_walk_sees_the_imports_it_checks():
     # a module of each kind of import statement, so that a broken walk cannot pass the tests above
     modules = package_modules()
     inside, outside = imports_of(f"{PACKAGE}.operators.grow", ROOT / "operators/grow.py", modules)
-    assert {f"{PACKAGE}.core.simulation", f"{PACKAGE}.operators.registry", f"{PACKAGE}.operators.surface"} <= inside
+    assert {f"{PACKAGE}.core.product.simulation", f"{PACKAGE}.operators.registry", f"{PACKAGE}.operators.surface"} <= inside
     assert "bpy" in outside
     inside, _ = imports_of(f"{PACKAGE}.panels.sidebar", ROOT / "panels/sidebar.py", modules)
     assert f"{PACKAGE}.operators.registry" in inside
@@ -110,7 +130,7 @@ def test_the_walk_sees_the_imports_it_checks():
 # --- a cell added by data alone ---------------------------------------------------------------------
 def data_folder_with_a_new_cell(tmp_path: Path) -> Path:
     """A TPMS_DATA folder with the cell "Q" (P's geometry under another name) and its soap preset."""
-    cell = json.loads((ROOT / "core/cells/P.json").read_text())
+    cell = json.loads((ROOT / "core/model/cells/P.json").read_text())
     cell.update(name="Q", title="Test cell Q")
     (tmp_path / "cells").mkdir(parents=True)
     (tmp_path / "cells/Q.json").write_text(json.dumps(cell))

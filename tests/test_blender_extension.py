@@ -102,18 +102,18 @@ def test_grow_keeps_every_constraint_and_the_stack_has_exact_face_counts(scene, 
     assert evaluated_faces(obj) == 48 * T * 6
     obj.tpms.weld = True  # realized and welded at the seams
     faces, verts = realized_faces(obj)
-    lattice = ext("core.symmetry").reflect(sim.cell, sim.state, a, (2, 3, 1))
+    lattice = ext("core.product.symmetry").reflect(sim.cell, sim.state, a, (2, 3, 1))
     assert faces == 48 * T * 6 and verts == len(lattice.vertices)
     obj.tpms.display = 'MODULE'
     faces, verts = realized_faces(obj)
-    module = ext("core.symmetry").reflect(sim.cell, sim.state, a)
+    module = ext("core.product.symmetry").reflect(sim.cell, sim.state, a)
     assert faces == 48 * T and verts == len(module.vertices)  # every seam closed, nothing else merged
     # the welded view follows the growth tick by tick
     for steps in (1, 40):
         bpy.ops.tpms.grow(steps=steps)
         sim = registry.cached(obj)
         st = sim.state
-        module = ext("core.symmetry").reflect(sim.cell, st, a)
+        module = ext("core.product.symmetry").reflect(sim.cell, st, a)
         assert np.abs(evaluated_positions(obj) - module.vertices).max() < 1e-6 * a
 
 
@@ -125,20 +125,20 @@ def test_welded_module_is_consistently_oriented_and_live_normals_match_across_se
     faces = np.empty(3 * len(mesh.polygons), np.int32)
     mesh.attributes[".corner_vert"].data.foreach_get("value", faces)
     obj.evaluated_get(dg).to_mesh_clear()
-    from tpms_grower.core.mesh import edge_incidence
+    from tpms_grower.core.model.mesh import edge_incidence
 
     assert not edge_incidence(faces.reshape(-1, 3))[2]
     assert "custom_normal" not in obj.data.attributes  # welded: Blender's own normals are smooth
     obj.tpms.weld = False
     # live: the patch's normals are the average of every copy's at the seams, in each mirror plane
     sim = ext("operators.registry").cached(obj)
-    normals = ext("core.symmetry").seam_normals(sim.cell, sim.state)
+    normals = ext("core.product.symmetry").seam_normals(sim.cell, sim.state)
     corner = np.empty(len(obj.data.loops) * 3, np.float32)
     obj.data.corner_normals.foreach_get("vector", corner)  # what Blender shades the patch with
     corner = corner.reshape(-1, 3)
     corner_vert = np.array([lp.vertex_index for lp in obj.data.loops])
     for s, (kind, element) in enumerate(sim.cell.generator_fixed):
-        on = ext("core.symmetry").fixed_vertex_mask(sim.cell, sim.state.on_faces, sim.state.on_segments, s)
+        on = ext("core.product.symmetry").fixed_vertex_mask(sim.cell, sim.state.on_faces, sim.state.on_segments, s)
         assert np.abs(normals[on] @ sim.cell.face_normals[element]).max() < 1e-9
         seam_corners = on[corner_vert]
         assert seam_corners.any()
@@ -154,7 +154,7 @@ def test_the_stack_works_in_the_objects_own_space(scene):
     placed = [np.array(inst.matrix_world) for inst in dg.object_instances
               if inst.is_instance and inst.parent is not None and inst.parent.original == obj]
     assert len(placed) == 48
-    group = ext("core.symmetry").symmetry_group(ext("core.cells").load_cell("P"))
+    group = ext("core.product.symmetry").symmetry_group(ext("core.model.cells").load_cell("P"))
     expected = sorted(tuple(np.round(m[:3, 3] * a + (5.0, -3.0, 2.0), 5)) for m in group.matrices)
     assert sorted(tuple(np.round(m[:3, 3], 5)) for m in placed) == expected
     obj.tpms.weld = True
@@ -185,7 +185,7 @@ def test_save_mid_growth_reopen_and_grow_on_is_bit_identical(scene, tmp_path, mo
     resumed = ext("operators.registry").cached(obj)
 
     bpy.ops.wm.read_homefile(use_empty=True)
-    straight = ext("core.simulation").Simulation(resumed.settings)
+    straight = ext("core.product.simulation").Simulation(resumed.settings)
     straight.step(first + then)
     assert resumed.iteration == straight.iteration == first + then
     for name, arr in straight.snapshot().items():
@@ -223,7 +223,7 @@ def test_a_hand_edited_mesh_is_detected_on_load(scene, tmp_path):
     try:
         _, message = registry.load_simulation(obj, props_settings.settings_from_props(obj.tpms))
         assert "edited by hand" in message
-    except ext("core.errors").SettingsError as exc:
+    except ext("core.model.errors").SettingsError as exc:
         assert "Reset" in str(exc)
 
 
@@ -383,7 +383,7 @@ def test_every_property_has_a_tooltip_with_what_it_does():
 
 
 def test_add_menu_adds_every_cell_of_the_engine(scene):
-    assert ext("core.cells").available_cells() == ["BATWING", "D", "NEOVIUS", "P"]
+    assert ext("core.model.cells").available_cells() == ["BATWING", "D", "NEOVIUS", "P"]
     obj = add_surface(cell="D")
     assert bpy.ops.tpms.grow(steps=200) == {'FINISHED'}
     assert len(obj.data.vertices) > 5

@@ -116,7 +116,7 @@ def test_bake_makes_tubes_with_one_material_per_class(scene):
     index = np.empty(len(mesh.polygons), np.int32)
     mesh.polygons.foreach_get("material_index", index)
     kit, _ = ext("operators.fabricate").surface_kit(obj)
-    cls = ext("core.fabrication.export").strut_table(kit)[0]
+    cls = ext("core.product.fabrication.export").strut_table(kit)[0]
     expected = np.where(cls < 0, 4, cls)
     assert np.array_equal(np.bincount(index, minlength=5), 2 * sides * np.bincount(expected, minlength=5))
     assert len(tubes.modifiers) == 0 and not tubes.tpms.is_surface

@@ -37,7 +37,7 @@ def test_grows_and_its_stack_has_exact_face_counts(scene, cell):
     assert evaluated_faces(obj) == 48 * T * 6
     obj.tpms.weld = True
     st = sim.state
-    reflect = ext("core.symmetry").reflect
+    reflect = ext("core.product.symmetry").reflect
     lattice = reflect(sim.cell, st, a, (2, 1, 3))
     assert realized_faces(obj) == (48 * T * 6, len(lattice.vertices))
     obj.tpms.display = 'MODULE'
@@ -71,7 +71,7 @@ def test_save_mid_growth_reopen_and_grow_on_is_bit_identical(scene, tmp_path, ce
     assert bpy.ops.tpms.grow(steps=then) == {'FINISHED'}
     resumed = ext("operators.registry").cached(obj)
     bpy.ops.wm.read_homefile(use_empty=True)
-    straight = ext("core.simulation").Simulation(resumed.settings)
+    straight = ext("core.product.simulation").Simulation(resumed.settings)
     straight.step(first + then)
     assert resumed.iteration == straight.iteration == first + then
     other = resumed.snapshot()
@@ -86,6 +86,6 @@ def test_thesis_mode_is_refused_with_its_reason(scene, cell):
         bpy.ops.tpms.add_surface(cell=cell, mode="THESIS")
     obj = grown(cell, 1)
     obj.tpms.mode = 'THESIS'
-    assert ext("core.settings").mode_unavailable(obj.tpms.cell, "thesis").startswith("the thesis mode")
+    assert ext("core.model.settings").mode_unavailable(obj.tpms.cell, "thesis").startswith("the thesis mode")
     with pytest.raises(RuntimeError, match="not a graph over"):
         bpy.ops.tpms.grow(steps=1)

@@ -20,7 +20,7 @@ def shipped():
 def test_each_shipped_preset_loads_and_grows(scene, name):
     obj = add_surface()
     if "soap" in json.loads((ROOT / "presets" / f"{name}.json").read_text()).get("mode", "").lower() and \
-            "soap" not in ext("core.settings").MODES:
+            "soap" not in ext("core.model.settings").MODES:
         pytest.skip("soap mode not in the engine yet")
     assert bpy.ops.tpms.preset_apply(name=name) == {'FINISHED'}
     assert obj.tpms.size == 2.0  # the scene's cell size is kept
@@ -134,8 +134,8 @@ def test_a_preset_applied_in_blender_gives_exactly_the_engines_settings(scene, n
     from dataclasses import replace
 
     obj = add_surface()
-    settings = ext("core.settings").load_preset(name)[1]
-    if settings.mode not in ext("core.settings").MODES:
+    settings = ext("core.model.settings").load_preset(name)[1]
+    if settings.mode not in ext("core.model.settings").MODES:
         pytest.skip("mode not in the engine yet")
     bpy.ops.tpms.preset_apply(name=name)
     settings_from_props = ext("operators.props_settings").settings_from_props

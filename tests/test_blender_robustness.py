@@ -8,7 +8,7 @@ import pytest
 
 import bpy  # noqa: I001
 from blender_helpers import ROOT, add_surface, ext, extension, scene  # noqa: F401
-from tpms_grower.core.settings import load_preset
+from tpms_grower.core.model.settings import load_preset
 
 
 def grown(steps=300, **kw):

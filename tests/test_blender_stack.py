@@ -151,7 +151,7 @@ def assert_consistently_oriented(obj, co, tris, normals, counts, smooth_seams=Tr
     dots = np.einsum("fk,fck->fc", wind, normals)
     assert dots.min() > 0, f"{int((dots <= 0).any(axis=1).sum())} of {len(tris)} faces wound against their normals"
     # across the seams: merged by distance, every interior edge once each way, every seam closed
-    welded = ext("core.symmetry").reflect(sim.cell, st, a, counts)
+    welded = ext("core.product.symmetry").reflect(sim.cell, st, a, counts)
     faces, count = merged(co, tris, 1e-6 * a)
     assert count == len(welded.vertices), "the merge did not close exactly the module's seams"
     forward, backward = edge_uses(faces)
@@ -194,7 +194,7 @@ def test_the_viewport_instances_are_drawn_wound_with_their_normals_and_across_th
 
 def test_the_operations_carry_the_winding_of_each_copy(scene):
     stack = ext("operators.stack")
-    symmetry, load_cell = ext("core.symmetry"), ext("core.cells").load_cell
+    symmetry, load_cell = ext("core.product.symmetry"), ext("core.model.cells").load_cell
     for cell in ("P", "D", "NEOVIUS", "BATWING"):
         group = symmetry.symmetry_group(load_cell(cell))
         turn, mirror, axes = symmetry.copy_orientation(load_cell(cell))

@@ -100,7 +100,7 @@ def test_switching_mode_applies_the_modes_preset_keeping_size_display_and_lattic
     obj.tpms.size, obj.tpms.display, obj.tpms.lattice_x = 3.5, 'LATTICE', 3
     obj.tpms.mode = 'SOAP'
     settings = ext("operators.props_settings").settings_from_props(obj.tpms)
-    preset = ext("core.settings").load_preset("P")[1]
+    preset = ext("core.model.settings").load_preset("P")[1]
     assert settings.length_levels == preset.length_levels and settings.spacing_rounds == preset.spacing_rounds
     assert (obj.tpms.size, obj.tpms.display, obj.tpms.lattice_x) == (3.5, 'LATTICE', 3)
     assert "preset P applied" in obj.tpms.status

@@ -8,7 +8,7 @@ import pytest
 import bpy  # noqa: I001
 from blender_helpers import Event, Reports, add_surface, evaluated_faces, ext, extension, scene  # noqa: F401
 
-from tpms_grower.core.mesh import edge_incidence, total_area
+from tpms_grower.core.model.mesh import edge_incidence, total_area
 
 
 def grown_p(display="MODULE", cell="P", **props):
@@ -24,7 +24,7 @@ def grown_p(display="MODULE", cell="P", **props):
 def core_counts(obj, counts):
     """(welded faces, open boundary edges) of the welded structure, from core (independent of the stack)."""
     sim = ext("operators.registry").cached(obj)
-    welded = ext("core.symmetry").reflect(sim.cell, sim.state, sim.size, counts)
+    welded = ext("core.product.symmetry").reflect(sim.cell, sim.state, sim.size, counts)
     _, uses, _ = edge_incidence(welded.faces)
     return len(welded.faces), int((uses == 1).sum())
 
@@ -219,7 +219,7 @@ def test_the_thick_render_is_one_closed_solid_wound_outwards_and_smooth_across_s
     wind = winding_normals(co, tris)
     assert np.einsum("fk,fck->fc", wind, normals).min() > 0  # no face wound against its normals
     sim = ext("operators.registry").cached(obj)
-    solid = ext("core.structure").structure_mesh(sim.cell, sim.state, a, counts, 0.02 * a)
+    solid = ext("core.product.structure").structure_mesh(sim.cell, sim.state, a, counts, 0.02 * a)
     faces, count = merged(co, tris, 1e-6 * a)
     assert count == len(solid.vertices)  # the merge closes exactly the baked solid's welds
     forward, backward = edge_uses(faces)

@@ -55,7 +55,7 @@ def test_the_build_writes_four_zips_each_with_exactly_its_wheels_for_both_python
         generated = manifest["build"]["generated"]
         assert generated["platforms"] == [platform]
         assert sorted(generated["wheels"]) == sorted("./" + w for w in wheels)
-        assert "__init__.py" in names and "core/cells/P.json" in names and "presets/P.json" in names
+        assert "__init__.py" in names and "core/model/cells/P.json" in names and "presets/P.json" in names
         assert not any(n.startswith(("tests/", "tools/", "benchmarks/", "docs/", ".venv", ".ci/")) for n in names)
         assert not any("numpy" in n or "__pycache__" in n for n in names)
     # the repository's own manifest lists no wheels: validate and source-folder loading need none

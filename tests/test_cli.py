@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tpms_grower.core.io import read_obj
+from tpms_grower.core.product.io import read_obj
 
 REPORT_KEYS = {"cell", "mode", "preset", "size", "particles", "springs", "triangles", "module_triangles",
                "iterations", "seconds", "area_per_unit_cell", "area_error", "length_cv", "valence_histogram",

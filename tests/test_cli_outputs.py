@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from tpms_grower import cli
-from tpms_grower.core import io
-from tpms_grower.core.metrics import mesh_topology
-from tpms_grower.core.settings import load_preset
-from tpms_grower.core.symmetry import reflect
+from tpms_grower.core.product import io
+from tpms_grower.core.product.metrics import mesh_topology
+from tpms_grower.core.model.settings import load_preset
+from tpms_grower.core.product.symmetry import reflect
 
 from test_io import reference_obj
 
@@ -111,7 +111,7 @@ IMPORTS = ("import os, runpy, sys\n"
            "except SystemExit as exc:\n    assert exc.code == 0, exc.code\n"
            "print(os.environ['OPENBLAS_NUM_THREADS'], os.environ['OMP_NUM_THREADS'], ' '.join(sorted(m for m in sys.modules"
            " if m.startswith(('scipy.spatial', 'scipy.optimize', 'scipy.interpolate', 'scipy.stats', 'bpy',"
-           " 'tpms_grower.core.fabrication', 'tpms_grower.headless')))))")
+           " 'tpms_grower.core.product.fabrication', 'tpms_grower.headless')))))")
 
 
 @pytest.mark.parametrize("threads", [None, "2"])

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from tpms_grower.core.errors import LimitExceeded
-from tpms_grower.core.settings import load_preset
-from tpms_grower.core.simulation import Simulation
+from tpms_grower.core.model.errors import LimitExceeded
+from tpms_grower.core.model.settings import load_preset
+from tpms_grower.core.product.simulation import Simulation
 
 ROOT = Path(__file__).resolve().parents[1]
 THESIS = json.loads((ROOT / "presets/P-thesis-draft.json").read_text())

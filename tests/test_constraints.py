@@ -1,8 +1,8 @@
 import numpy as np
 
-from tpms_grower.core.cells import FACE, FIXED, SEGMENT, load_cell
-from tpms_grower.core.constraints import CellConstraints
-from tpms_grower.core.mesh import closest_on_segment
+from tpms_grower.core.model.cells import FACE, FIXED, SEGMENT, load_cell
+from tpms_grower.core.model.constraints import CellConstraints
+from tpms_grower.core.model.mesh import closest_on_segment
 
 from conftest import cell_inequality_violation
 

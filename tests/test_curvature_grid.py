@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tpms_grower.core.cells import FREE, load_cell
-from tpms_grower.core.curvature_grid import conformal_coordinates, grid_net, grid_patch, locate
-from tpms_grower.core.errors import TopologyError
-from tpms_grower.core.remesh import topology_of
-from tpms_grower.core.settings import load_preset
-from tpms_grower.core.simulation import Simulation
+from tpms_grower.core.model.cells import FREE, load_cell
+from tpms_grower.core.soap.curvature_grid import conformal_coordinates, grid_net, grid_patch, locate
+from tpms_grower.core.model.errors import TopologyError
+from tpms_grower.core.soap.remesh import topology_of
+from tpms_grower.core.model.settings import load_preset
+from tpms_grower.core.product.simulation import Simulation
 
 from run_helpers import SIZED_NEOVIUS, assert_resumes_bit_identically
 
@@ -185,7 +185,7 @@ def test_a_run_resumed_after_a_grid_level_repeats_the_straight_run_bit_for_bit()
 
 # --- refusals -------------------------------------------------------------------------------------
 def test_a_cell_with_a_malformed_curvature_grid_is_refused_in_one_line(tmp_path):
-    cell = json.loads((ROOT / "core/cells/P.json").read_text())
+    cell = json.loads((ROOT / "core/model/cells/P.json").read_text())
     cell.update(name="Q", title="Test cell Q")
     cell["curvature_grid"]["corners"] = [[1, 0], [1, 1], [0, 0.5]]
     (tmp_path / "data/cells").mkdir(parents=True)

@@ -2,9 +2,9 @@
 
 from dataclasses import replace
 
-from tpms_grower.core import estimate
-from tpms_grower.core.settings import load_preset
-from tpms_grower.core.simulation import Simulation
+from tpms_grower.core.model import estimate
+from tpms_grower.core.model.settings import load_preset
+from tpms_grower.core.product.simulation import Simulation
 
 
 def test_the_particle_estimate_is_close_to_a_grown_thesis_run(grown_thesis, thesis_settings):

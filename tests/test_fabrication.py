@@ -10,18 +10,18 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from tpms_grower.core.fabrication import FabricationSettings, make_kit
-from tpms_grower.core.fabrication.classes import coverage_classes, nearest_class
-from tpms_grower.core.fabrication.joints import star_types
-from tpms_grower.core.fabrication.rings import linked, make_rings, pair_figures, ring_classes
-from tpms_grower.core.fabrication.standard_lengths import LengthFit, Reference, reference_distance
-from tpms_grower.core.fabrication.struts import module_struts
-from tpms_grower.core.cells import FACE
-from tpms_grower.core.io import read_obj
-from tpms_grower.core.mesh import edge_incidence
-from tpms_grower.core.settings import load_preset
-from tpms_grower.core.simulation import Simulation
-from tpms_grower.core.symmetry import reflect
+from tpms_grower.core.product.fabrication import FabricationSettings, make_kit
+from tpms_grower.core.product.fabrication.classes import coverage_classes, nearest_class
+from tpms_grower.core.product.fabrication.joints import star_types
+from tpms_grower.core.product.fabrication.rings import linked, make_rings, pair_figures, ring_classes
+from tpms_grower.core.product.fabrication.standard_lengths import LengthFit, Reference, reference_distance
+from tpms_grower.core.product.fabrication.struts import module_struts
+from tpms_grower.core.model.cells import FACE
+from tpms_grower.core.product.io import read_obj
+from tpms_grower.core.model.mesh import edge_incidence
+from tpms_grower.core.model.settings import load_preset
+from tpms_grower.core.product.simulation import Simulation
+from tpms_grower.core.product.symmetry import reflect
 
 
 def run_cli(*args, cwd=None):
@@ -194,7 +194,7 @@ def test_p_build_six_lengths_within_one_percent():
 
 
 def test_bad_fabrication_settings_are_one_line_errors():
-    from tpms_grower.core.errors import SettingsError
+    from tpms_grower.core.model.errors import SettingsError
 
     for kw, text in [({"classes": 0}, "from 1 to 64, got 0"), ({"classes": None, "coverage": 1.5}, "(0, 1]"),
                      ({"classes": None, "coverage": 0.0}, "(0, 1]"), ({"tolerance": 0.0}, "(0, 0.5]"),

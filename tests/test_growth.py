@@ -3,8 +3,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from tpms_grower.core.cells import FACE, FIXED, SEGMENT
-from tpms_grower.core.simulation import Simulation
+from tpms_grower.core.model.cells import FACE, FIXED, SEGMENT
+from tpms_grower.core.product.simulation import Simulation
 
 from conftest import THESIS_TABLE, cell_inequality_violation
 
@@ -90,7 +90,7 @@ THESIS_MULTI_TABLE = {100: (17, 38), 30: (67, 173), 25: (81, 211)}
 
 
 def test_multiple_lengths_follow_the_thesis_within_30_percent():
-    from tpms_grower.core.settings import load_preset
+    from tpms_grower.core.model.settings import load_preset
 
     sim = Simulation(load_preset("P-thesis-multi")[1])
     sim.run()

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from tpms_grower.core import io
+from tpms_grower.core.product import io
 
 
 def reference_obj(vertices, faces, comment):
@@ -19,7 +19,7 @@ def reference_obj(vertices, faces, comment):
 
 @pytest.mark.parametrize("chunk", [io.CHUNK, 7, 1])
 def test_the_obj_writer_is_byte_identical_to_the_plain_one(tmp_path, monkeypatch, grown_thesis, chunk):
-    from tpms_grower.core.symmetry import reflect
+    from tpms_grower.core.product.symmetry import reflect
 
     monkeypatch.setattr(io, "CHUNK", chunk)
     rng = np.random.default_rng(5)

@@ -12,12 +12,12 @@ import pytest
 import scipy.sparse as sp
 from scipy.sparse.linalg import eigsh
 
-from tpms_grower.core.cells import FIXED, load_cell
-from tpms_grower.core.metrics import intersecting_triangle_pairs, mesh_topology
-from tpms_grower.core.errors import SettingsError
-from tpms_grower.core.settings import Settings, load_preset
-from tpms_grower.core.shape import AreaNewton
-from tpms_grower.core.symmetry import reflect
+from tpms_grower.core.model.cells import FIXED, load_cell
+from tpms_grower.core.product.metrics import intersecting_triangle_pairs, mesh_topology
+from tpms_grower.core.model.errors import SettingsError
+from tpms_grower.core.model.settings import Settings, load_preset
+from tpms_grower.core.soap.shape import AreaNewton
+from tpms_grower.core.product.symmetry import reflect
 from test_soap import grown
 
 # cells.md: the corners (units of a), area, topology, index

@@ -23,7 +23,7 @@ def test_core_never_imports_blender_modules():
 
 
 def test_command_line_and_core_run_without_blender():
-    code = ("import sys, tpms_grower.core.simulation, tpms_grower.cli;"
+    code = ("import sys, tpms_grower.core.product.simulation, tpms_grower.cli;"
             "assert not any(m.split('.')[0] in ('bpy', 'bmesh', 'mathutils') for m in sys.modules)")
     subprocess.run([sys.executable, "-c", code], check=True)
 
@@ -46,7 +46,7 @@ def test_blender_extension_tool_validates_and_builds_a_clean_zip(tmp_path):
                              "--output-dir", str(tmp_path)], capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
     names = zipfile.ZipFile(next(tmp_path.glob("*.zip"))).namelist()
-    assert "blender_manifest.toml" in names and "__init__.py" in names and "core/cells/P.json" in names
+    assert "blender_manifest.toml" in names and "__init__.py" in names and "core/model/cells/P.json" in names
     for excluded in (".venv/", "tests/", "benchmarks/", "docs/", ".ci/", "pyproject.toml", "__pycache__", ".git"):
         assert not any(n.startswith(excluded) or f"/{excluded}" in n for n in names), excluded
 

@@ -8,10 +8,10 @@ import pytest
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from tpms_grower.core import shape
-from tpms_grower.core.ordering import nested_dissection
-from tpms_grower.core.settings import load_preset
-from tpms_grower.core.simulation import Simulation
+from tpms_grower.core.soap import shape
+from tpms_grower.core.soap.ordering import nested_dissection
+from tpms_grower.core.model.settings import load_preset
+from tpms_grower.core.product.simulation import Simulation
 
 from run_helpers import assert_resumes_bit_identically
 

@@ -16,7 +16,7 @@ import contextlib, io, json, math, random, signal, sys, time
 from pathlib import Path
 from dataclasses import fields
 from tpms_grower.cli import main
-from tpms_grower.core.settings import BOUNDS, Settings
+from tpms_grower.core.model.settings import BOUNDS, Settings
 
 rng = random.Random(20261216)
 root = Path(sys.argv[1])

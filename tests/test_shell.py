@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from tpms_grower.core.mesh import edge_incidence, total_area, triangle_cross
-from tpms_grower.core.metrics import mesh_topology
-from tpms_grower.core.settings import load_preset
-from tpms_grower.core.shell import open_copies, patch_rims, shell_patch, thickness_bound
-from tpms_grower.core.structure import structure_mesh
-from tpms_grower.core.simulation import Simulation
-from tpms_grower.core.symmetry import reflect
+from tpms_grower.core.model.mesh import edge_incidence, total_area, triangle_cross
+from tpms_grower.core.product.metrics import mesh_topology
+from tpms_grower.core.model.settings import load_preset
+from tpms_grower.core.product.shell import open_copies, patch_rims, shell_patch, thickness_bound
+from tpms_grower.core.product.structure import structure_mesh
+from tpms_grower.core.product.simulation import Simulation
+from tpms_grower.core.product.symmetry import reflect
 
 
 @pytest.fixture(scope="module", params=["P", "D"])
@@ -103,7 +103,7 @@ def test_the_patch_shell_and_its_rims_close_the_patch(grown):
 
 
 def test_the_patch_mesh_has_the_patch_and_its_edges(grown):
-    from tpms_grower.core.structure import patch_mesh
+    from tpms_grower.core.product.structure import patch_mesh
 
     mesh = patch_mesh(grown.state)
     assert np.array_equal(mesh.faces, grown.state.triangles)

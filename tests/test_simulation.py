@@ -5,9 +5,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from tpms_grower.core.settings import load_preset
-from tpms_grower.core.errors import SolverDiverged
-from tpms_grower.core.simulation import Simulation
+from tpms_grower.core.model.settings import load_preset
+from tpms_grower.core.model.errors import SolverDiverged
+from tpms_grower.core.product.simulation import Simulation
 
 
 def test_snapshot_resumes_bit_identically(thesis_settings):
@@ -29,8 +29,8 @@ def test_snapshot_resumes_bit_identically(thesis_settings):
 
 
 def test_same_seed_same_growth_in_two_processes(tmp_path):
-    script = ("import sys, numpy as np; from tpms_grower.core.settings import load_preset;"
-              "from tpms_grower.core.simulation import Simulation;"
+    script = ("import sys, numpy as np; from tpms_grower.core.model.settings import load_preset;"
+              "from tpms_grower.core.product.simulation import Simulation;"
               "s = Simulation(load_preset('P-thesis')[1]); s.run();"
               "np.save(sys.argv[1], s.state.positions)")
     for name in ("one", "two"):
@@ -51,7 +51,7 @@ def test_a_different_seed_grows_a_different_net(thesis_settings, grown_thesis):
 def test_divergence_stops_and_keeps_the_last_state_that_passed_the_disk_check(thesis_settings):
     from dataclasses import replace
 
-    from tpms_grower.core.topology import check_disk
+    from tpms_grower.core.model.disk import check_disk
 
     sim = Simulation(replace(thesis_settings, dt=5.0, k=1e6))  # an exploding step
     with pytest.raises(SolverDiverged, match=r"diverged at iteration \d+; kept the last state that passed the "

@@ -6,12 +6,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from tpms_grower.core.errors import SettingsError
-from tpms_grower.core.mesh import triangle_cross
-from tpms_grower.core.remesh import topology_of
-from tpms_grower.core.settings import load_preset
-from tpms_grower.core.simulation import Simulation
-from tpms_grower.core.sizing import CurvatureSizing, sizing_of
+from tpms_grower.core.model.errors import SettingsError
+from tpms_grower.core.model.mesh import triangle_cross
+from tpms_grower.core.soap.remesh import topology_of
+from tpms_grower.core.model.settings import load_preset
+from tpms_grower.core.product.simulation import Simulation
+from tpms_grower.core.soap.sizing import CurvatureSizing, sizing_of
 
 from run_helpers import SIZED_NEOVIUS
 

@@ -8,15 +8,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from tpms_grower.core.cells import FIXED, FREE, FACE, SEGMENT, load_cell
-from tpms_grower.core.mesh import edge_incidence
-from tpms_grower.core.metrics import mesh_topology
-from tpms_grower.core.settings import load_preset
-from tpms_grower.core.errors import SolverDiverged
-from tpms_grower.core.simulation import Simulation
-from tpms_grower.core.state import seed_state
-from tpms_grower.core.symmetry import group_closure, reflect
-from tpms_grower.core.topology import check_disk, spring_lengths
+from tpms_grower.core.model.cells import FIXED, FREE, FACE, SEGMENT, load_cell
+from tpms_grower.core.model.mesh import edge_incidence
+from tpms_grower.core.product.metrics import mesh_topology
+from tpms_grower.core.model.settings import load_preset
+from tpms_grower.core.model.errors import SolverDiverged
+from tpms_grower.core.product.simulation import Simulation
+from tpms_grower.core.model.state import seed_state
+from tpms_grower.core.product.symmetry import group_closure, reflect
+from tpms_grower.core.model.disk import check_disk, spring_lengths
 
 EXACT_T = 0.350181473514
 SHAPE_KEYS = {"converged", "convergence_criterion", "mean_curvature_rms_a", "mean_curvature_max_a",
@@ -166,7 +166,7 @@ def test_d_lattice_has_no_interior_boundary_edge(soap_runs):
 
 
 def test_the_triangles_stay_well_shaped(soap_runs):
-    from tpms_grower.core.topology import triangle_angles
+    from tpms_grower.core.model.mesh import triangle_angles
 
     for name in ("P", "D", "P-fine", "D-fine", "P-fast", "D-fast"):
         sim = soap_runs[name]
@@ -196,8 +196,8 @@ def test_a_soap_target_length_never_starts_the_schedule_above_the_longest_spring
 def test_a_subdivided_level_splits_every_edge_of_the_level_before_once():
     """subdivided_levels: the level's remeshing is one midpoint subdivision (each triangle into four, the
     old particles where they were), the spacing figures carried over, and Newton converges from it."""
-    from tpms_grower.core.mesh import edge_lengths
-    from tpms_grower.core.remesh import subdivide, topology_of
+    from tpms_grower.core.model.mesh import edge_lengths
+    from tpms_grower.core.soap.remesh import subdivide, topology_of
 
     settings = replace(load_preset("P")[1], subdivided_levels=1, final_spacing_rounds=0, final_relax_iterations=0)
     sim = Simulation(settings)
@@ -255,7 +255,7 @@ def test_ten_times_and_100_iterations_after_convergence_change_nothing(preset):
 def test_a_diverging_solver_stops_and_keeps_the_last_good_state(monkeypatch):
     sim = Simulation(load_preset("P")[1])
     sim.step(8)
-    from tpms_grower.core import shape
+    from tpms_grower.core.soap import shape
 
     solve = shape.AreaNewton.solve
     monkeypatch.setattr(shape.AreaNewton, "solve", lambda self, g: np.full_like(g, np.nan))
@@ -339,7 +339,7 @@ def test_cli_runs_soap_by_default(tmp_path, args, preset):
 
 
 def load_preset_path(name):
-    from tpms_grower.core.settings import PRESET_DIR
+    from tpms_grower.core.model.settings import PRESET_DIR
 
     return PRESET_DIR / f"{name}.json"
 

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from tpms_grower.core.metrics import mesh_topology
-from tpms_grower.core.symmetry import reflect
+from tpms_grower.core.product.metrics import mesh_topology
+from tpms_grower.core.product.symmetry import reflect
 
 
 def reflected(sim, counts=(1, 1, 1)):

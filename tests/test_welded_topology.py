@@ -6,10 +6,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from tpms_grower.core.metrics import mesh_topology
-from tpms_grower.core.settings import load_preset
-from tpms_grower.core.simulation import Simulation
-from tpms_grower.core.symmetry import (copy_classes, fixed_vertex_mask, reflect, symmetry_group,
+from tpms_grower.core.product.metrics import mesh_topology
+from tpms_grower.core.model.settings import load_preset
+from tpms_grower.core.product.simulation import Simulation
+from tpms_grower.core.product.symmetry import (copy_classes, fixed_vertex_mask, reflect, symmetry_group,
                                        welded_topology)
 
 

@@ -162,7 +162,7 @@ def verify(zip_path: Path, platform: str, tool: Path) -> None:
              or any(part.startswith(".") or part == "__pycache__" for part in n.split("/"))]
     if stray:
         raise BuildError(f"{zip_path.name} holds {stray[0]}, which is no part of the product")
-    for needed in ("__init__.py", "blender_manifest.toml", "core/cells/P.json"):
+    for needed in ("__init__.py", "blender_manifest.toml", "core/model/cells/P.json"):
         if needed not in names:
             raise BuildError(f"{zip_path.name} lacks {needed}")
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .state import NetState
+from ..model.state import NetState
 
 
 def scatter_add(n: int, index: np.ndarray, vectors: np.ndarray) -> np.ndarray:

@@ -15,9 +15,9 @@ from functools import lru_cache
 
 import numpy as np
 
-from .cells import Cell, load_cell
-from .mesh import vertex_normals
-from .state import NetState
+from ..model.cells import Cell, load_cell
+from ..model.mesh import vertex_normals
+from ..model.state import NetState
 
 
 @dataclass(frozen=True)
@@ -459,7 +459,7 @@ def welded_topology(cell: Cell, state: NetState, counts=(1, 1, 1), periodic: boo
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    from .mesh import edge_incidence
+    from ..model.mesh import edge_incidence
 
     group = symmetry_group(cell)
     G, V = group.order, state.particle_count

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mesh import triangle_cross
+from ..model.mesh import triangle_cross
 
 # a net of fewer particles (the seed's levels) is sized uniformly; the factors start early and grow in
 # contrast level by level as the curvature gets resolved (starting at a few hundred made one level jump

@@ -15,10 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cells import Cell
-from .mesh import edge_incidence
+from ..model.cells import Cell
+from ..model.mesh import edge_incidence
 from .shell import copy_signs, directed_boundary, thicken, welded_normals
-from .state import NetState
+from ..model.state import NetState
 from .symmetry import WeldedMesh, reflect, symmetry_group
 
 REVERSED = [1, 0, 2]  # the corner edges of a triangle run backwards (v2, v1, v0)

@@ -17,16 +17,16 @@ import time
 
 import numpy as np
 
-from .cells import load_cell
-from .constraints import CellConstraints
-from .engine import UNIT, Event
-from .cells import FACE, FIXED, FREE, SEGMENT
-from .errors import LimitExceeded, SnapshotError, SolverDiverged
+from ..model.cells import load_cell
+from ..model.constraints import CellConstraints
+from ..model.engine import UNIT, Event
+from ..model.cells import FACE, FIXED, FREE, SEGMENT
+from ..model.errors import LimitExceeded, SnapshotError, SolverDiverged
 from .metrics import history_metrics, patch_metrics, shape_metrics
-from .settings import Settings
-from .mesh import edge_lengths, edges_of
-from .state import LENGTH_ARRAYS, STATE_ARRAYS, NetState, element_masks
-from .topology import check_disk
+from ..model.settings import Settings
+from ..model.mesh import edge_lengths, edges_of
+from ..model.state import LENGTH_ARRAYS, STATE_ARRAYS, NetState, element_masks
+from ..model.disk import check_disk
 
 HISTORY_COLUMNS = ("iteration", "level", "ideal_length", "particles", "springs", "triangles",
                    "mean_length_deviation", "length_deviation_spread", "length_cv", "mean_length", "patch_area",
@@ -39,10 +39,10 @@ LOG_EVERY = 100  # iterations between history rows inside a level
 def make_engine(sim: "Simulation"):
     """The engine of the simulation's mode (the settings are validated: the mode is one of MODES)."""
     if sim.settings.mode == "thesis":
-        from .thesis import ThesisEngine
+        from ..thesis.engine import ThesisEngine
 
         return ThesisEngine(sim)
-    from .soap import SoapEngine
+    from ..soap.engine import SoapEngine
 
     return SoapEngine(sim)
 
@@ -201,7 +201,7 @@ class Simulation:
     def from_net(cls, settings: Settings, positions, kind, constraint, triangles) -> "Simulation":
         """A run going on from a net whose saved state is lost: its constraints re-projected
         (:meth:`state_from_net`), at the level whose ideal length its springs' spacing matches best."""
-        from .estimate import MEAN_EDGE
+        from ..model.estimate import MEAN_EDGE
 
         sim = cls(settings)
         state = sim.state_from_net(positions, kind, constraint, triangles)

@@ -26,8 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .cells import FACE, FREE, SEGMENT, Cell
-from .mesh import cross_rows, dot_rows, lowest_bit, total_area, triangle_cross, unique_runs, vertex_normals
+from ..model.cells import FACE, FREE, SEGMENT, Cell
+from ..model.mesh import cross_rows, dot_rows, lowest_bit, total_area, triangle_cross, unique_runs, vertex_normals
 from .ordering import nested_dissection
 
 

@@ -6,11 +6,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cells import Cell
-from .constraints import CellConstraints
-from .mesh import boundary_edge_triangles, edge_incidence, triangle_areas
-from .state import NetState
-from .topology import boundary_spring_mask, spring_lengths
+from ..model.cells import Cell
+from ..model.constraints import CellConstraints
+from ..model.mesh import boundary_edge_triangles, edge_incidence, triangle_areas
+from ..model.state import NetState
+from ..model.disk import boundary_spring_mask, spring_lengths
 
 
 def valence_histogram(state: NetState) -> dict[int, int]:
@@ -51,8 +51,8 @@ def shape_metrics(cell: Cell, constraints: CellConstraints, state: NetState) -> 
     - ``d_t`` (with ``d_t_error``) and ``half_turn_residual`` from the cell's ``corner_check`` (P: d on FV;
       Neovius and the batwing: q1 on OF).
     """
-    from .cells import FACE, SEGMENT
-    from .shape import ElementGeometry, mirror_angles_deg, shape_gradient
+    from ..model.cells import FACE, SEGMENT
+    from ..soap.shape import ElementGeometry, mirror_angles_deg, shape_gradient
 
     size = constraints.size
     geo = ElementGeometry(cell, constraints)

@@ -30,10 +30,10 @@ from functools import partial
 
 import numpy as np
 
-from .cells import FIXED, FREE
+from ..model.cells import FIXED, FREE
 from .sizing import sizing_of
-from .state import Patch
-from .mesh import cross_rows, edge_lengths, sorted_order, triangle_angles, triangle_cross, unique_runs, vertex_normals
+from ..model.state import Patch
+from ..model.mesh import cross_rows, edge_lengths, sorted_order, triangle_angles, triangle_cross, unique_runs, vertex_normals
 
 
 def has_edge(sorted_keys: np.ndarray, n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:

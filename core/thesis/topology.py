@@ -19,27 +19,22 @@ already convex (D) uses the base plane itself.  Then the rules that make it a pa
    never removed, which would leave a hole;
 4. a fold (a triangle whose orientation in the chart is reversed) cannot survive a pass: the
    Delaunay re-triangulates, and the flips of rule 3 only act on convex quadrilaterals.
-   :func:`check_disk` asserts it with the other disk invariants.
+   ``disk.check_disk`` (the model's) asserts it with the other disk invariants.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .cells import FACE, FIXED, FREE, SEGMENT, Cell
-from .errors import TopologyError
-from .mesh import edge_incidence, edges_of, lowest_bit, signed_areas_2d, triangle_angles
-from .state import NetState
+from ..model.cells import FACE, FIXED, FREE, SEGMENT, Cell
+from ..model.errors import TopologyError
+from ..model.disk import chart_coordinates
+from ..model.mesh import edges_of, lowest_bit, signed_areas_2d, triangle_angles
+from ..model.state import NetState
 
 MIN_ANGLE_DEG = 15.0
 
 
-def chart_coordinates(cell: Cell, positions: np.ndarray, size: float) -> np.ndarray:
-    """(n, 2) coordinates of particles in the cell's triangulation chart (see the module's notes)."""
-    if not cell.chart:
-        return np.stack([positions @ cell.base_u, positions @ cell.base_v], axis=1) / size
-    distance = cell.face_offsets - positions @ cell.face_normals.T / size  # >= 0 inside the cell
-    return np.stack([distance[:, f0] / (distance[:, f0] + distance[:, f1]) for f0, f1 in cell.chart], axis=1)
 
 
 def delaunay_patch(cell: Cell, state: NetState, size: float) -> tuple[np.ndarray, np.ndarray]:
@@ -102,50 +97,8 @@ def improve_thin_triangles(cell: Cell, positions: np.ndarray, triangles: np.ndar
     return tris
 
 
-def check_disk(cell: Cell, state: NetState, size: float, chart: bool = True) -> None:
-    """Raise :class:`TopologyError` unless the net is a triangulated disk with its boundary on the cell's faces.
-
-    With ``chart``, also no triangle may be folded in the chart (true right after a topology pass;
-    particles may fold triangles while they move between passes).
-    """
-    tris = state.triangles
-    n = state.particle_count
-    used = np.zeros(n, bool)
-    used[tris.ravel()] = True
-    if not used.all():
-        raise TopologyError(f"{int((~used).sum())} particles are in no triangle")
-    edges, counts, repeated = edge_incidence(tris)
-    if repeated:
-        raise TopologyError("a directed edge is used twice (non-manifold or inconsistent orientation)")
-    if (counts > 2).any():
-        raise TopologyError("a spring is in more than two triangles")
-    if len(edges) != len(state.springs) or not np.array_equal(edges, state.springs):
-        raise TopologyError("the springs are not the edges of the triangles")
-    chi = n - len(edges) + len(tris)
-    if chi != 1:
-        raise TopologyError(f"V - E + F = {chi}, not 1")
-    boundary = edges[counts == 1]
-    common = state.on_faces[boundary[:, 0]] & state.on_faces[boundary[:, 1]]
-    if (common == 0).any():
-        raise TopologyError(f"{int((common == 0).sum())} boundary springs lie on no cell face")
-    degree = np.bincount(boundary.ravel(), minlength=n)
-    if ((degree != 0) & (degree != 2)).any():
-        raise TopologyError("the boundary is not a simple loop")
-    if boundary_loop_count(boundary, n) != 1:
-        raise TopologyError("the boundary is not one loop")
-    if chart and (signed_areas_2d(chart_coordinates(cell, state.positions, size), tris) <= 0).any():
-        raise TopologyError("a triangle is folded in the chart")
 
 
-def boundary_loop_count(boundary_edges: np.ndarray, n: int) -> int:
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    if len(boundary_edges) == 0:
-        return 0
-    g = coo_matrix((np.ones(len(boundary_edges)), (boundary_edges[:, 0], boundary_edges[:, 1])), shape=(n, n))
-    _, labels = connected_components(g, directed=False)
-    return len(np.unique(labels[np.unique(boundary_edges)]))
 
 
 def keep_particles(state: NetState, keep: np.ndarray, triangles: np.ndarray) -> NetState:
@@ -168,15 +121,8 @@ def keep_particles(state: NetState, keep: np.ndarray, triangles: np.ndarray) -> 
     )
 
 
-def spring_lengths(state: NetState) -> np.ndarray:
-    """(e,) the springs' lengths."""
-    d = state.positions[state.springs[:, 1]] - state.positions[state.springs[:, 0]]
-    return np.sqrt(np.einsum("ij,ij->i", d, d))
 
 
-def boundary_spring_mask(state: NetState) -> np.ndarray:
-    """Per spring, True when it is in one triangle (state.springs are the triangles' sorted edges)."""
-    return edge_incidence(state.triangles)[1] == 1
 
 
 def split_constraints(state: NetState, springs: np.ndarray, boundary: np.ndarray, held_segments: int):

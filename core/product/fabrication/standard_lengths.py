@@ -49,8 +49,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..cells import FACE, FREE, SEGMENT
-from ..mesh import cross_rows, dot_rows, total_area, triangle_cross, vertex_normals
+from ...model.cells import FACE, FREE, SEGMENT
+from ...model.mesh import cross_rows, dot_rows, total_area, triangle_cross, vertex_normals
 from .classes import LengthClasses, coverage_classes, nearest_class, weighted_share_within
 
 ROUNDS = 16  # class choices, each with new charts

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..cells import Cell
+from ...model.cells import Cell
 
 JOINT_TOLERANCES_DEG = (1.0, 2.0, 5.0)
 DEFAULT_JOINT_TOLERANCE_DEG = 2.0

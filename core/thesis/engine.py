@@ -16,22 +16,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .cells import FACE, FREE, Cell
-from .constraints import CellConstraints
-from .engine import UNIT, Event
-from .errors import SolverDiverged
+from ..model.cells import FACE, FREE, Cell
+from ..model.constraints import CellConstraints
+from ..model.engine import UNIT, Event
+from ..model.errors import SolverDiverged
 from .forces import forces_for
-from .state import NetState, element_masks, seed_state
-from .topology import (
-    boundary_spring_mask,
-    check_disk,
-    delaunay_patch,
-    improve_thin_triangles,
-    keep_particles,
-    removable_end,
-    spring_lengths,
-    split_constraints,
-)
+from ..model.state import NetState, element_masks, seed_state
+from ..model.disk import boundary_spring_mask, check_disk, spring_lengths
+from .topology import delaunay_patch, improve_thin_triangles, keep_particles, removable_end, split_constraints
 
 # New free particles are offset from the spring's middle by this fraction of its length in the
 # base plane, so projected particles are never exactly cocircular (a Delaunay tie).

@@ -17,9 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cells import Cell
-from .mesh import boundary_edge_triangles, edge_lengths, edges_of
-from .state import NetState
+from ..model.cells import Cell
+from ..model.mesh import boundary_edge_triangles, edge_lengths, edges_of
+from ..model.state import NetState
 from .symmetry import WeldedMesh, fixed_vertex_mask, module_flips, seam_normals, symmetry_group
 
 SIDE_PLUS, SIDE_MINUS, SIDE_RIM = 1, -1, 2  # a bare surface has no side attribute (reads 0)

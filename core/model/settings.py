@@ -11,7 +11,7 @@ from pathlib import Path
 from .cells import cell_name, data_files, load_cell
 from .errors import CellError, SettingsError
 
-PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
+PRESET_DIR = Path(__file__).resolve().parents[2] / "presets"
 PRESET_SCHEMA_VERSION = 1
 PRESET_SIZE_LIMIT = 1_000_000  # bytes
 PRESET_DEPTH_LIMIT = 8  # nesting of lists and objects

@@ -8,7 +8,7 @@
 - ``rings``: the thesis's rings (section 4.3) by module valence, their overlaps and interlocking;
 - ``export``: module.obj, cutlist.csv, cutlist_summary.csv, joints.csv, cutlist.svg, rings.csv.
 
-:func:`make_kit` runs it on a grown :class:`~tpms_grower.core.simulation.Simulation`.
+:func:`make_kit` runs it on a grown :class:`~tpms_grower.core.product.simulation.Simulation`.
 """
 
 from __future__ import annotations
@@ -19,10 +19,10 @@ from functools import lru_cache
 
 import numpy as np
 
-from ..errors import SettingsError
+from ...model.errors import SettingsError
 from ..metrics import MeshTopology, mesh_topology
-from ..settings import MAX_FABRICATION_STARTS, MAX_STANDARD_LENGTHS as MAX_CLASSES
-from ..shape import ElementGeometry
+from ...model.settings import MAX_FABRICATION_STARTS, MAX_STANDARD_LENGTHS as MAX_CLASSES
+from ...soap.shape import ElementGeometry
 from ..symmetry import SymmetryGroup, reflect, symmetry_group
 from .joints import DEFAULT_JOINT_TOLERANCE_DEG, JOINT_TOLERANCES_DEG, full_stars, joint_types
 from .standard_lengths import EDGE_WEIGHT, Rationalized, Reference, rationalize, solved_part
@@ -141,7 +141,7 @@ def reference_surface(sim) -> Reference:
 
 @lru_cache(maxsize=4)
 def _fine_surface(cell_name: str):
-    from ..settings import builtin_presets, load_preset
+    from ...model.settings import builtin_presets, load_preset
     from ..simulation import Simulation
 
     name = f"{cell_name}-fine"

@@ -44,13 +44,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .cells import FACE, SEGMENT, half_turn_matrix
-from .engine import UNIT, Event
-from .errors import SolverDiverged, TopologyError
-from .mesh import edges_of
+from ..model.cells import FACE, SEGMENT, half_turn_matrix
+from ..model.engine import UNIT, Event
+from ..model.errors import SolverDiverged, TopologyError
+from ..model.mesh import edges_of
 from .shape import AreaNewton, ElementGeometry, newton_step
-from .state import NetState, Patch, seed_state
-from .topology import check_disk
+from ..model.state import NetState, Patch, seed_state
+from ..model.disk import check_disk
 
 AREA_TOLERANCE = 1e-10
 GRADIENT_TOLERANCE = 1e-8  # times A/a

@@ -1,6 +1,6 @@
-"""Kaleidoscopic cells as data: loaded from ``core/cells/<name>.json``, read-only.
+"""Kaleidoscopic cells as data: loaded from ``core/model/cells/<name>.json``, read-only.
 
-A cell is added by data alone: its JSON in ``core/cells/`` (or in the ``cells/`` folder of a folder
+A cell is added by data alone: its JSON in ``core/model/cells/`` (or in the ``cells/`` folder of a folder
 named by the environment variable ``TPMS_DATA``, several separated by the path separator) and its
 presets; every list of cells (the CLI's ``--cell``, the Blender cell menu) comes from
 :func:`available_cells`.  docs/cells.md describes the keys.

@@ -31,11 +31,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .cells import FREE
-from .errors import TopologyError
-from .estimate import MEAN_EDGE, particles_on
-from .mesh import total_area, triangle_cross
-from .state import Patch
+from ..model.cells import FREE
+from ..model.errors import TopologyError
+from ..model.estimate import MEAN_EDGE, particles_on
+from ..model.mesh import total_area, triangle_cross
+from ..model.state import Patch
 
 
 def cotangent_stiffness(X: np.ndarray, T: np.ndarray):

@@ -142,36 +142,3 @@ def make_rings(kit, radii=DEFAULT_RADII, overlap=OVERLAP, splice=SPLICE, rounds=
         patch_valence_differs=int((np.bincount(S.ravel(), minlength=len(valence)) != valence).sum()),
     )
     return RingSet(X, cls, r, moved_normals, float(splice * unit), figures)
-
-
-RING_COLUMNS = ("label", "class", "radius", "rod_length", "centre", "normal")
-PAIR_COLUMNS = ("strut", "ring_a", "ring_b", "overlap", "linked")
-
-
-def write_rings(kit, rings: RingSet, path, pairs_path) -> None:
-    """One row per module ring: its joint's label, class, radius, rod length (2 pi r + splice),
-    centre and normal in the module frame; and one per neighbour pair (a strut): the two rings, the
-    overlap r_a + r_b - l and whether they link (1) or not (0), as the rings were optimized (the
-    same for every copy of a patch spring: a symmetry operation changes neither)."""
-    from pathlib import Path
-
-    from .export import _rows
-
-    _, g, v = kit.struts.mesh.source.T  # the kit is one module
-    mats = kit.group.matrices
-    centre = np.einsum("nij,nj->ni", mats[g, :3, :3], rings.positions[v]) + mats[g, :3, 3] * kit.size
-    normal = np.einsum("nij,nj->ni", mats[g, :3, :3], rings.normals[v])
-    radius = rings.radii[rings.ring_class[v]]
-    numbers = _rows("%.9g,%.9g,%.9g %.9g %.9g,%.6f %.6f %.6f",
-                    np.column_stack([radius, 2 * np.pi * radius + rings.splice, centre, normal]))
-    names = np.array(["a", "b", "c"], object)[rings.ring_class[v]].tolist()
-    labels = kit.struts.joint_labels
-    body = "".join([f"{a},{b},{c}\n" for a, b, c in zip(labels, names, numbers)])
-    Path(path).write_text(",".join(RING_COLUMNS) + "\n" + body)
-    s = kit.struts
-    _, overlap, link = pair_states(rings.positions, kit.state.springs, rings.ring_class, rings.radii, rings.normals)
-    joint = np.array(labels, object)
-    values = _rows("%.9g,%d", np.column_stack([overlap[s.spring], link[s.spring]]))
-    body = "".join([f"{a},{b},{c},{d}\n" for a, b, c, d in zip(
-        s.strut_labels, joint[s.edges[:, 0]].tolist(), joint[s.edges[:, 1]].tolist(), values)])
-    Path(pairs_path).write_text(",".join(PAIR_COLUMNS) + "\n" + body)
