@@ -67,7 +67,7 @@ class Cell:
     face_is_mirror: np.ndarray  # (nf,) bool
     segment_names: tuple[str, ...]
     segment_ends: np.ndarray  # (ns, 2, 3)
-    segment_face_mask: np.ndarray  # (ns,) bit f set when the segment lies on face f
+    segment_mirror_mask: np.ndarray  # (ns,) bit f set when the segment lies on the mirror f
     feature_line: int  # segment index, -1 when the cell has none
     seed: tuple[SeedParticle, ...]
     seed_triangles: np.ndarray  # (t, 3) indices into seed, counter-clockwise on the base plane
@@ -211,11 +211,14 @@ def _build_cell(data: dict) -> Cell:
     offsets = np.array(offsets)
 
     ends = np.array([[points[a], points[b]] for a, b in data["segments"].values()])
-    seg_face_mask = np.zeros(len(segment_names), np.int64)
+    mirrors = [bool(data["faces"][n]["mirror"]) for n in face_names]
+    # a segment's particles lie on the mirrors that contain it (P's OE: two); the faces that are no
+    # mirror only bound the free particles, so a line on one, two or none of them is the same line
+    seg_mirror_mask = np.zeros(len(segment_names), np.int64)
     for s, (p0, p1) in enumerate(ends):
         for f in range(len(face_names)):
-            if all(abs(normals[f] @ p - offsets[f]) <= ON_ELEMENT_TOLERANCE for p in (p0, p1)):
-                seg_face_mask[s] |= 1 << f
+            if mirrors[f] and all(abs(normals[f] @ p - offsets[f]) <= ON_ELEMENT_TOLERANCE for p in (p0, p1)):
+                seg_mirror_mask[s] |= 1 << f
 
     seed = []
     for entry in data["seed"]:
@@ -262,10 +265,10 @@ def _build_cell(data: dict) -> Cell:
         face_polygons=tuple(polygons),
         face_normals=normals,
         face_offsets=offsets,
-        face_is_mirror=np.array([bool(data["faces"][n]["mirror"]) for n in face_names]),
+        face_is_mirror=np.array(mirrors),
         segment_names=segment_names,
         segment_ends=ends,
-        segment_face_mask=seg_face_mask,
+        segment_mirror_mask=seg_mirror_mask,
         feature_line=segment_names.index(feature) if feature else -1,
         seed=tuple(seed),
         seed_triangles=seed_tris,

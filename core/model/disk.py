@@ -1,6 +1,6 @@
 """The net as a disk: the invariants every engine keeps, the chart they are checked in, the springs' figures.
 
-A patch is a triangulated disk whose boundary lies on the cell's faces.  Both engines check it after
+A patch is a triangulated disk whose boundary lies on the cell's mirrors and straight lines.  Both engines check it after
 a topology change; the thesis's engine also triangulates in the chart (thesis/topology.py).
 """
 
@@ -24,7 +24,9 @@ def chart_coordinates(cell: Cell, positions: np.ndarray, size: float) -> np.ndar
 
 
 def check_disk(cell: Cell, state: NetState, size: float, chart: bool = True) -> None:
-    """Raise :class:`TopologyError` unless the net is a triangulated disk with its boundary on the cell's faces.
+    """Raise :class:`TopologyError` unless the net is a triangulated disk whose every boundary spring lies
+    on a face that holds both its particles (a mirror) or on a straight line of the surface (its faces,
+    if any contain it, do not matter).
 
     With ``chart``, also no triangle may be folded in the chart (true right after a topology pass;
     particles may fold triangles while they move between passes).
@@ -46,9 +48,11 @@ def check_disk(cell: Cell, state: NetState, size: float, chart: bool = True) -> 
     if chi != 1:
         raise TopologyError(f"V - E + F = {chi}, not 1")
     boundary = edges[counts == 1]
-    common = state.on_faces[boundary[:, 0]] & state.on_faces[boundary[:, 1]]
-    if (common == 0).any():
-        raise TopologyError(f"{int((common == 0).sum())} boundary springs lie on no cell face")
+    i, j = boundary[:, 0], boundary[:, 1]
+    held = ((state.on_faces[i] & state.on_faces[j]) != 0) | (
+        (state.on_segments[i] & state.on_segments[j] & cell.surface_lines) != 0)
+    if not held.all():
+        raise TopologyError(f"{int((~held).sum())} boundary springs lie on no mirror and no straight line")
     degree = np.bincount(boundary.ravel(), minlength=n)
     if ((degree != 0) & (degree != 2)).any():
         raise TopologyError("the boundary is not a simple loop")

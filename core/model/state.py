@@ -2,10 +2,11 @@
 
 Positions are in units of the cell size ``a`` in the engines (``Simulation.net``) and in scene units
 (the cell scaled by ``a``) outside them (``Simulation.state``): :meth:`NetState.scaled` turns one
-into the other.  ``on_faces`` and
-``on_segments`` are bit masks of the cell faces and segments a particle lies on (derived from its
-constraint; for fixed particles from where they are).  They drive the topology rules and the
-seam map of the reflection.
+into the other.  ``on_faces`` and ``on_segments`` are bit masks of the elements that hold a particle:
+the mirrors it lies on (and a face particle's own face) and the segments it lies on, derived from its
+constraint, for fixed particles from where they are.  A face that is no mirror only bounds the free
+particles and is in no mask, so a line particle's masks are the same whichever faces contain its
+line.  The masks drive the topology rules and the seam map of the reflection.
 """
 
 from __future__ import annotations
@@ -96,17 +97,18 @@ LENGTH_ARRAYS = ("positions", "velocities", "rest_lengths")  # the state arrays 
 
 
 def element_masks(cell: Cell, kind: np.ndarray, constraint: np.ndarray, positions_in_a: np.ndarray):
-    """Face and segment bit masks for particles with these constraints (positions in units of a)."""
+    """Face and segment bit masks for particles with these constraints (positions in units of a): a
+    face particle's face, the mirrors a segment or fixed particle lies on, and its segments."""
     n = len(kind)
     on_faces = np.zeros(n, np.int64)
     on_segments = np.zeros(n, np.int64)
     face = kind == FACE
     on_faces[face] = np.left_shift(1, constraint[face].astype(np.int64))
     seg = kind == SEGMENT
-    on_faces[seg] = cell.segment_face_mask[constraint[seg]]
+    on_faces[seg] = cell.segment_mirror_mask[constraint[seg]]
     on_segments[seg] = np.left_shift(1, constraint[seg].astype(np.int64))
     for i in np.flatnonzero(kind == FIXED):
-        on_faces[i] = cell.faces_containing(positions_in_a[i])
+        on_faces[i] = cell.faces_containing(positions_in_a[i]) & cell.mirror_bits
         on_segments[i] = cell.segments_containing(positions_in_a[i])
     return on_faces, on_segments
 
