@@ -1,3 +1,6 @@
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -63,3 +66,30 @@ def test_p_group_is_the_48_signed_permutations():
 def test_unknown_cell_is_rejected_with_its_name():
     with pytest.raises(CellError, match="unknown cell 'Q'; available: BATWING, D, NEOVIUS, P"):
         load_cell("Q")
+
+
+def d_cell_changed(tmp_path, name: str, change) -> str:
+    """A TPMS_DATA folder (set by the caller) holding D's cell under ``name``, edited by ``change(cell)``."""
+    cell = json.loads((Path(__file__).parents[1] / "core/model/cells/D.json").read_text())
+    cell["name"] = name
+    change(cell)
+    (tmp_path / "cells").mkdir()
+    (tmp_path / f"cells/{name}.json").write_text(json.dumps(cell))
+    return str(tmp_path)
+
+
+def test_a_mirror_generator_on_a_face_that_is_no_mirror_is_refused(tmp_path, monkeypatch):
+    """Particles carry the bits of mirrors only, so the welding could not find this generator's particles."""
+    monkeypatch.setenv("TPMS_DATA", d_cell_changed(tmp_path, "D_YZ_NO_MIRROR",
+                                                    lambda cell: cell["faces"]["yz"].update(mirror=False)))
+    with pytest.raises(CellError, match=r"D_YZ_NO_MIRROR.json is malformed: generator \{'mirror': 'yz'\}: "
+                                        r"face 'yz' is no mirror"):
+        load_cell("D_YZ_NO_MIRROR")
+
+
+def test_a_curvature_grid_side_on_a_face_that_is_no_mirror_is_refused(tmp_path, monkeypatch):
+    """D's side A-B lies on the face y0, which is no mirror: the side must name the line A-B."""
+    monkeypatch.setenv("TPMS_DATA", d_cell_changed(tmp_path, "D_SIDE_ON_Y0",
+                                                    lambda cell: cell["curvature_grid"].update(sides=["y0", "BC", "yz"])))
+    with pytest.raises(CellError, match="D_SIDE_ON_Y0.json is malformed: curvature_grid side 'y0' is a face that is no mirror"):
+        load_cell("D_SIDE_ON_Y0")

@@ -245,6 +245,8 @@ def _build_cell(data: dict) -> Cell:
     for g in data["generators"]:
         if "mirror" in g:
             f = face_names.index(g["mirror"])
+            if not mirrors[f]:  # the welding finds a mirror's particles by their mirror bits
+                raise ValueError(f"generator {g!r}: face {g['mirror']!r} is no mirror")
             generators.append(snap(reflection_matrix(normals[f], offsets[f])))
             fixed.append(("face", f))
         else:
@@ -289,15 +291,15 @@ def _build_cell(data: dict) -> Cell:
                              if half else None),
         placement_point=np.asarray(data["placement_point"], float) if "placement_point" in data else None,
         thesis_unavailable=data.get("thesis_unavailable"),
-        curvature_grid=_curvature_grid(data["curvature_grid"], face_names, segment_names)
+        curvature_grid=_curvature_grid(data["curvature_grid"], face_names, mirrors, segment_names)
         if "curvature_grid" in data else None,
     )
 
 
-def _curvature_grid(data: dict, face_names, segment_names) -> CurvatureGrid:
+def _curvature_grid(data: dict, face_names, mirrors, segment_names) -> CurvatureGrid:
     """The cell's ``curvature_grid``: ``corners`` [[u, v], ...] and ``sides`` (the element of each side,
-    corner i to corner i + 1); ValueError unless the polygon is convex, its corners on a lattice and
-    its sides axis-parallel or diagonal."""
+    corner i to corner i + 1, a mirror or a segment); ValueError unless the polygon is convex, its
+    corners on a lattice and its sides axis-parallel or diagonal."""
     corners = np.asarray(data["corners"], float)
     sides = list(data["sides"])
     if corners.ndim != 2 or corners.shape[1] != 2 or len(corners) < 3 or len(sides) != len(corners):
@@ -305,6 +307,8 @@ def _curvature_grid(data: dict, face_names, segment_names) -> CurvatureGrid:
     bits = []
     for name in sides:
         if name in face_names:
+            if not mirrors[face_names.index(name)]:  # no particle carries such a face's bit
+                raise ValueError(f"curvature_grid side {name!r} is a face that is no mirror")
             bits.append(1 << face_names.index(name))
         elif name in segment_names:
             bits.append(1 << (len(face_names) + segment_names.index(name)))
