@@ -1,7 +1,8 @@
 """The net as a disk: the invariants every engine keeps, the chart they are checked in, the springs' figures.
 
-A patch is a triangulated disk whose boundary lies on the cell's mirrors and straight lines.  Both engines check it after
-a topology change; the thesis's engine also triangulates in the chart (thesis/topology.py).
+A patch is a triangulated disk whose boundary lies on the cell's mirrors and straight lines.  Both
+engines check it after a topology change; the thesis's engine also triangulates in the chart
+(thesis/topology.py).
 """
 
 from __future__ import annotations
