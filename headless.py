@@ -45,7 +45,7 @@ def render_grown(sim, path: Path, engine: str, resolution: tuple[int, int], samp
         stack = sys.modules[MODULE + ".operators.stack"]
         errors = sys.modules[MODULE + ".core.model.errors"]
         assert ext is not None
-        bpy.ops.tpms.add_surface(cell=sim.settings.cell.upper(), mode=sim.settings.mode.upper())
+        bpy.ops.tpms.add_surface(cell=sim.settings.cell, mode=sim.settings.mode.upper())
         obj = bpy.context.active_object
         props = obj.tpms
         props_settings.apply_settings(props, sim.settings)

@@ -1,5 +1,5 @@
-"""Presets as JSON data, never Python: the shipped ones in ``presets/``, the user's own under
-``bpy.utils.extension_path_user(<package>, path="presets")``.
+"""Presets as JSON data, never Python: the shipped ones in ``presets/`` and each TPMS_DATA folder's
+``presets/`` (a data cell's), the user's own under ``bpy.utils.extension_path_user(<package>, path="presets")``.
 
 A preset is the core's settings (``core.settings.settings_from_dict`` checks keys, types and bounds)
 plus an optional ``"blender"`` object with the display: ``display``, ``lattice`` ([x, y, z]),
@@ -25,7 +25,7 @@ from bpy.props import BoolProperty, StringProperty
 
 from ..core.model.settings import MIN_LENGTH_BY_MODE
 from ..core.model.errors import GROWTH_ERRORS, SettingsError
-from ..core.model.settings import PRESET_DIR, PRESET_SCHEMA_VERSION, parse_preset_text, settings_from_dict
+from ..core.model.settings import PRESET_SCHEMA_VERSION, parse_preset_text, preset_files, settings_from_dict
 from . import registry
 from .props_settings import apply_settings, applying, check_fits, exact_float, remember_exact, settings_from_props
 from .surface import active_surface, refresh
@@ -49,7 +49,8 @@ def user_dir(create: bool = True) -> Path:
 
 
 def builtin_paths() -> list[Path]:
-    return sorted(PRESET_DIR.glob("*.json"), key=lambda p: p.stem.lower())
+    """The shipped presets and those of the TPMS_DATA folders (a data cell's presets)."""
+    return sorted(preset_files().values(), key=lambda p: p.stem.lower())
 
 
 def user_paths() -> list[Path]:

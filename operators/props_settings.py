@@ -15,6 +15,7 @@ from dataclasses import fields
 import bpy
 import numpy as np
 
+from ..core.model.cells import cell_name
 from ..core.model.errors import SettingsError
 from ..core.model.settings import Settings, check_cell_and_mode, parse_preset_text
 
@@ -152,7 +153,7 @@ def apply_settings(props, settings: Settings) -> None:
 
 
 def _write_settings(props, settings: Settings) -> None:
-    props.cell = settings.cell.upper()
+    props.cell = cell_name(settings.cell)
     props.mode = settings.mode.upper()
     plain = _plain_fields(props)
     for f in plain:

@@ -162,7 +162,7 @@ def test_preset_names_saving_and_deleting_follow_one_rule(scene):
     assert [p.name for p in presets.user_paths()] == ["mine.json"]
     with pytest.raises(RuntimeError, match="shipped preset"):
         bpy.ops.tpms.preset_save(name="p")
-    assert presets.find_preset("P").parent == presets.PRESET_DIR  # never shadowed
+    assert presets.find_preset("P").parent == ext("core.model.settings").PRESET_DIR  # never shadowed
     assert bpy.ops.tpms.preset_apply(name="MINE") == {'FINISHED'} and obj.tpms.k == 32.0
     assert bpy.ops.tpms.preset_delete(name="MINE") == {'FINISHED'}
     assert presets.user_paths() == []

@@ -166,9 +166,10 @@ class Settings:
         return 1 + math.ceil(math.log(self.length_target / self.length_start) / math.log(self.length_rate) - 1e-9)
 
     def validated(self) -> "Settings":
-        """These settings, when every value is of its type and within BOUNDS, the schedule has at most
-        MAX_LEVELS levels within the mode's lengths and the estimated patch stays within
-        ``max_particles``; else SettingsError with one line saying which value and why."""
+        """These settings, with the cell spelled as its data spells it, when every value is of its type
+        and within BOUNDS, the schedule has at most MAX_LEVELS levels within the mode's lengths and the
+        estimated patch stays within ``max_particles``; else SettingsError with one line saying which
+        value and why."""
         check_cell_and_mode(self.cell, self.mode)
         for name, (low, high) in BOUNDS.items():
             _check_number(name, getattr(self, name), low, high, _FIELD_TYPES[name] == "int")
@@ -236,7 +237,8 @@ class Settings:
         if expected > self.max_particles:
             raise SettingsError(f"about {expected:,} particles estimated in the patch, more than max_particles "
                                 f"{self.max_particles:,}: a longer target length, or raise max_particles")
-        return self
+        spelled = cell_name(self.cell)  # named in any case: the data's spelling from here on
+        return self if self.cell == spelled else replace(self, cell=spelled)
 
     def to_json_dict(self) -> dict:
         d = asdict(self)
@@ -334,12 +336,13 @@ def check_cell_and_mode(cell: str, mode: str) -> None:
         raise SettingsError(message)
 
 
-def _preset_files() -> dict[str, Path]:
+def preset_files() -> dict[str, Path]:
+    """Name -> file of every preset: the shipped ones and those of the TPMS_DATA folders."""
     return data_files(PRESET_DIR, "presets")
 
 
 def builtin_presets() -> list[str]:
-    return sorted(_preset_files())
+    return sorted(preset_files())
 
 
 def load_preset(name_or_path: str) -> tuple[str, Settings]:
@@ -347,7 +350,7 @@ def load_preset(name_or_path: str) -> tuple[str, Settings]:
     path = Path(name_or_path)
     by_lower = {n.lower(): n for n in builtin_presets()}
     if name_or_path.lower() in by_lower:
-        path = _preset_files()[by_lower[name_or_path.lower()]]
+        path = preset_files()[by_lower[name_or_path.lower()]]
     elif not path.suffix == ".json" or not path.is_file():
         raise SettingsError(
             f"unknown preset {name_or_path!r}; built-in: {', '.join(builtin_presets())}, or a path to a .json file")
@@ -396,8 +399,9 @@ def preset_for(cell: str, mode: str, quality: str) -> str:
     if quality not in QUALITIES:
         raise SettingsError(f"unknown quality {quality!r}; available: {', '.join(QUALITIES)}")
     # soap presets are named after the cell ("P", "P-fine"), the thesis's after cell and mode ("P-thesis")
-    name = cell.upper() + ("" if mode == "soap" else f"-{mode}") + ("" if quality == "default" else f"-{quality}")
-    if name.lower() not in {p.lower() for p in builtin_presets()}:
-        raise SettingsError(f"no built-in preset for cell {cell}, mode {mode}, quality {quality}")
-    return name
+    name = cell_name(cell) + ("" if mode == "soap" else f"-{mode}") + ("" if quality == "default" else f"-{quality}")
+    by_lower = {p.lower(): p for p in builtin_presets()}
+    if name.lower() not in by_lower:
+        raise SettingsError(f"no built-in preset for cell {cell_name(cell)}, mode {mode}, quality {quality}")
+    return by_lower[name.lower()]
 

@@ -1,0 +1,106 @@
+"""A cell's name is used as its data spells it (here the mixed-case "Gyr", a data-only cell) in the
+command line's outputs, Blender's cell menu, its presets and the headless render; a lookup by name
+may ignore the case."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = "tpms_grower"
+
+
+def data_folder_with_gyr(folder: Path) -> Path:
+    """A TPMS_DATA folder with the cell "Gyr" (P's geometry under a mixed-case name), its soap preset
+    "Gyr" and its thesis preset "Gyr-thesis", which names the cell in another case ("gyr")."""
+    cell = json.loads((ROOT / "core/model/cells/P.json").read_text())
+    cell.update(name="Gyr", title="Test cell Gyr")
+    (folder / "cells").mkdir(parents=True)
+    (folder / "cells/Gyr.json").write_text(json.dumps(cell))
+    (folder / "presets").mkdir()
+    soap = json.loads((ROOT / "presets/P.json").read_text())
+    soap.update(cell="Gyr", name="Gyr", length_levels=soap["length_levels"][:3])
+    (folder / "presets/Gyr.json").write_text(json.dumps(soap))
+    thesis = json.loads((ROOT / "presets/P-thesis.json").read_text())
+    thesis.update(cell="gyr", name="Gyr-thesis", length_levels=thesis["length_levels"][:3])
+    (folder / "presets/Gyr-thesis.json").write_text(json.dumps(thesis))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def env(tmp_path_factory):
+    return dict(os.environ, TPMS_DATA=str(data_folder_with_gyr(tmp_path_factory.mktemp("data"))))
+
+
+def grow(env: dict, cwd: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", PACKAGE, "grow", *args], capture_output=True, text=True,
+                          env=env, cwd=cwd)
+
+
+def test_the_command_line_writes_a_data_cell_s_name_as_its_data_spells_it(env, tmp_path):
+    result = grow(env, tmp_path, "--cell", "GYR", "--out", str(tmp_path / "soap"))
+    assert result.returncode == 0, result.stderr
+    report = json.loads((tmp_path / "soap/report.json").read_text())
+    assert (report["cell"], report["preset"], report["settings"]["cell"]) == ("Gyr", "Gyr", "Gyr")
+    assert "cell Gyr, preset Gyr," in (tmp_path / "soap/patch.obj").read_text().splitlines()[0]
+    # the thesis preset names the cell "gyr": the outputs still say "Gyr", in a folder named after the preset
+    result = grow(env, tmp_path, "--cell", "gyr", "--mode", "thesis")
+    assert result.returncode == 0, result.stderr
+    report = json.loads((tmp_path / "tpms_out/Gyr-thesis/report.json").read_text())
+    assert (report["cell"], report["preset"], report["settings"]["cell"]) == ("Gyr", "Gyr-thesis", "Gyr")
+
+
+def test_the_headless_render_of_a_data_cell_finds_it_in_blender_s_cell_menu(env, tmp_path):
+    pytest.importorskip("bpy")
+    picture = tmp_path / "Gyr.png"
+    result = grow(env, tmp_path, "--cell", "gyr", "--mode", "thesis", "--render", str(picture), "--engine", "workbench",
+                  "--resolution", "32x24", "--out", str(tmp_path / "out"))
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert picture.is_file() and json.loads((tmp_path / "out/report.json").read_text())["cell"] == "Gyr"
+
+
+BLENDER_SCRIPT = """
+import os, sys, tempfile
+from pathlib import Path
+os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp()
+import bpy
+import addon_utils
+folder = Path(tempfile.mkdtemp())
+(folder / "tpms_grower").symlink_to({root!r}, target_is_directory=True)
+bpy.ops.wm.read_homefile(use_empty=True)
+bpy.context.preferences.extensions.repos.new(name="g", module="g", custom_directory=str(folder), source="USER")
+addon_utils.enable("bl_ext.g.tpms_grower", default_set=True, handle_error=None)  # reads TPMS_DATA
+registry = sys.modules["bl_ext.g.tpms_grower.operators.registry"]
+items = [item.identifier for item in bpy.types.Object.bl_rna.properties["tpms"].fixed_type.properties["cell"].enum_items]
+assert "Gyr" in items and "GYR" not in items, items
+assert bpy.ops.tpms.add_surface(cell="Gyr") == {{"FINISHED"}}
+obj = bpy.context.active_object
+props = obj.tpms
+assert (props.cell, props.mode, props.length_levels) == ("Gyr", "SOAP", "0.384, 0.192, 0.096"), \\
+    (props.cell, props.mode, props.length_levels)  # the cell's own preset "Gyr"
+assert bpy.ops.tpms.grow(steps=30) == {{"FINISHED"}}
+sim = registry.cached(obj)
+assert (sim.cell.name, sim.settings.cell) == ("Gyr", "Gyr") and sim.state.particle_count > 5
+props.mode = "THESIS"  # the mode's default preset for the cell: "Gyr-thesis", which spells it "gyr"
+assert props.status.startswith("mode THESIS: preset Gyr-thesis applied"), props.status
+assert props.cell == "Gyr" and len(props.length_levels.split(",")) == 3
+assert bpy.ops.tpms.grow(steps=30) == {{"FINISHED"}}
+sim = registry.cached(obj)
+assert (sim.settings.cell, sim.settings.mode, sim.iteration) == ("Gyr", "thesis", 30)
+assert bpy.ops.tpms.preset_apply(name="gyr") == {{"FINISHED"}}  # a preset's name in any case
+assert (props.cell, props.mode, props.status) == ("Gyr", "SOAP", "preset Gyr applied: " + props.description)
+print("cell Gyr grown:", sim.state.particle_count)
+"""
+
+
+def test_a_mixed_case_data_cell_is_added_grown_and_given_its_presets_in_blender(env, tmp_path):
+    pytest.importorskip("bpy")
+    script = tmp_path / "gyr.py"
+    script.write_text(BLENDER_SCRIPT.format(root=str(ROOT)))
+    result = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, cwd=tmp_path)
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    assert "cell Gyr grown:" in result.stdout
