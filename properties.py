@@ -9,7 +9,7 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
 from .core.model.cells import available_cells, load_cell
-from .core.model.settings import DEFAULT_MODE
+from .core.model.settings import BOUNDS, DEFAULT_MODE
 
 # every cell the engine has, from its data (core/model/cells/ and TPMS_DATA)
 CELL_ITEMS = [(name, load_cell(name).title, f"{load_cell(name).title}: grown in its kaleidoscopic cell, "
@@ -31,6 +31,13 @@ BAKE_ITEMS = [
     ("MODULE", "Module", "Bake the welded module (48 copies of the patch for P and D)"),
     ("LATTICE", "Lattice", "Bake the realized, welded lattice of X × Y × Z modules"),
 ]
+
+
+def bounded(name: str) -> dict:
+    """The hard limits of the property holding the Settings field ``name``: the core's BOUNDS, so that
+    Blender neither clamps a value the core takes nor holds one it refuses."""
+    low, high = BOUNDS[name]
+    return {"min": low, "max": high}
 
 
 def _stack_update(self, context):
@@ -63,7 +70,7 @@ class TPMS_ObjectSettings(bpy.types.PropertyGroup):
     cell: EnumProperty(name="Cell", items=CELL_ITEMS, default="P",
                        description="Which triply periodic minimal surface to grow (changing it resets the growth)")
     size: FloatProperty(
-        name="Cell Size", default=2.0, min=1e-4, soft_max=100.0, subtype='DISTANCE', unit='LENGTH',
+        name="Cell Size", default=2.0, **bounded("size"), soft_max=100.0, subtype='DISTANCE', unit='LENGTH',
         description="Edge a of the cubic cell, in scene length units (changing it resets the growth)")
     mode: EnumProperty(name="Mode", items=MODE_ITEMS, default=DEFAULT_MODE.upper(), update=_mode_update,
                        description="Which model moves the particles; switching applies that mode's default "
@@ -71,14 +78,14 @@ class TPMS_ObjectSettings(bpy.types.PropertyGroup):
 
     # --- growth (ideal-length schedule) --------------------------------------------------------
     length_start: FloatProperty(
-        name="Start Length", default=0.23, min=1e-4, max=1.0, soft_min=0.002, precision=4,
+        name="Start Length", default=0.23, **bounded("length_start"), soft_min=0.002, precision=4,
         description="Ideal spring length L at the first level, as a fraction of the cell size a (L/a)")
     length_target: FloatProperty(
-        name="Target Length", default=0.031, min=1e-4, max=1.0, soft_min=0.002, precision=4,
+        name="Target Length", default=0.031, **bounded("length_target"), soft_min=0.002, precision=4,
         description="Ideal spring length L at the last level, as a fraction of the cell size a (L/a); "
                     "smaller means more particles")
     length_rate: FloatProperty(
-        name="Rate", default=0.7, min=1e-3, max=0.999, soft_min=0.05, soft_max=0.95, precision=3,
+        name="Rate", default=0.7, **bounded("length_rate"), soft_min=0.05, soft_max=0.95, precision=3,
         description="Each level's ideal length is the previous one times this factor (no unit, 0–1)")
     length_levels: StringProperty(
         name="Levels", default="",
@@ -90,45 +97,45 @@ class TPMS_ObjectSettings(bpy.types.PropertyGroup):
         description="With multiple lengths: ring radii as fractions of L, comma-separated, largest first (0–1)")
 
     # --- solver -------------------------------------------------------------------------------
-    stiffness: FloatProperty(name="Stiffness", default=1.0, min=1e-9, soft_max=10.0,
+    stiffness: FloatProperty(name="Stiffness", default=1.0, **bounded("stiffness"), soft_max=10.0,
                              description="Spring stiffness s: force per unit of length difference (1/time)")
-    k: FloatProperty(name="k", default=10.0, min=1e-9, soft_max=1000.0,
+    k: FloatProperty(name="k", default=10.0, **bounded("k"), soft_max=1000.0,
                      description="A stretched spring pulls k times harder than a compressed one pushes (ratio, no unit)")
-    dt: FloatProperty(name="Time Step", default=0.02, min=1e-9, soft_max=1.0, precision=4,
+    dt: FloatProperty(name="Time Step", default=0.02, **bounded("dt"), soft_max=1.0, precision=4,
                       description="Time step: a particle moves by this times its summed force per iteration (time)")
-    damping: FloatProperty(name="Damping", default=0.0, min=0.0, max=0.999,
+    damping: FloatProperty(name="Damping", default=0.0, **bounded("damping"),
                            description="Spring damper c: fraction of the relative velocity removed (0–1, no unit)")
     split_threshold: FloatProperty(
-        name="Split", default=1.5, min=1e-3, soft_min=1.01, soft_max=4.0,
+        name="Split", default=1.5, **bounded("split_threshold"), soft_max=4.0,
         description="A spring longer than this times L gets a new particle at its middle (multiple of L)")
     collapse_threshold: FloatProperty(
-        name="Collapse", default=0.5, min=1e-3, soft_max=0.99,
+        name="Collapse", default=0.5, **bounded("collapse_threshold"),
         description="A spring shorter than this times L loses one of its particles (multiple of L)")
-    topology_every: IntProperty(name="Topology Every", default=10, min=1, soft_max=1000,
+    topology_every: IntProperty(name="Topology Every", default=10, **bounded("topology_every"), soft_max=1000,
                                 description="Iterations between growth (split, collapse, re-join) passes (iterations)")
     settle_tolerance: FloatProperty(
-        name="Settle Tolerance", default=1e-4, min=1e-12, soft_max=1.0, precision=6,
+        name="Settle Tolerance", default=1e-4, **bounded("settle_tolerance"), precision=6,
         description="A level has settled when no particle moves more than this times L per iteration (multiple of L)")
-    level_step_cap: IntProperty(name="Level Cap", default=3000, min=1, soft_max=100000,
+    level_step_cap: IntProperty(name="Level Cap", default=3000, **bounded("level_step_cap"),
                                 description="Iterations per level at most (iterations)")
-    seed: IntProperty(name="Seed", default=0, min=0,
+    seed: IntProperty(name="Seed", default=0, **bounded("seed"),
                       description="Seed of the random numbers (jitter of new particles); same seed, same growth (no unit)")
     # soap mode (core/soap.py); the thesis mode ignores these
-    newton_per_level: IntProperty(name="Newton per Level", default=1, min=1, soft_max=1000,
+    newton_per_level: IntProperty(name="Newton per Level", default=1, **bounded("newton_per_level"),
                                   description="Soap: Newton iterations on the area at each level before the last "
                                               "(iterations)")
-    refactor_every: IntProperty(name="Refactor Every", default=2, min=1, soft_max=1000,
+    refactor_every: IntProperty(name="Refactor Every", default=2, **bounded("refactor_every"),
                                 description="Soap: Newton iterations per factorization of the area Hessian "
                                             "(iterations)")
-    remesh_passes: IntProperty(name="Remesh Passes", default=1, min=1, soft_max=100,
+    remesh_passes: IntProperty(name="Remesh Passes", default=1, **bounded("remesh_passes"),
                                description="Soap: remeshing passes at the start of each level (passes)")
-    relax_iterations: IntProperty(name="Relax Iterations", default=8, min=0, soft_max=10000,
+    relax_iterations: IntProperty(name="Relax Iterations", default=8, **bounded("relax_iterations"),
                                   description="Soap: tangential spring relaxations in each remeshing pass "
                                               "(iterations)")
-    final_relax_iterations: IntProperty(name="Final Relax", default=0, min=0, soft_max=100000,
+    final_relax_iterations: IntProperty(name="Final Relax", default=0, **bounded("final_relax_iterations"),
                                         description="Soap: extra relaxations before the last level's Newton "
                                                     "iterations (iterations)")
-    area_window: IntProperty(name="Area Window", default=2, min=1, soft_max=1000,
+    area_window: IntProperty(name="Area Window", default=2, **bounded("area_window"),
                              description="Soap: converged when the relative area change stays at most 1e-10 over "
                                          "this many iterations (iterations)")
     exact_values: StringProperty(

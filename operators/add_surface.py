@@ -7,7 +7,7 @@ from bpy.props import EnumProperty, FloatProperty
 
 from ..core.model.errors import GROWTH_ERRORS
 from ..core.model.settings import DEFAULT_MODE, Settings, check_cell_and_mode, load_preset, preset_for
-from ..properties import CELL_ITEMS, DISPLAY_ITEMS, MODE_ITEMS
+from ..properties import CELL_ITEMS, DISPLAY_ITEMS, MODE_ITEMS, bounded
 from . import registry, stack
 from .props_settings import apply_settings, applying, remember_exact, settings_from_props
 
@@ -54,8 +54,8 @@ class TPMS_OT_add_surface(bpy.types.Operator):
     bl_options = {'REGISTER', 'UNDO'}
 
     cell: EnumProperty(name="Cell", items=CELL_ITEMS, default="P", description="Which surface to grow")
-    size: FloatProperty(name="Cell Size", default=2.0, min=1e-4, soft_max=100.0, subtype='DISTANCE', unit='LENGTH',
-                        description="Edge a of the cubic cell, in scene length units")
+    size: FloatProperty(name="Cell Size", default=2.0, **bounded("size"), soft_max=100.0, subtype='DISTANCE',
+                        unit='LENGTH', description="Edge a of the cubic cell, in scene length units")
     mode: EnumProperty(name="Mode", items=MODE_ITEMS, default=DEFAULT_MODE.upper(),
                        description="Which model moves the particles")
     display: EnumProperty(name="Display", items=DISPLAY_ITEMS, default="MODULE",

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..core.model.cells import cell_name
 from ..core.model.errors import SettingsError
-from ..core.model.settings import Settings, check_cell_and_mode, parse_preset_text
+from ..core.model.settings import BOUNDS, Settings, check_cell_and_mode, parse_preset_text
 
 
 def _floats(text: str, what: str) -> tuple[float, ...]:
@@ -47,11 +47,15 @@ def _exact(props) -> dict:
 
 
 def exact_float(props, name: str, exact: dict | None = None) -> float:
-    """A float property as float64: the exact value applied last, while the property still shows it."""
+    """A float property as float64: the exact value applied last, while the property still shows it;
+    else the bound of its setting that it shows (a float32 limit may lie a hair outside BOUNDS)."""
     value = getattr(props, name)
     known = (_exact(props) if exact is None else exact).get(name)
     if isinstance(known, float) and np.float32(known) == np.float32(value):
         return known
+    for bound in BOUNDS.get(name, ()):
+        if np.float32(bound) == np.float32(value):
+            return float(bound)
     return float(value)
 
 
@@ -104,7 +108,8 @@ def check_fits(settings: Settings, source: str) -> None:
         value = getattr(settings, f.name)
         if prop is None or prop.type not in ('INT', 'FLOAT') or isinstance(value, tuple):
             continue
-        if not prop.hard_min <= value <= prop.hard_max:
+        held = np.float32(value) if prop.type == 'FLOAT' else value  # what Blender stores (float32 limits too)
+        if not prop.hard_min <= held <= prop.hard_max:
             raise SettingsError(f"preset {source}: {f.name} = {value!r} is outside the range Blender's "
                                 f"property holds, [{prop.hard_min:g}, {prop.hard_max:g}]")
 
