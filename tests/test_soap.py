@@ -345,8 +345,8 @@ def load_preset_path(name):
 
 
 @pytest.mark.parametrize("args,message", [
-    (("--cell", "D", "--mode", "thesis"), "no built-in preset for cell d, mode thesis, quality default"),
-    (("--cell", "D", "--quality", "draft"), "no built-in preset for cell d, mode soap, quality draft"),
+    (("--cell", "D", "--mode", "thesis"), "no built-in preset for cell D, mode thesis, quality default"),
+    (("--cell", "D", "--quality", "draft"), "no built-in preset for cell D, mode soap, quality draft"),
 ])
 def test_bad_soap_input_gets_one_line_and_exit_2(tmp_path, args, message):
     result = run_cli("grow", *args, "--out", str(tmp_path / "out"))

@@ -399,9 +399,10 @@ def preset_for(cell: str, mode: str, quality: str) -> str:
     if quality not in QUALITIES:
         raise SettingsError(f"unknown quality {quality!r}; available: {', '.join(QUALITIES)}")
     # soap presets are named after the cell ("P", "P-fine"), the thesis's after cell and mode ("P-thesis")
-    name = cell_name(cell) + ("" if mode == "soap" else f"-{mode}") + ("" if quality == "default" else f"-{quality}")
+    spelled = cell_name(cell)
+    name = spelled + ("" if mode == "soap" else f"-{mode}") + ("" if quality == "default" else f"-{quality}")
     by_lower = {p.lower(): p for p in builtin_presets()}
     if name.lower() not in by_lower:
-        raise SettingsError(f"no built-in preset for cell {cell_name(cell)}, mode {mode}, quality {quality}")
+        raise SettingsError(f"no built-in preset for cell {spelled}, mode {mode}, quality {quality}")
     return by_lower[name.lower()]
 
