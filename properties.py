@@ -1,7 +1,7 @@
 """``Object.tpms``: every setting of a surface, its display and its bake, as one PropertyGroup.
 
-The solver settings mirror :class:`core.settings.Settings` field by field (same names); the
-translation to a ``Settings`` lives in ``operators/props_settings.py``.  Lengths of the schedule are
+The solver settings mirror :class:`core.settings.Settings` field by field (same names, hard limits
+from its BOUNDS); the translation to a ``Settings`` lives in ``operators/props_settings.py``.  Lengths of the schedule are
 fractions of the cell size ``a`` (L/a); the cell size itself is a scene distance.
 """
 
