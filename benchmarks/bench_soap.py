@@ -325,7 +325,8 @@ def presets_table():
 
 
 def per_iteration_table():
-    from tpms_grower.core.soap.remesh import relax_tangential, remesh_pass
+    from tpms_grower.core.soap.relax import relax_tangential
+    from tpms_grower.core.soap.remesh import remesh_pass
     from tpms_grower.core.soap.shape import AreaNewton, newton_step
 
     print("### Cost per iteration (Schwarz P, the solved half of the patch)\n")

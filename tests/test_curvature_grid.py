@@ -14,7 +14,7 @@ import pytest
 from tpms_grower.core.model.cells import FREE, load_cell
 from tpms_grower.core.soap.curvature_grid import conformal_coordinates, grid_net, grid_patch, locate
 from tpms_grower.core.model.errors import TopologyError
-from tpms_grower.core.soap.remesh import topology_of
+from tpms_grower.core.soap.edge_topology import EdgeTopology
 from tpms_grower.core.model.settings import load_preset
 from tpms_grower.core.product.simulation import Simulation
 
@@ -123,9 +123,9 @@ def test_a_rebuilt_patch_keeps_its_corners_and_puts_every_side_particle_on_its_e
             assert len(at) == 1 and rebuilt.kind[at[0]] == patch.kind[k] and rebuilt.mask[at[0]] == patch.mask[k]
     residual = np.abs(geo.project(rebuilt.positions, rebuilt.kind, rebuilt.constraint) - rebuilt.positions).max()
     assert residual <= 1e-15
-    tp = topology_of(rebuilt.triangles, len(rebuilt.positions))
-    assert (~tp.bnd).sum() and (tp.val >= 2).all()
-    assert ((rebuilt.mask[tp.E[tp.bnd]] != 0).all())  # the boundary is on the patch's sides
+    tp = EdgeTopology(rebuilt.triangles, len(rebuilt.positions))
+    assert (~tp.boundary).sum() and (tp.valence >= 2).all()
+    assert ((rebuilt.mask[tp.E[tp.boundary]] != 0).all())  # the boundary is on the patch's sides
 
 
 # --- what it buys -------------------------------------------------------------------------------

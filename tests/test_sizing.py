@@ -8,7 +8,7 @@ import pytest
 
 from tpms_grower.core.model.errors import SettingsError
 from tpms_grower.core.model.mesh import triangle_cross
-from tpms_grower.core.soap.remesh import topology_of
+from tpms_grower.core.soap.edge_topology import EdgeTopology
 from tpms_grower.core.model.settings import load_preset
 from tpms_grower.core.product.simulation import Simulation
 from tpms_grower.core.soap.sizing import CurvatureSizing, sizing_of
@@ -35,7 +35,7 @@ def test_factors_are_scale_free_normalised_clipped_and_graded(neovius):
     patch = neovius["uniform"].engine.patch
     X, T = patch.positions, patch.triangles
     sizing = CurvatureSizing(0.5, 4.0, 1.2)
-    tp = topology_of(T, len(X))
+    tp = EdgeTopology(T, len(X))
     s = sizing.factors(X, tp)
     assert np.allclose(sizing.factors(X * 650, tp), s, rtol=1e-9, atol=0)  # units never matter (to rounding)
     weight = np.bincount(T.ravel(), np.repeat(np.linalg.norm(triangle_cross(X, T), axis=1), 3), minlength=len(X))

@@ -197,7 +197,8 @@ def test_a_subdivided_level_splits_every_edge_of_the_level_before_once():
     """subdivided_levels: the level's remeshing is one midpoint subdivision (each triangle into four, the
     old particles where they were), the spacing figures carried over, and Newton converges from it."""
     from tpms_grower.core.model.mesh import edge_lengths
-    from tpms_grower.core.soap.remesh import subdivide, topology_of
+    from tpms_grower.core.soap.edge_topology import EdgeTopology
+    from tpms_grower.core.soap.remesh import subdivide
 
     settings = replace(load_preset("P")[1], subdivided_levels=1, final_spacing_rounds=0, final_relax_iterations=0)
     sim = Simulation(settings)
@@ -205,13 +206,13 @@ def test_a_subdivided_level_splits_every_edge_of_the_level_before_once():
         sim.step(1)
     engine = sim.engine
     before = engine.patch
-    edges = len(topology_of(before.triangles, len(before.positions)).E)
-    assert engine.remesh_stages(sim) == [subdivide]
+    edges = len(EdgeTopology(before.triangles, len(before.positions)).E)
+    assert [stage.func for stage in engine.remesh_stages(sim)] == [subdivide]
     sim.step(1)
     after = engine.patch
     assert (len(after.positions), len(after.triangles)) == (len(before.positions) + edges, 4 * len(before.triangles))
     assert np.array_equal(after.positions[:len(before.positions)], before.positions)
-    old, new = (edge_lengths(p.positions, topology_of(p.triangles, len(p.positions)).E) for p in (before, after))
+    old, new = (edge_lengths(p.positions, EdgeTopology(p.triangles, len(p.positions)).E) for p in (before, after))
     assert abs(new.mean() / old.mean() - 0.5) < 0.01  # every length halved: the same spacing figures
     assert abs(new.std() / new.mean() - old.std() / old.mean()) < 0.01
     sim.run()

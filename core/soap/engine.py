@@ -48,6 +48,7 @@ from ..model.cells import FACE, SEGMENT, half_turn_matrix
 from ..model.engine import UNIT, Event
 from ..model.errors import SolverDiverged, TopologyError
 from ..model.mesh import edges_of
+from .edge_topology import TopologyCache
 from .shape import AreaNewton, ElementGeometry, newton_step
 from ..model.state import NetState, Patch, seed_state
 from ..model.disk import check_disk
@@ -137,6 +138,7 @@ class SoapEngine:
         self.converged = False
         self.last_counts = {}
         self.restored_target = None  # the remeshing's target factors of a resumed snapshot (sizing.py)
+        self.topologies = TopologyCache()  # the remeshing's topologies, shared by its steps
 
     def _reset_solver(self):
         self.newton = None
@@ -222,7 +224,7 @@ class SoapEngine:
             return []
         final = sim.level == last
         return remesh_stages(s, sim.level_length, s.final_spacing_rounds if final else s.spacing_rounds,
-                             s.final_relax_iterations if final else 0,
+                             s.final_relax_iterations if final else 0, self.topologies,
                              subdivided=0 < sim.level and last - sim.level < s.subdivided_levels,
                              grid=0 < sim.level and last - sim.level < s.curvature_grid_levels)
 

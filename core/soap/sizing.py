@@ -45,7 +45,7 @@ class CurvatureSizing:
         self.exponent, self.ratio, self.gradation, self.mirror = exponent, ratio, gradation, mirror
 
     def factors(self, X: np.ndarray, topology, on_mirror: np.ndarray | None = None) -> np.ndarray:
-        """(n,) factors s of the net ``X`` with ``topology`` (remesh.EdgeTopology); the particles
+        """(n,) factors s of the net ``X`` with ``topology`` (edge_topology.EdgeTopology); the particles
         ``on_mirror`` (bool, (n,)) get theirs times ``mirror``."""
         n = topology.n
         if n < MIN_PARTICLES:
@@ -55,8 +55,8 @@ class CurvatureSizing:
         twice = np.sqrt(np.einsum("ij,ij->i", cross, cross))
         normal = cross / np.maximum(twice, 1e-300)[:, None]
         centroid = np.take(X, T, axis=0).mean(axis=1)
-        inner = ~topology.bnd
-        f1, f2 = topology.eh0[inner] // 3, topology.eh1[inner] // 3
+        inner = ~topology.boundary
+        f1, f2 = topology.first_half_edge[inner] // 3, topology.second_half_edge[inner] // 3
         # the angle between the normals (not their chord, which saturates on a coarse net) over the distance
         turn = 2 * np.arcsin(np.minimum(0.5 * np.linalg.norm(normal[f1] - normal[f2], axis=1), 1.0))
         kappa = turn / np.maximum(np.linalg.norm(centroid[f1] - centroid[f2], axis=1), 1e-300)
@@ -75,8 +75,8 @@ class CurvatureSizing:
         if on_mirror is not None:
             s[on_mirror] *= self.mirror
         # bounded gradation: s_i <= gradation * s_j for every edge i-j
-        nb, start = topology.nb, topology.nb_ptr[:-1]
-        has = topology.val > 0
+        nb, start = topology.neighbours, topology.neighbour_start[:-1]
+        has = topology.valence > 0
         for _ in range(GRADATION_ROUNDS):
             limit = np.full(n, np.inf)
             limit[has] = self.gradation * np.minimum.reduceat(s[nb], start[has])
