@@ -21,7 +21,7 @@ target (:func:`sized_lengths`); a uniform patch (``target`` None) is remeshed ex
 The edits live by job: split.py (split_long), collapse.py (collapse_short), flip.py (flip_valence,
 flip_length), relax.py (relax_tangential), on edge_topology.py's edges and independent sets; this module
 combines them into passes and a level's steps.  Each edit takes a :class:`~..model.state.Patch` and
-returns a new one, whose new arrays are read-only; inside, ``X`` (n, 3) are its positions, ``T``
+returns a new one, whose new triangle and constraint arrays are read-only; inside, ``X`` (n, 3) are its positions, ``T``
 (t, 3) its triangles, ``kind``/``constraint`` the particles' constraints (cells.py) and ``mask`` the
 combined element bit mask of shape.ElementGeometry.  The caller owns the :class:`TopologyCache` the
 edits share (the soap engine keeps one across its remeshing steps).
