@@ -31,6 +31,51 @@ def grown_thesis(thesis_settings):
     return sim
 
 
+# The slow tests, left out by ``./tpms test -m "not slow"`` (the quick loop; ``./tpms test`` runs them
+# all).  Chosen by their measured durations (pytest --durations): every Blender test file (each starts
+# Blender as a module and grows in it), the processes that install or build the extension, and the
+# tests that grow large nets, many presets or a parts kit through the command line.
+SLOW_MODULES = {
+    "test_blender.py", "test_blender_compat.py", "test_blender_extension.py", "test_blender_fabrication.py",
+    "test_blender_k_cells.py", "test_blender_modal.py", "test_blender_presets.py", "test_blender_render.py",
+    "test_blender_robustness.py", "test_blender_stack.py", "test_blender_steering.py",
+    "test_blender_thickness.py", "test_install.py", "test_build_extension.py", "test_presets_fuzz.py",
+}
+SLOW_TESTS = {  # module -> test functions (every parameter of each)
+    "test_cli.py": {"test_grow_render_writes_a_presentation_png_headless", "test_a_rerun_replaces_the_previous_output"},
+    "test_cli_robustness.py": {"test_a_signal_gives_one_line_and_leaves_nothing",
+                               "test_concurrent_runs_into_one_folder_both_succeed"},
+    "test_fabrication.py": {"test_coverage_search_finds_the_fewest_lengths", "test_p_build_six_lengths_within_one_percent",
+                            "test_schwarz_d_six_standard_lengths", "test_joint_types_counted_in_the_report",
+                            "test_cutlist_lengths_are_the_module_obj_edges", "test_svg_and_rings_csv_parse",
+                            "test_a_printable_hub_per_joint_type"},
+    "test_k_cells.py": {"test_module_is_embedded", "test_cli_grows_the_default_preset"},
+    "test_shell.py": {"test_the_thick_structure_is_one_closed_outward_wound_solid_of_volume_area_times_t",
+                      "test_the_cells_of_k_thicken_into_closed_solids_too"},
+    "test_soap.py": {"test_ten_times_and_100_iterations_after_convergence_change_nothing",
+                     "test_d_lattice_has_no_interior_boundary_edge"},
+}
+
+
+@pytest.hookimpl(tryfirst=True)  # before -m deselects by the markers
+def pytest_collection_modifyitems(config, items):
+    here = os.path.dirname(os.path.abspath(__file__))
+    for name in SLOW_MODULES | SLOW_TESTS.keys():
+        if not os.path.isfile(os.path.join(here, name)):
+            raise pytest.UsageError(f"tests/conftest.py marks {name} slow, and there is no such test file")
+    slow = pytest.mark.slow
+    for item in items:
+        module = item.path.name
+        if module in SLOW_MODULES:
+            item.add_marker(slow)
+        elif module in SLOW_TESTS:
+            missing = [name for name in SLOW_TESTS[module] if not hasattr(item.module, name)]
+            if missing:
+                raise pytest.UsageError(f"tests/conftest.py marks {module}::{missing[0]} slow, and there is no such test")
+            if getattr(item, "originalname", item.name) in SLOW_TESTS[module]:
+                item.add_marker(slow)
+
+
 _EXIT_STATUS = []
 
 
