@@ -41,7 +41,7 @@ SLOW_MODULES = {
     "test_blender_robustness.py", "test_blender_stack.py", "test_blender_steering.py",
     "test_blender_thickness.py", "test_install.py", "test_build_extension.py", "test_presets_fuzz.py",
 }
-SLOW_TESTS = {  # module -> test functions (every parameter of each)
+SLOW_TESTS = {  # module -> test functions (every parameter of each), or one parameter: "test_x[1]"
     "test_cli.py": {"test_grow_render_writes_a_presentation_png_headless", "test_a_rerun_replaces_the_previous_output"},
     "test_cli_robustness.py": {"test_a_signal_gives_one_line_and_leaves_nothing",
                                "test_concurrent_runs_into_one_folder_both_succeed"},
@@ -49,6 +49,7 @@ SLOW_TESTS = {  # module -> test functions (every parameter of each)
                             "test_schwarz_d_six_standard_lengths", "test_joint_types_counted_in_the_report",
                             "test_cutlist_lengths_are_the_module_obj_edges", "test_svg_and_rings_csv_parse",
                             "test_a_printable_hub_per_joint_type"},
+    "test_io.py": {"test_the_obj_writer_is_byte_identical_to_the_plain_one[1]"},  # chunks of one row: a Python loop
     "test_k_cells.py": {"test_module_is_embedded", "test_cli_grows_the_default_preset"},
     "test_shell.py": {"test_the_thick_structure_is_one_closed_outward_wound_solid_of_volume_area_times_t",
                       "test_the_cells_of_k_thicken_into_closed_solids_too"},
@@ -69,10 +70,10 @@ def pytest_collection_modifyitems(config, items):
         if module in SLOW_MODULES:
             item.add_marker(slow)
         elif module in SLOW_TESTS:
-            missing = [name for name in SLOW_TESTS[module] if not hasattr(item.module, name)]
+            missing = [name for name in SLOW_TESTS[module] if not hasattr(item.module, name.split("[")[0])]
             if missing:
                 raise pytest.UsageError(f"tests/conftest.py marks {module}::{missing[0]} slow, and there is no such test")
-            if getattr(item, "originalname", item.name) in SLOW_TESTS[module]:
+            if {getattr(item, "originalname", item.name), item.name} & SLOW_TESTS[module]:
                 item.add_marker(slow)
 
 
