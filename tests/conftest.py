@@ -32,11 +32,12 @@ def grown_thesis(thesis_settings):
 
 
 # The slow tests, left out by ``./tpms test -m "not slow"`` (the quick loop; ``./tpms test`` runs them
-# all).  Chosen by their measured durations (pytest --durations): every Blender test file (each starts
-# Blender as a module and grows in it), the processes that install or build the extension, and the
-# tests that grow large nets, many presets or a parts kit through the command line.
+# all).  Chosen by their measured durations (pytest --durations): the Blender test files (they grow and
+# evaluate modifier stacks in Blender; test_blender_compat's few checks take seconds and stay in), the
+# processes that install or build the extension, and the tests that grow large nets, many presets or a
+# parts kit through the command line.
 SLOW_MODULES = {
-    "test_blender.py", "test_blender_compat.py", "test_blender_extension.py", "test_blender_fabrication.py",
+    "test_blender.py", "test_blender_extension.py", "test_blender_fabrication.py",
     "test_blender_k_cells.py", "test_blender_modal.py", "test_blender_presets.py", "test_blender_render.py",
     "test_blender_robustness.py", "test_blender_stack.py", "test_blender_steering.py",
     "test_blender_thickness.py", "test_install.py", "test_build_extension.py", "test_presets_fuzz.py",
