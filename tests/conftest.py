@@ -33,9 +33,9 @@ def grown_thesis(thesis_settings):
 
 # The slow tests, left out by ``./tpms test -m "not slow"`` (the quick loop; ``./tpms test`` runs them
 # all).  Chosen by their measured durations (pytest --durations): the Blender test files (they grow and
-# evaluate modifier stacks in Blender; test_blender_compat's few checks take seconds and stay in), the
-# processes that install or build the extension, and the tests that grow large nets, many presets or a
-# parts kit through the command line.
+# evaluate modifier stacks in Blender; test_blender_compat's and test_blender_bounds' checks take
+# seconds and stay in), the processes that install or build the extension or render, and the tests
+# that grow large nets, many presets or a parts kit through the command line.
 SLOW_MODULES = {
     "test_blender.py", "test_blender_extension.py", "test_blender_fabrication.py",
     "test_blender_k_cells.py", "test_blender_modal.py", "test_blender_presets.py", "test_blender_render.py",
@@ -43,6 +43,7 @@ SLOW_MODULES = {
     "test_blender_thickness.py", "test_install.py", "test_build_extension.py", "test_presets_fuzz.py",
 }
 SLOW_TESTS = {  # module -> test functions (every parameter of each), or one parameter: "test_x[1]"
+    "test_cell_names.py": {"test_the_headless_render_of_a_data_cell_finds_it_in_blender_s_cell_menu"},
     "test_cli.py": {"test_grow_render_writes_a_presentation_png_headless", "test_a_rerun_replaces_the_previous_output"},
     "test_cli_robustness.py": {"test_a_signal_gives_one_line_and_leaves_nothing",
                                "test_concurrent_runs_into_one_folder_both_succeed"},
