@@ -4,8 +4,8 @@ A net of near-equilateral triangles with edge h covers about (sqrt(3)/2) h^2 of 
 particle, so the patch of a cell with area A per unit cell (edge 1) and C copies per unit cell holds
 about A / C / (sqrt(3)/2 (h/a)^2) particles.  The mean edge h is a mode's share of the final ideal
 length L: the thesis's springs settle at about L (P-thesis: 59 estimated, 64 grown); the soap mode's
-remeshing keeps edges between 0.65 L and 4/3 L and settles at about 0.84 L (P: 2 221 estimated, 2 357
-grown; D: 1 817 and 1 949).  Used by the Blender panel and the preset checks; no Blender module here.
+remeshing keeps edges between the collapse threshold (0.65 or 0.7 L in the presets) and 4/3 L and settles
+at about 0.84 L (P: 2 221 estimated, 2 351 grown; D: 1 817 and 1 914).  Used by the Blender panel and the preset checks; no Blender module here.
 """
 
 from __future__ import annotations
