@@ -354,7 +354,7 @@ def per_iteration_table():
         for last in (False, True):  # a plain pass, and the last level's (its spacing rounds and relaxation)
             started = time.perf_counter()
             for _ in range(reps):
-                out = remesh_pass(eng.patch, eng.geometry, sim.level_length, s, s.final_spacing_rounds if last else 0)
+                out = remesh_pass(eng.patch, eng.geometry, sim.level_length, s.remeshing, s.final_spacing_rounds if last else 0)
                 if last:
                     relax_tangential(out, eng.geometry, s.final_relax_iterations)
             timings.append(1e3 * (time.perf_counter() - started) / reps)

@@ -28,13 +28,23 @@ MAX_DESCRIPTION = 2000  # characters
 MAX_STANDARD_LENGTHS = 64
 MAX_FABRICATION_STARTS = 200
 
-# The settings each mode reads (the others it ignores): the panel shows a mode's own only.
+# The settings by concern: every field of Settings but what the surface is (cell, mode, size,
+# description) belongs to exactly one.  A setting means one thing in every mode that reads it.
+CONCERNS = {
+    "schedule": ("length_levels", "length_start", "length_target", "length_rate", "level_step_cap", "max_particles"),
+    "spacing": ("split_threshold", "collapse_threshold"),  # both modes' rule for a spring's length
+    "thesis_springs": ("stiffness", "k", "dt", "damping", "topology_every", "settle_tolerance", "ring_radii", "seed"),
+    "remeshing": ("remesh_passes", "relax_iterations", "final_relax_iterations", "spacing_rounds",
+                  "final_spacing_rounds", "spacing_band", "subdivided_levels", "curvature_grid_levels"),
+    "sizing": ("sizing_exponent", "sizing_ratio", "sizing_gradation", "sizing_mirror"),
+    "newton": ("newton_per_level", "refactor_every", "area_window", "saddle_levels"),
+    "fabrication": ("standard_lengths", "fabrication_starts"),
+}
+# The solver settings each mode reads, besides the schedule (the others it ignores): the Solver panel
+# shows a mode's own only.
 MODE_FIELDS = {
-    "thesis": ("stiffness", "k", "dt", "damping", "split_threshold", "collapse_threshold", "topology_every",
-               "settle_tolerance", "level_step_cap", "seed", "ring_radii"),
-    "soap": ("split_threshold", "collapse_threshold", "level_step_cap", "newton_per_level", "refactor_every",
-             "remesh_passes", "relax_iterations", "final_relax_iterations", "area_window", "spacing_rounds",
-             "final_spacing_rounds", "spacing_band"),
+    "thesis": CONCERNS["spacing"] + CONCERNS["thesis_springs"] + ("level_step_cap",),
+    "soap": CONCERNS["spacing"] + ("level_step_cap",) + CONCERNS["newton"] + CONCERNS["remeshing"] + CONCERNS["sizing"],
 }
 
 # Every number a setting may take: (smallest, largest), both included; every value is also finite.
@@ -89,14 +99,16 @@ class Settings:
     k: float = 10.0  # stretched springs pull k times harder than compressed ones push
     dt: float = 0.02  # time step: a particle moves by dt times its summed force
     damping: float = 0.0  # spring damper c, in [0, 1)
-    split_threshold: float = 1.5  # a spring longer than this times L gets a new particle
-    collapse_threshold: float = 0.5  # a spring shorter than this times L loses a particle
+    split_threshold: float = 1.5  # a spring longer than this times L gets a new particle (both modes;
+    # the thesis's rule is 1.5, the soap presets' 4/3)
+    collapse_threshold: float = 0.5  # a spring shorter than this times L loses a particle (both modes)
     topology_every: int = 10  # iterations between topology passes
     settle_tolerance: float = 1e-4  # a level has settled when no particle moves more than this times L
-    level_step_cap: int = 3000  # iterations per level at most
+    level_step_cap: int = 3000  # iterations per level at most (the soap mode's: its remeshing steps and
+    # Newton steps; the thesis's: its moves); a level that reaches it ends unconverged
     ring_radii: tuple[float, ...] = ()  # thesis 4.3: ring radii / L by valence class; empty: one length
     seed: int = 0
-    # soap mode (core/soap.py); the thesis mode ignores these
+    # soap mode (core/soap/); the thesis mode ignores these
     newton_per_level: int = 1  # Newton iterations on each level before the last
     refactor_every: int = 2  # Newton iterations per factorization of the area Hessian
     remesh_passes: int = 1  # remeshing passes at the start of each level
@@ -124,7 +136,7 @@ class Settings:
     sizing_ratio: float = 4.0
     sizing_gradation: float = 1.2
     sizing_mirror: float = 1.0
-    # parts (core/fabrication): standard strut lengths to rationalize to after the growth (0: none)
+    # parts (core/product/fabrication): standard strut lengths to rationalize to after the growth (0: none)
     # and the fit's starts (more than one tries random ones: worth it on coarse nets)
     standard_lengths: int = 0
     fabrication_starts: int = 1
@@ -240,11 +252,32 @@ class Settings:
         spelled = cell_name(self.cell)  # named in any case: the data's spelling from here on
         return self if self.cell == spelled else replace(self, cell=spelled)
 
+    @property
+    def remeshing(self) -> "Remeshing":
+        """What the soap mode's remeshing reads."""
+        return Remeshing(**{f.name: getattr(self, f.name) for f in fields(Remeshing)})
+
     def to_json_dict(self) -> dict:
         d = asdict(self)
         d["length_levels"] = list(self.length_levels)
         d["ring_radii"] = list(self.ring_radii)
         return d
+
+
+@dataclass(frozen=True)
+class Remeshing:
+    """The settings the soap mode's remeshing takes (soap/remesh.py, soap/sizing.py): Settings' fields
+    of the same names.  How many spacing rounds and relaxations a level gets, and whether it is
+    subdivided or a grid, the engine decides from the level (soap/engine.py)."""
+    split_threshold: float
+    collapse_threshold: float
+    remesh_passes: int
+    relax_iterations: int
+    spacing_band: float
+    sizing_exponent: float
+    sizing_ratio: float
+    sizing_gradation: float
+    sizing_mirror: float
 
 
 _FIELD_TYPES = {f.name: f.type for f in fields(Settings)}

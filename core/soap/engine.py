@@ -223,7 +223,7 @@ class SoapEngine:
         if sim.level > last:  # polishing after the growth finished: no remeshing
             return []
         final = sim.level == last
-        return remesh_stages(s, sim.level_length, s.final_spacing_rounds if final else s.spacing_rounds,
+        return remesh_stages(s.remeshing, sim.level_length, s.final_spacing_rounds if final else s.spacing_rounds,
                              s.final_relax_iterations if final else 0, self.topologies,
                              subdivided=0 < sim.level and last - sim.level < s.subdivided_levels,
                              grid=0 < sim.level and last - sim.level < s.curvature_grid_levels)

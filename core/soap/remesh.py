@@ -1,7 +1,7 @@
 """Adaptive remeshing of a patch (Botsch & Kobbelt 2004), batched: every step acts on an independent set.
 
 A pass at target edge length ``L``: split every edge longer than ``split_factor * L`` (the
-settings' ``split_threshold``; red/green refinement, all at once), collapse edges shorter than
+remeshing's ``split_threshold``; red/green refinement, all at once), collapse edges shorter than
 ``collapse_factor * L`` as an independent set, give every boundary side and line the edge count
 ``round(length / mean interior edge)``, flip interior edges towards the valence their angle sum
 asks for (6 inside a flat star), and relax the particles tangentially; then, where asked, rounds of
@@ -34,6 +34,7 @@ from functools import partial
 
 import numpy as np
 
+from ..model.settings import Remeshing
 from ..model.state import Patch
 from .collapse import collapse_short
 from .edge_topology import TopologyCache, edge_elements, sized_lengths
@@ -105,7 +106,7 @@ def even_out_spacing(patch: Patch, geo, rounds: int, band: float, topologies: To
     return patch, edits
 
 
-def remesh_stages(settings, L: float, spacing_rounds: int, final_relax: int, topologies: TopologyCache,
+def remesh_stages(remeshing: Remeshing, L: float, spacing_rounds: int, final_relax: int, topologies: TopologyCache,
                   subdivided: bool = False, grid: bool = False) -> list:
     """A level's remeshing as steps ``step(patch, geo, counts) -> patch`` that a solver may run as
     separate iterations (each leaves a valid net): per pass (``remesh_passes``) the Botsch-Kobbelt
@@ -120,11 +121,11 @@ def remesh_stages(settings, L: float, spacing_rounds: int, final_relax: int, top
 
         return [partial(rebuild_as_grid, L=L)]
     refine = [partial(subdivide, topologies=topologies)] if subdivided else [
-        partial(refine_pass, L=L, settings=settings, topologies=topologies),
-        partial(settle_pass, settings=settings, topologies=topologies)]
-    spacing = [partial(spacing_round, settings=settings, last=k == spacing_rounds - 1, topologies=topologies)
+        partial(refine_pass, L=L, remeshing=remeshing, topologies=topologies),
+        partial(settle_pass, remeshing=remeshing, topologies=topologies)]
+    spacing = [partial(spacing_round, remeshing=remeshing, last=k == spacing_rounds - 1, topologies=topologies)
                for k in range(spacing_rounds)]
-    stages = (refine + spacing) * (1 if subdivided else settings.remesh_passes)
+    stages = (refine + spacing) * (1 if subdivided else remeshing.remesh_passes)
     if final_relax:
         stages.append(lambda patch, geo, counts: relax_tangential(patch, geo, final_relax, topologies))
     return stages
@@ -140,15 +141,15 @@ def subdivide(patch: Patch, geo, counts: dict, topologies: TopologyCache) -> Pat
     return patch
 
 
-def remesh_pass(patch: Patch, geo, L: float, settings, spacing_rounds: int, counts: dict | None = None,
+def remesh_pass(patch: Patch, geo, L: float, remeshing: Remeshing, spacing_rounds: int, counts: dict | None = None,
                 topologies: TopologyCache | None = None) -> Patch:
     """One whole pass: :func:`refine_pass` and :func:`settle_pass`, then ``spacing_rounds`` rounds of
     :func:`spacing_round` (sharing ``topologies``, a new cache if None)."""
     counts = {} if counts is None else counts
     topologies = topologies or TopologyCache()
-    patch = settle_pass(refine_pass(patch, geo, counts, L, settings, topologies), geo, counts, settings, topologies)
+    patch = settle_pass(refine_pass(patch, geo, counts, L, remeshing, topologies), geo, counts, remeshing, topologies)
     for k in range(spacing_rounds):
-        patch = spacing_round(patch, geo, counts, settings, k == spacing_rounds - 1, topologies)
+        patch = spacing_round(patch, geo, counts, remeshing, k == spacing_rounds - 1, topologies)
     return patch
 
 
@@ -159,12 +160,12 @@ def remesh_pass(patch: Patch, geo, L: float, settings, spacing_rounds: int, coun
 SIZED_COLLAPSE_ROUNDS = 2
 
 
-def refine_pass(patch: Patch, geo, counts: dict, L: float, settings, topologies: TopologyCache) -> Patch:
-    """The edits of a Botsch-Kobbelt pass at target edge length ``L`` with the settings'
+def refine_pass(patch: Patch, geo, counts: dict, L: float, remeshing: Remeshing, topologies: TopologyCache) -> Patch:
+    """The edits of a Botsch-Kobbelt pass at target edge length ``L`` with the remeshing's
     ``split_threshold`` and ``collapse_threshold`` (the valence flips and the relaxation follow in
     :func:`settle_pass`); ``counts`` gets the edit counts added."""
-    split_factor, collapse_factor = settings.split_threshold, settings.collapse_threshold
-    patch = sized_patch(patch, geo, settings, topologies)
+    split_factor, collapse_factor = remeshing.split_threshold, remeshing.collapse_threshold
+    patch = sized_patch(patch, geo, remeshing, topologies)
     splits = 0
     while True:
         patch, k = split_long(patch, geo, split_factor * L, topologies=topologies)
@@ -192,20 +193,20 @@ def refine_pass(patch: Patch, geo, counts: dict, L: float, settings, topologies:
     return patch
 
 
-def settle_pass(patch: Patch, geo, counts: dict, settings, topologies: TopologyCache) -> Patch:
+def settle_pass(patch: Patch, geo, counts: dict, remeshing: Remeshing, topologies: TopologyCache) -> Patch:
     """The rest of a Botsch-Kobbelt pass: valence flips and ``relax_iterations`` tangential relaxations."""
     patch, flips = flip_valence(patch, topologies=topologies)
     _count(counts, flips=flips)
-    return relax_tangential(patch, geo, settings.relax_iterations, topologies)
+    return relax_tangential(patch, geo, remeshing.relax_iterations, topologies)
 
 
-def sized_patch(patch: Patch, geo, settings, topologies: TopologyCache) -> Patch:
-    """The patch with the target factors of the settings' sizing (sizing.py) for its present shape
+def sized_patch(patch: Patch, geo, remeshing: Remeshing, topologies: TopologyCache) -> Patch:
+    """The patch with the target factors of the remeshing's sizing (sizing.py) for its present shape
     (None: uniform spacing).  Taken at the start of each level, from the net the last level converged
     to, and carried through the level's edits: factors taken again after every edit would follow
     the noise of unsolved particles (it raises the curvature estimate, so smaller targets, more
     splits and more noise: the net grows round by round and makes slivers)."""
-    sizing = sizing_of(settings)
+    sizing = sizing_of(remeshing)
     if sizing is None:
         return patch if patch.target is None else replace(patch, target=None)
     X = patch.positions
@@ -213,13 +214,13 @@ def sized_patch(patch: Patch, geo, settings, topologies: TopologyCache) -> Patch
     return replace(patch, target=sizing.factors(X, topologies.of(patch.triangles, len(X)), on_mirror))
 
 
-def spacing_round(patch: Patch, geo, counts: dict, settings, last: bool, topologies: TopologyCache) -> Patch:
+def spacing_round(patch: Patch, geo, counts: dict, remeshing: Remeshing, last: bool, topologies: TopologyCache) -> Patch:
     """One round of :func:`even_out_spacing` (band ``spacing_band``); after the ``last`` one, valence
     flips once more: the length flips can leave a particle of too low a valence (a needle triangle
     at a sharp corner) that relaxation cannot open.  A net of the seed's few triangles is left as it is."""
     if len(patch.positions) <= 30:
         return patch
-    patch, edits = even_out_spacing(patch, geo, 1, settings.spacing_band, topologies)
+    patch, edits = even_out_spacing(patch, geo, 1, remeshing.spacing_band, topologies)
     flips = 0
     if last:
         patch, flips = flip_valence(patch, rounds=2, topologies=topologies)

@@ -86,9 +86,10 @@ class CurvatureSizing:
         return s * np.sqrt((weight / s**2).sum() / weight.sum())
 
 
-def sizing_of(settings) -> CurvatureSizing | None:
-    """The settings' sizing: None for uniform spacing (``sizing_exponent`` 0)."""
-    if settings.sizing_exponent == 0:
+def sizing_of(remeshing) -> CurvatureSizing | None:
+    """The remeshing's sizing (model.settings.Remeshing, or Settings): None for uniform spacing
+    (``sizing_exponent`` 0)."""
+    if remeshing.sizing_exponent == 0:
         return None
-    return CurvatureSizing(settings.sizing_exponent, settings.sizing_ratio, settings.sizing_gradation,
-                           settings.sizing_mirror)
+    return CurvatureSizing(remeshing.sizing_exponent, remeshing.sizing_ratio, remeshing.sizing_gradation,
+                           remeshing.sizing_mirror)
