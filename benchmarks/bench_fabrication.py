@@ -25,7 +25,7 @@ import json, resource, sys, tempfile, time
 from pathlib import Path
 from tpms_grower.core.product.fabrication import FabricationSettings, half_turn_unfold, make_kit, reference_surface
 from tpms_grower.core.product.fabrication.export import write_parts
-from tpms_grower.core.product.fabrication.joints import JOINT_TOLERANCES_DEG, full_stars, joint_types
+from tpms_grower.core.product.fabrication.joints import JOINT_TOLERANCES_DEG, joint_types, module_stars
 from tpms_grower.core.product.fabrication.standard_lengths import rationalize, solved_part
 from tpms_grower.core.model.settings import load_preset
 from tpms_grower.core.product.simulation import Simulation
@@ -47,7 +47,7 @@ for _ in range(repeat):
                     starts=starts, seed=sim.settings.seed)
     best, cpu = min(best, time.perf_counter() - t), min(cpu, time.process_time() - c)
 t = time.perf_counter()
-stars = full_stars(sim.cell, kit.state.positions, kit.state.springs, kit.state.on_faces)
+stars = module_stars(sim.cell, kit.state.positions, kit.state.springs, kit.state.on_faces, kit.state.on_segments)
 owner = solved_part(kit.state, half_turn_unfold(sim), sim.size).owner
 for tol in JOINT_TOLERANCES_DEG:
     joint_types(stars, kit.struts.mesh.source, kit.group.matrices, tol, owner)

@@ -24,7 +24,7 @@ from ..metrics import MeshTopology, mesh_topology
 from ...model.settings import MAX_FABRICATION_STARTS, MAX_STANDARD_LENGTHS as MAX_CLASSES
 from ...soap.shape import ElementGeometry
 from ..symmetry import SymmetryGroup, reflect, symmetry_group
-from .joints import DEFAULT_JOINT_TOLERANCE_DEG, JOINT_TOLERANCES_DEG, full_stars, joint_types
+from .joints import DEFAULT_JOINT_TOLERANCE_DEG, JOINT_TOLERANCES_DEG, joint_types, module_stars
 from .standard_lengths import EDGE_WEIGHT, Rationalized, Reference, rationalize, solved_part
 from .struts import ModuleStruts, module_struts
 
@@ -186,7 +186,7 @@ def make_kit(sim, settings: FabricationSettings) -> Kit:
     topology = mesh_topology(len(module.vertices), module.faces)
     seconds["module"] = time.perf_counter() - started
     started = time.perf_counter()
-    stars = full_stars(cell, moved.positions, moved.springs, moved.on_faces)
+    stars = module_stars(cell, moved.positions, moved.springs, moved.on_faces, moved.on_segments)
     owner = solved_part(moved, unfold, size).owner  # a half-turn image's star is its owner's, turned
     tolerances = sorted(set(JOINT_TOLERANCES_DEG) | {settings.joint_tolerance_deg})
     joints, joint_type = {}, None

@@ -1,9 +1,9 @@
 """Joints: every particle is a hub with one socket per strut direction; hubs are grouped into
 types up to rotation within an angle tolerance, mirror images apart (they are different parts).
 
-A module joint is a copy of a patch particle's *full* star: its springs and their images under the
-mirrors through it (a mirror particle's star is its springs and their reflections; corner b of P
-gets twelve), mapped by the copy's symmetry operation.  A copy by an operation with determinant -1
+A module joint is a copy of a patch particle's star in the welded module: its springs in every
+copy of the patch that the seam map welds at it (a particle on a mirror or a straight line has its
+springs and their images; corner b of P gets twelve), mapped by the copy's symmetry operation.  A copy by an operation with determinant -1
 is the star's mirror image.  So the types are found on the 2V stars (each patch particle and its
 mirror image) and counted over the module's joints; a joint on the module's boundary is counted
 with the neighbouring module's struts (the lattice's joint).
@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...model.cells import Cell
+from ..symmetry import copy_classes, symmetry_group
 
 JOINT_TOLERANCES_DEG = (1.0, 2.0, 5.0)
 DEFAULT_JOINT_TOLERANCE_DEG = 2.0
@@ -37,34 +38,28 @@ class JointTypes:
     valence: np.ndarray  # (types,) struts per joint of the type
 
 
-def full_stars(cell: Cell, positions: np.ndarray, springs: np.ndarray, on_faces: np.ndarray) -> list[np.ndarray]:
-    """Per patch particle the unit directions of its struts, closed under the mirrors through it."""
+def module_stars(cell: Cell, positions: np.ndarray, springs: np.ndarray, on_faces: np.ndarray,
+                 on_segments: np.ndarray) -> list[np.ndarray]:
+    """Per patch particle the unit directions of its joint's struts in the welded lattice, in the
+    patch's frame: the springs of every copy h that the seam map welds to copy 0 (symmetry.copy_classes,
+    welded across the module's faces too, so a joint on the module's boundary has the lattice's
+    star), turned by h.  Copy h of spring v-w and copy h' of v-w' are one strut when w = w' and
+    copies h and h' of w are welded; the own springs come first."""
+    group = symmetry_group(cell)
+    classes = copy_classes(cell, on_faces, on_segments, periodic=True)
+    welded = classes.lowest[classes.code_of]  # (V, G): the lowest copy welded to copy h of v
     n = len(positions)
     ends = np.concatenate([springs, springs[:, ::-1]])
-    order = np.argsort(ends[:, 0], kind="stable")
-    ends = ends[order]
-    start = np.searchsorted(ends[:, 0], np.arange(n + 1))
     d = positions[ends[:, 1]] - positions[ends[:, 0]]
     d /= np.linalg.norm(d, axis=1)[:, None]
-    mirrors = [np.eye(3) - 2.0 * np.outer(nf, nf) for nf, m in zip(cell.face_normals, cell.face_is_mirror) if m]
-    mirror_bits = [f for f in range(cell.face_count) if cell.face_is_mirror[f]]
-    stars = []
-    for v in range(n):
-        star = d[start[v]:start[v + 1]]
-        through = [mirrors[k] for k, f in enumerate(mirror_bits) if (on_faces[v] >> f) & 1]
-        while through:
-            grown = _unique_directions(np.concatenate([star] + [star @ m.T for m in through]))
-            if len(grown) == len(star):
-                break
-            star = grown
-        stars.append(star)
-    return stars
-
-
-def _unique_directions(d: np.ndarray) -> np.ndarray:
-    key = np.round(d * 1e7).astype(np.int64)
-    _, first = np.unique(key, axis=0, return_index=True)
-    return d[np.sort(first)]
+    half_edge, h = np.nonzero(welded[ends[:, 0]] == 0)  # the copies h of each spring's start at copy 0's point
+    v, w = ends[half_edge, 0], ends[half_edge, 1]
+    strut = (v * n + w) * group.order + welded[w, h]
+    order = np.lexsort((half_edge, h, v))
+    _, first = np.unique(strut[order], return_index=True)
+    keep = order[np.sort(first)]  # per joint: copy by copy, each copy's springs in the patch's order
+    directions = np.einsum("nij,nj->ni", group.matrices[h[keep], :3, :3], d[half_edge[keep]])
+    return np.split(directions, np.cumsum(np.bincount(v[keep], minlength=n))[:-1])
 
 
 def _canonical(star: np.ndarray) -> np.ndarray:

@@ -1,6 +1,6 @@
 """Rings (seed text section 4.3): one ring per joint, in the surface's tangent plane there, its
-radius set by the joint's valence *in the module* (a mirror particle's own springs are half its
-struts: its real valence is that of its full star, joints.full_stars).
+radius set by the joint's valence *in the module* (a particle on a mirror or a line has more struts
+than springs: its valence is that of its star in the welded module, joints.module_stars).
 
 For every neighbour pair (a strut) the overlap ``r_i + r_j - l`` says how far the two rings reach
 into each other along the strut, and the two circles interlock when they are linked: the second
@@ -106,14 +106,14 @@ def fit_radii(length, springs, ring_class, weights, overlap) -> np.ndarray:
 
 def make_rings(kit, radii=DEFAULT_RADII, overlap=OVERLAP, splice=SPLICE, rounds=ROUNDS) -> RingSet:
     """Rings on the grown patch of ``kit``, before and after their optimization."""
-    from .joints import full_stars
+    from .joints import module_stars
 
     state = kit.grown
     S = state.springs
     weights = kit.rationalized.weights
     length0 = np.linalg.norm(state.positions[S[:, 1]] - state.positions[S[:, 0]], axis=1)
     unit = float(np.average(length0, weights=weights))
-    stars = full_stars(kit.cell, state.positions, S, state.on_faces)
+    stars = module_stars(kit.cell, state.positions, S, state.on_faces, state.on_segments)
     valence = np.array([len(s) for s in stars])
     cls = ring_classes(valence)
     r0 = np.asarray(radii, float) * unit
@@ -130,7 +130,7 @@ def make_rings(kit, radii=DEFAULT_RADII, overlap=OVERLAP, splice=SPLICE, rounds=
     X = fit_rounds(kit.geometry, state, solved, kit.reference, weights, targets, lambda rnd: WIDE_LOSS, rounds, 6)
     length = np.linalg.norm(X[S[:, 1]] - X[S[:, 0]], axis=1)
     r = fit_radii(length, S, cls, weights, aim)
-    moved_stars = full_stars(kit.cell, X, S, state.on_faces)
+    moved_stars = module_stars(kit.cell, X, S, state.on_faces, state.on_segments)
     moved_normals = star_normals(moved_stars)
     after = pair_figures(X, S, weights, cls, r, moved_normals, aim)
     class_rings = np.bincount(cls[kit.struts.mesh.source[:, 2]], minlength=3)
