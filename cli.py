@@ -289,8 +289,9 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
     if fabrication is not None:
         from .core.product.fabrication import make_kit
         from .core.product.fabrication.export import write_parts
+        from .core.product.reference import fine_reference
 
-        kit = make_kit(sim, fabrication)
+        kit = make_kit(sim, fabrication, fine_reference(sim))
         ring_set = None
         if rings:
             from .core.product.fabrication.rings import make_rings

@@ -23,7 +23,8 @@ QUICK = "--quick" in sys.argv
 CASE = r'''
 import json, resource, sys, tempfile, time
 from pathlib import Path
-from tpms_grower.core.product.fabrication import FabricationSettings, half_turn_unfold, make_kit, reference_surface
+from tpms_grower.core.product.fabrication import FabricationSettings, half_turn_unfold, make_kit
+from tpms_grower.core.product.reference import fine_reference
 from tpms_grower.core.product.fabrication.export import write_parts
 from tpms_grower.core.product.fabrication.joints import JOINT_TOLERANCES_DEG, joint_types, module_stars
 from tpms_grower.core.product.fabrication.standard_lengths import rationalize, solved_part
@@ -34,14 +35,14 @@ preset, k, coverage, starts, repeat = sys.argv[1], int(sys.argv[2]), float(sys.a
 sim = Simulation(load_preset(preset)[1])
 sim.run()
 settings = FabricationSettings(classes=None if coverage else k, coverage=coverage or None, starts=starts)
-kit = make_kit(sim, settings)  # also warms the reference surface's cache
-reference = reference_surface(sim)
+reference = fine_reference(sim)
+kit = make_kit(sim, settings, reference)
 weights = kit.rationalized.weights
 best = cpu = float("inf")
 for _ in range(repeat):
     t, c = time.perf_counter(), time.process_time()
     if coverage:
-        make_kit(sim, settings)
+        make_kit(sim, settings, reference)
     else:
         rationalize(kit.geometry, sim.state, weights, k, settings.tolerance, 0.0, half_turn_unfold(sim), reference,
                     starts=starts, seed=sim.settings.seed)

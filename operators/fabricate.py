@@ -2,7 +2,8 @@
 (the cut list's files into a folder) and ``tpms.bake_parts`` (the struts as tubes, one material per
 class).
 
-The kit is made by ``core.fabrication.make_kit`` from the surface's exact stored state, so it is the
+The kit is made by ``core.product.fabrication.make_kit`` from the surface's exact stored state, held
+on the cell's fine reference surface (``core.product.reference.fine_reference``), so it is the
 same after a save and reload (the labels with it); it is cached per surface until the state changes.
 The surface itself is never moved: the rationalized net exists in the kit, the files and the baked
 tubes.
@@ -22,6 +23,7 @@ from bpy.props import FloatProperty, IntProperty, StringProperty
 from ..core.model.errors import GROWTH_ERRORS, SettingsError
 from ..core.product.fabrication import FabricationSettings, make_kit
 from ..core.product.fabrication.export import SPECIAL, class_names, strut_table, write_parts
+from ..core.product.reference import fine_reference
 from ..core.product.structure import triangle_mesh
 from . import cache, registry
 from .bake import face_cap, plain_mesh
@@ -59,7 +61,7 @@ def surface_kit(obj, refresh: bool = False):
     key = (sim.iteration, sim.state.positions.tobytes(), settings)
     if not refresh and cached is not None and cached[0] == key:
         return cached[1], message
-    kit = make_kit(sim, settings)
+    kit = make_kit(sim, settings, fine_reference(sim))
     cache.put(uid, "kit", (key, kit))
     return kit, message
 

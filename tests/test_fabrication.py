@@ -18,6 +18,7 @@ from tpms_grower.core.product.fabrication.standard_lengths import LengthFit, Ref
 from tpms_grower.core.product.fabrication.struts import module_struts
 from tpms_grower.core.model.cells import FACE
 from tpms_grower.core.product.io import read_obj
+from tpms_grower.core.product.reference import fine_reference
 from tpms_grower.core.model.mesh import edge_incidence
 from tpms_grower.core.model.settings import load_preset
 from tpms_grower.core.product.simulation import Simulation
@@ -37,7 +38,7 @@ def grown_p():
 
 @pytest.fixture(scope="module")
 def kit_p(grown_p):
-    return make_kit(grown_p, FabricationSettings(classes=6))
+    return make_kit(grown_p, FabricationSettings(classes=6), fine_reference(grown_p))
 
 
 @pytest.fixture(scope="module")
@@ -171,7 +172,7 @@ def test_the_length_loss_weights_are_its_derivative_and_the_edge_term_starts_at_
 
 
 def test_coverage_search_finds_the_fewest_lengths(grown_p):
-    kit = make_kit(grown_p, FabricationSettings(classes=None, coverage=0.95, tolerance=0.01))
+    kit = make_kit(grown_p, FabricationSettings(classes=None, coverage=0.95, tolerance=0.01), fine_reference(grown_p))
     f = kit.figures()
     assert f["classes"] <= 12 and f["share_within_1pct"] >= 0.95
     assert f["surface_distance_max_a"] <= 1e-5 and abs(f["area_change"]) <= 1e-5
@@ -185,7 +186,8 @@ def test_p_build_six_lengths_within_one_percent():
     sim = Simulation(settings)
     sim.run()
     assert sim.state.particle_count == 20
-    kit = make_kit(sim, FabricationSettings(classes=settings.standard_lengths, starts=settings.fabrication_starts))
+    kit = make_kit(sim, FabricationSettings(classes=settings.standard_lengths, starts=settings.fabrication_starts),
+                   fine_reference(sim))
     f = kit.figures()
     assert f["struts"] == 1800 and f["joints"] == 644
     assert f["share_within_1pct"] >= 0.85 and f["surface_distance_max_a"] <= 1e-5, f
@@ -387,7 +389,7 @@ def test_unwritable_parts_folder_leaves_nothing(tmp_path):
 
 
 def test_a_thesis_net_is_put_on_the_minimal_surface(grown_thesis):
-    kit = make_kit(grown_thesis, FabricationSettings(classes=3))
+    kit = make_kit(grown_thesis, FabricationSettings(classes=3), fine_reference(grown_thesis))
     f = kit.figures()
     assert f["reference_surface"].startswith("preset P-fine grown")
     assert f["surface_distance_max_a"] <= 1e-5 and f["grown_distance_max_a"] > 1e-3  # the springs' error
@@ -399,7 +401,7 @@ def test_a_thesis_net_is_put_on_the_minimal_surface(grown_thesis):
 def test_schwarz_d_six_standard_lengths():
     sim = Simulation(load_preset("D")[1])
     sim.run()
-    f = make_kit(sim, FabricationSettings(classes=6)).figures()
+    f = make_kit(sim, FabricationSettings(classes=6), fine_reference(sim)).figures()
     assert f["reference_surface"].startswith("preset D-fine grown")
     assert f["share_within_1pct"] >= 0.85 and f["share_within_3pct"] >= 0.95, f
     assert f["surface_distance_max_a"] <= 1e-5 and abs(f["area_change"]) <= 1e-5

@@ -8,14 +8,14 @@
 - ``rings``: the thesis's rings (section 4.3) by module valence, their overlaps and interlocking;
 - ``export``: module.obj, cutlist.csv, cutlist_summary.csv, joints.csv, cutlist.svg, rings.csv.
 
-:func:`make_kit` runs it on a grown :class:`~tpms_grower.core.product.simulation.Simulation`.
+:func:`make_kit` runs it on a grown :class:`~tpms_grower.core.product.simulation.Simulation` and the
+reference surface it is handed (the caller chooses it: core.product.reference).
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
 
 import numpy as np
 
@@ -125,37 +125,9 @@ def half_turn_unfold(sim):
     return unfold
 
 
-def reference_surface(sim) -> Reference:
-    """The surface to hold: the cell's finest soap preset grown at the same size (the true minimal
-    surface, to about 2e-6 a) when it is finer than the net, else the net itself.  A thesis net is
-    put on it too: its parts are made for the minimal surface, not for the springs' error."""
-    st = sim.state
-    own = Reference(st.positions, st.triangles, st.on_faces, "the grown net", st.kind, st.constraint)
-    fine = _fine_surface(sim.cell.name)
-    if fine is None or len(fine[0]) <= st.particle_count:
-        return own
-    positions, triangles, on_faces, kind, constraint, name, size = fine
-    return Reference(positions * (sim.size / size), triangles, on_faces,
-                     f"preset {name} grown ({len(positions)} particles)", kind, constraint)
-
-
-@lru_cache(maxsize=4)
-def _fine_surface(cell_name: str):
-    from ...model.settings import builtin_presets, load_preset
-    from ..simulation import Simulation
-
-    name = f"{cell_name}-fine"
-    if name not in builtin_presets():
-        return None
-    _, settings = load_preset(name)
-    sim = Simulation(settings)
-    sim.run()
-    st = sim.state
-    return st.positions, st.triangles, st.on_faces, st.kind, st.constraint, name, sim.size
-
-
-def make_kit(sim, settings: FabricationSettings) -> Kit:
-    """Rationalize the grown patch of ``sim`` and make its parts (the simulation is not changed)."""
+def make_kit(sim, settings: FabricationSettings, reference: Reference) -> Kit:
+    """Rationalize the grown patch of ``sim`` and make its parts (the simulation is not changed),
+    the particles held on the ``reference`` surface (core.product.reference.fine_reference)."""
     settings = settings.validated()
     cell, size, state = sim.cell, sim.size, sim.state
     geometry = ElementGeometry(cell, sim.constraints)
@@ -165,8 +137,6 @@ def make_kit(sim, settings: FabricationSettings) -> Kit:
     started = time.perf_counter()
     grown_module = reflect(cell, state, size)
     weights = module_struts(cell, state, grown_module).weights
-
-    reference = reference_surface(sim)
 
     def attempt(k, edge_weight=EDGE_WEIGHT):
         return rationalize(geometry, state, weights, k, settings.tolerance, settings.surface_tolerance, unfold,

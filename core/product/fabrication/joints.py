@@ -49,7 +49,7 @@ def module_stars(cell: Cell, positions: np.ndarray, springs: np.ndarray, on_face
     classes = copy_classes(cell, on_faces, on_segments, periodic=True)
     welded = classes.lowest[classes.code_of]  # (V, G): the lowest copy welded to copy h of v
     n = len(positions)
-    ends = np.concatenate([springs, springs[:, ::-1]])
+    ends = np.concatenate([springs, springs[:, ::-1]]).astype(np.int64)  # the strut keys pass 2**31
     d = positions[ends[:, 1]] - positions[ends[:, 0]]
     d /= np.linalg.norm(d, axis=1)[:, None]
     half_edge, h = np.nonzero(welded[ends[:, 0]] == 0)  # the copies h of each spring's start at copy 0's point

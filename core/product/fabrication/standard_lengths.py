@@ -1,7 +1,7 @@
 """Standard strut lengths on the surface: the particles move within the surface (and their
 constraints) until the struts take their class's length.
 
-**The surface held.**  A reference net of the surface (core.fabrication.reference_surface: for a
+**The surface held.**  A reference net of the surface (core.product.reference.fine_reference: for a
 soap net the cell's finest soap preset grown at the same size, the true minimal surface to about
 2e-6 a; else the net itself).  Every round, each particle of the solved part gets a chart of the
 reference where it is now: a frame (T1, T2, N) and a height function
