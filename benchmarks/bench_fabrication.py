@@ -23,7 +23,7 @@ QUICK = "--quick" in sys.argv
 CASE = r'''
 import json, resource, sys, tempfile, time
 from pathlib import Path
-from tpms_grower.core.product.fabrication import FabricationSettings, half_turn_unfold, make_kit, reference_surface
+from tpms_grower.core.product.fabrication import FabricationSettings, make_kit, reference_surface
 from tpms_grower.core.product.fabrication.export import write_parts
 from tpms_grower.core.product.fabrication.joints import JOINT_TOLERANCES_DEG, full_stars, joint_types
 from tpms_grower.core.product.fabrication.standard_lengths import rationalize, solved_part
@@ -43,12 +43,12 @@ for _ in range(repeat):
     if coverage:
         make_kit(sim, settings)
     else:
-        rationalize(kit.geometry, sim.state, weights, k, settings.tolerance, 0.0, half_turn_unfold(sim), reference,
+        rationalize(kit.geometry, sim.state, weights, k, settings.tolerance, 0.0, sim.half_turn_unfold(), reference,
                     starts=starts, seed=sim.settings.seed)
     best, cpu = min(best, time.perf_counter() - t), min(cpu, time.process_time() - c)
 t = time.perf_counter()
 stars = full_stars(sim.cell, kit.state.positions, kit.state.springs, kit.state.on_faces)
-owner = solved_part(kit.state, half_turn_unfold(sim), sim.size).owner
+owner = solved_part(kit.state, sim.half_turn_unfold(), sim.size).owner
 for tol in JOINT_TOLERANCES_DEG:
     joint_types(stars, kit.struts.mesh.source, kit.group.matrices, tol, owner)
 joints_s = time.perf_counter() - t

@@ -42,7 +42,7 @@ def figures(sim: Simulation) -> str:
 
 def stored_status(obj) -> str:
     """The status line of a surface from its stored state alone (a reopened file); "" when it has none."""
-    from ..core.product.simulation import HISTORY_COLUMNS
+    from ..core.product.simulation import HISTORY_COLUMNS, Counters
     from .stored_state import StoredStateError, stored_snapshot
 
     try:
@@ -54,7 +54,8 @@ def stored_status(obj) -> str:
     arrays, settings = stored
     try:
         row = dict(zip(HISTORY_COLUMNS, arrays["history"][-1]))
-        iteration, level, _, finished = (int(v) for v in arrays["counters"])
+        counters = Counters.from_array(arrays["counters"])
+        iteration, level, finished = counters.iteration, counters.level, counters.finished
         particles, springs = len(arrays["positions"]), len(arrays["springs"])
         levels = Settings(**{k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()}).level_count()
     except (KeyError, IndexError, TypeError, ValueError, ZeroDivisionError):  # damaged, or another version's

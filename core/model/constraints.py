@@ -12,7 +12,7 @@ import numpy as np
 
 from .cells import FACE, FIXED, FREE, SEGMENT, Cell
 from .mesh import closest_on_segment, dot_rows
-from .state import NetState
+from .state import NetState, same_array
 
 
 class FacePolygon:
@@ -98,8 +98,8 @@ class CellConstraints:
         Vectorized over all particles of a kind: the plane and segment projections at once, the
         polygon and cell clamps only for the few particles outside them (the soap mode's projection).
         """
-        # the same constraint arrays come back many times between topology edits (which replace them)
-        if self._plan is None or self._plan[0] is not kind or self._plan[1] is not cid:
+        # the same (read-only) constraint arrays come back many times between topology edits
+        if self._plan is None or not (same_array(self._plan[0], kind) and same_array(self._plan[1], cid)):
             self._plan = (kind, cid, self._projection_plan(kind, cid))
         face, fn, fo, en, eo, fcid, seg, p0, d, inv, free = self._plan[2]
         out = positions.copy()

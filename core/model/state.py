@@ -7,6 +7,12 @@ the mirrors it lies on (and a face particle's own face) and the segments it lies
 constraint, for fixed particles from where they are.  A face that is no mirror only bounds the free
 particles and is in no mask, so a line particle's masks are the same whichever faces contain its
 line.  The masks drive the topology rules and the seam map of the reflection.
+
+A NetState's and a Patch's arrays are read-only (made so when the state is built): an edit makes
+new arrays and a new state (``dataclasses.replace``), never changes one in place.  So a read-only
+array's identity is its version, and the caches that key on it (:func:`same_array`: the constraint
+groups here, the projection plans, the Newton ordering, the soap engine's published net) cannot
+outlive what they were built from.
 """
 
 from __future__ import annotations
@@ -17,6 +23,18 @@ import numpy as np
 
 from .cells import FACE, FIXED, FREE, SEGMENT, Cell
 from .mesh import edges_of
+
+
+def frozen(array: np.ndarray) -> np.ndarray:
+    """``array``, made read-only (in place) and returned."""
+    array.flags.writeable = False
+    return array
+
+
+def same_array(cached, array: np.ndarray) -> bool:
+    """Whether ``array`` is the array ``cached`` and read-only: then a cache built from it still holds
+    (a writable array may have changed since, so it never matches)."""
+    return cached is array and not array.flags.writeable
 
 
 @dataclass
@@ -30,7 +48,11 @@ class NetState:
     triangles: np.ndarray  # (t, 3) int32, counter-clockwise on the base plane
     springs: np.ndarray  # (e, 2) int32, i < j, sorted
     rest_lengths: np.ndarray  # (e,) float64
-    _groups: dict = field(default=None, repr=False, compare=False)
+    _groups: tuple = field(default=None, repr=False, compare=False)  # (kind, constraint, groups)
+
+    def __post_init__(self):
+        for name in STATE_ARRAYS:
+            frozen(getattr(self, name))
 
     @property
     def particle_count(self) -> int:
@@ -45,12 +67,13 @@ class NetState:
 
     def scaled(self, factor: float) -> "NetState":
         """The net with every length times ``factor`` (LENGTH_ARRAYS new, the other arrays shared)."""
-        return replace(self, _groups=None, **{name: getattr(self, name) * factor for name in LENGTH_ARRAYS})
+        return replace(self, **{name: getattr(self, name) * factor for name in LENGTH_ARRAYS})
 
     def constraint_groups(self) -> dict:
-        """Particle indices per (kind, constraint), cached until the topology changes."""
-        if self._groups is None:
-            kind, constraint = self.kind, self.constraint
+        """Particle indices per (kind, constraint), cached for these kind and constraint arrays."""
+        kind, constraint = self.kind, self.constraint
+        cached = self._groups
+        if cached is None or not (same_array(cached[0], kind) and same_array(cached[1], constraint)):
             groups = {}
             for k in (FACE, SEGMENT):
                 sel = np.flatnonzero(kind == k)
@@ -58,19 +81,16 @@ class NetState:
                     groups[(k, int(cid))] = sel[constraint[sel] == cid]
             groups[(FREE, -1)] = np.flatnonzero(kind == FREE)
             groups[(FIXED, -1)] = np.flatnonzero(kind == FIXED)
-            self._groups = groups
-        return self._groups
-
-    def topology_changed(self) -> None:
-        self._groups = None
+            self._groups = cached = (kind, constraint, groups)
+        return cached[2]
 
 
 @dataclass(frozen=True)
 class Patch:
     """The net the soap solver works on (the solved part of the patch), as plain arrays.
 
-    Every edit makes new arrays (never changes one in place), so an array's identity is its
-    version: the remeshing and projection caches key on it.
+    Its arrays are read-only (every edit makes new ones), so an array's identity is its version:
+    the remeshing and projection caches key on it.
     """
 
     positions: np.ndarray  # (n, 3) float64
@@ -81,6 +101,12 @@ class Patch:
     # (shape.ElementGeometry.combined_mask)
     target: np.ndarray | None = None  # (n,) float64: the remeshing's target length factors (core/sizing.py),
     # None for uniform spacing
+
+    def __post_init__(self):
+        for name in PATCH_ARRAYS:
+            value = getattr(self, name)
+            if value is not None:
+                frozen(value)
 
     def with_positions(self, positions: np.ndarray) -> "Patch":
         return replace(self, positions=positions)
@@ -94,6 +120,7 @@ class Patch:
 
 STATE_ARRAYS = tuple(f.name for f in fields(NetState) if not f.name.startswith("_"))  # what a snapshot keeps
 LENGTH_ARRAYS = ("positions", "velocities", "rest_lengths")  # the state arrays that are lengths
+PATCH_ARRAYS = tuple(f.name for f in fields(Patch))
 
 
 def element_masks(cell: Cell, kind: np.ndarray, constraint: np.ndarray, positions_in_a: np.ndarray):

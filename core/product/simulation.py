@@ -14,12 +14,13 @@ everything outside the engine (meshes, files, figures, fabrication).
 from __future__ import annotations
 
 import time
+from dataclasses import astuple, dataclass, fields, replace
 
 import numpy as np
 
 from ..model.cells import load_cell
 from ..model.constraints import CellConstraints
-from ..model.engine import UNIT, Event
+from ..model.engine import UNIT, Engine, Event
 from ..model.cells import FACE, FIXED, FREE, SEGMENT
 from ..model.errors import LimitExceeded, SnapshotError, SolverDiverged
 from .metrics import history_metrics, patch_metrics, shape_metrics
@@ -36,7 +37,35 @@ _INTEGER_COLUMNS = {"iteration", "level", "particles", "springs", "triangles", "
 LOG_EVERY = 100  # iterations between history rows inside a level
 
 
-def make_engine(sim: "Simulation"):
+@dataclass(frozen=True)
+class Counters:
+    """Where a run is: stored in a snapshot as ``"counters"``, int64 in this order."""
+
+    iteration: int  # iterations run in all
+    level: int  # the level running (len(levels) once finished; beyond it while polishing)
+    level_iteration: int  # iterations the level has run
+    finished: bool  # the growth has ended
+
+    def to_array(self) -> np.ndarray:
+        return np.array(astuple(self), np.int64)
+
+    @classmethod
+    def from_array(cls, values) -> "Counters":
+        """The counters of a snapshot's ``"counters"``; ValueError unless it holds four integers, the
+        last 0 or 1."""
+        values = np.asarray(values)
+        if values.shape != (len(COUNTER_FIELDS),) or values.dtype.kind not in "iu":
+            raise ValueError(f"counters are not {len(COUNTER_FIELDS)} integers")
+        iteration, level, level_iteration, finished = (int(v) for v in values)
+        if finished not in (0, 1):
+            raise ValueError("counters' finished flag is not 0 or 1")
+        return cls(iteration, level, level_iteration, bool(finished))
+
+
+COUNTER_FIELDS = tuple(f.name for f in fields(Counters))
+
+
+def make_engine(sim: "Simulation") -> Engine:
     """The engine of the simulation's mode (the settings are validated: the mode is one of MODES)."""
     if sim.settings.mode == "thesis":
         from ..thesis.engine import ThesisEngine
@@ -86,6 +115,14 @@ class Simulation:
         if self._state is None:
             self._state = self._net.scaled(self.size)
         return self._state
+
+    @property
+    def counters(self) -> Counters:
+        return Counters(self.iteration, self.level, self.level_iteration, self.finished)
+
+    @counters.setter
+    def counters(self, counters: Counters) -> None:
+        self.iteration, self.level, self.level_iteration, self.finished = astuple(counters)
 
     @property
     def level_length(self) -> float:
@@ -152,8 +189,8 @@ class Simulation:
         if self.level >= len(self.lengths):
             self.finished = True
         else:  # every spring keeps its share of L (one length, or the ring sums of multiple lengths)
-            self.net.rest_lengths *= self.levels[self.level] / self.levels[self.level - 1]
-            self._state = None
+            ratio = self.levels[self.level] / self.levels[self.level - 1]
+            self.net = replace(self.net, rest_lengths=self.net.rest_lengths * ratio)
 
     def log(self, level_end: bool) -> None:
         """Append a history row (HISTORY_COLUMNS) for the current state."""
@@ -184,18 +221,18 @@ class Simulation:
         """A net in units of a (as :attr:`net`) from one edited outside the engine ((n, 3) positions at
         the cell's size, (n,) kinds and constraint ids, (t, 3) triangles): its constraints projected
         exactly, fixed particles' elements found where they are, springs at the current ideal length."""
-        kind = np.asarray(kind, np.int8)
-        constraint = np.asarray(constraint, np.int32)
+        kind = np.array(kind, np.int8)  # copies: the state's arrays become read-only, not the caller's
+        constraint = np.array(constraint, np.int32)
         positions = np.asarray(positions, np.float64) / self.size
         on_faces, on_segments = element_masks(self.cell, kind, constraint, positions)
         springs = edges_of(triangles) if len(triangles) else np.empty((0, 2), np.int32)
-        state = NetState(positions=positions, velocities=np.zeros_like(positions), kind=kind,
-                         constraint=constraint, on_faces=on_faces, on_segments=on_segments,
-                         triangles=np.asarray(triangles, np.int32), springs=springs,
-                         rest_lengths=np.full(len(springs), self.level_length))
-        state.positions = self.unit_constraints.project(state, positions)
-        state.on_faces, state.on_segments = element_masks(self.cell, kind, constraint, state.positions)
-        return state
+        edited = NetState(positions=positions, velocities=np.zeros_like(positions), kind=kind,
+                          constraint=constraint, on_faces=on_faces, on_segments=on_segments,
+                          triangles=np.array(triangles, np.int32), springs=springs,
+                          rest_lengths=np.full(len(springs), self.level_length))
+        projected = self.unit_constraints.project(edited, positions)
+        on_faces, on_segments = element_masks(self.cell, kind, constraint, projected)
+        return replace(edited, positions=projected, on_faces=on_faces, on_segments=on_segments)
 
     @classmethod
     def from_net(cls, settings: Settings, positions, kind, constraint, triangles) -> "Simulation":
@@ -208,7 +245,7 @@ class Simulation:
         if state.spring_count:
             spacing = float(edge_lengths(state.positions, state.springs).mean()) / MEAN_EDGE[settings.mode]
             sim.level = int(np.argmin(np.abs(np.log(sim.levels / spacing))))
-        state.rest_lengths[:] = sim.level_length
+        state = replace(state, rest_lengths=np.full(state.spring_count, sim.level_length))
         check_disk(sim.cell, state, UNIT, chart=False)
         sim.net = state
         return sim
@@ -219,18 +256,22 @@ class Simulation:
         level, so that a lower target refines the net grown so far) and the springs take its length."""
         arrays = self.snapshot()
         levels = len(settings.levels())
-        counters = arrays["counters"].copy()
-        if counters[1] >= levels:  # a shorter schedule: its last level
-            counters[1] = levels - 1
-            counters[3] = 0
-        elif counters[3] and counters[1] < levels:  # finished, and levels were added: they run next
-            counters[2] = counters[3] = 0
-        arrays["counters"] = counters
+        counters = self.counters
+        if counters.level >= levels:  # a shorter schedule: its last level
+            counters = replace(counters, level=levels - 1, finished=False)
+        elif counters.finished:  # finished, and levels were added: they run next
+            counters = replace(counters, level_iteration=0, finished=False)
+        arrays["counters"] = counters.to_array()
         new = Simulation.from_snapshot(settings, arrays)
         if not new.finished and not settings.ring_radii:
-            new.net.rest_lengths[:] = new.level_length
-            new._state = None
+            new.net = replace(new.net, rest_lengths=np.full(new.net.spring_count, new.level_length))
         return new
+
+    def half_turn_unfold(self):
+        """The half-turn unfold that makes :attr:`net` from the engine's solved half
+        (:meth:`Engine.half_turn_unfold <..model.engine.Engine.half_turn_unfold>`: which particles are
+        images, the rotation and the shift in units of a), or None when the whole patch is solved."""
+        return self.engine.half_turn_unfold(self.net)
 
     # --- saving and resuming ---------------------------------------------------------------
     def snapshot(self) -> dict[str, np.ndarray]:
@@ -238,9 +279,9 @@ class Simulation:
         to resume bit-identically."""
         out = {name: getattr(self.net, name).copy() for name in STATE_ARRAYS}
         out["units_of_a"] = np.ones(1)
-        out["counters"] = np.array([self.iteration, self.level, self.level_iteration, int(self.finished)], np.int64)
+        out["counters"] = self.counters.to_array()
         out["rng_state"] = _rng_to_array(self.rng)
-        out["engine"] = np.asarray(self.engine.scalars(), np.float64)
+        out["engine"] = self.engine.run_state().to_array()
         out["history"] = np.array(self.history, np.float64).reshape(-1, len(HISTORY_COLUMNS))
         return out
 
@@ -255,15 +296,14 @@ class Simulation:
         return sim
 
     def _restore(self, arrays: dict) -> None:
-        net = NetState(**{name: np.array(arrays[name]) for name in STATE_ARRAYS})
+        net = {name: np.array(arrays[name]) for name in STATE_ARRAYS}
         if "units_of_a" not in arrays:  # saved before the engine computed in units of a: at the cell's size
             for name in LENGTH_ARRAYS:
-                setattr(net, name, getattr(net, name) / self.size)
-        self.net = net
-        self.iteration, self.level, self.level_iteration, finished = (int(v) for v in arrays["counters"])
-        self.finished = bool(finished)
+                net[name] = net[name] / self.size
+        self.net = NetState(**net)
+        self.counters = Counters.from_array(arrays["counters"])
         self.rng = _rng_from_array(arrays["rng_state"])
-        self.engine.restore(np.asarray(arrays["engine"], np.float64))
+        self.engine.restore(self.engine.run_state_type.from_array(np.asarray(arrays["engine"], np.float64)))
         self.history = [tuple(_history_value(c, v) for c, v in zip(HISTORY_COLUMNS, row)) for row in arrays["history"]]
 
 
@@ -289,6 +329,10 @@ def check_snapshot(sim: Simulation, arrays: dict) -> None:
     # the engine's run state may hold an infinite "no move yet"; history rows NaN for figures a net has none of
     if not np.issubdtype(a["engine"].dtype, np.floating) or np.isnan(a["engine"]).any():
         raise SnapshotError("the saved engine state is not all numbers")
+    try:
+        sim.engine.run_state_type.from_array(a["engine"])
+    except (IndexError, ValueError):
+        raise SnapshotError("the saved engine state does not fit the engine of the mode") from None
     kind, cid = a["kind"], a["constraint"]
     counts = {FACE: sim.cell.face_count, SEGMENT: len(sim.cell.segment_names)}
     if not np.isin(kind, (FREE, FIXED, FACE, SEGMENT)).all():
@@ -301,8 +345,11 @@ def check_snapshot(sim: Simulation, arrays: dict) -> None:
             raise SnapshotError(f"the saved {key} name particles that do not exist")
     if "units_of_a" in a and not (a["units_of_a"].shape == (1,) and a["units_of_a"][0] == 1):
         raise SnapshotError("the saved units_of_a is not [1]")
-    iteration, level, level_iteration, finished = (int(v) for v in a["counters"])
-    if min(iteration, level, level_iteration) < 0 or level > len(sim.lengths) or finished not in (0, 1):
+    try:
+        c = Counters.from_array(a["counters"])
+    except ValueError as exc:
+        raise SnapshotError(f"the saved {exc}") from None
+    if min(c.iteration, c.level, c.level_iteration) < 0 or c.level > len(sim.lengths):
         raise SnapshotError("the saved counters are outside the schedule")
 
 

@@ -42,6 +42,8 @@ unstable "swelling" mode of an all-mirror patch (docs/cells.md).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..model.cells import FACE, SEGMENT, half_turn_matrix
@@ -50,7 +52,7 @@ from ..model.errors import SolverDiverged, TopologyError
 from ..model.mesh import edges_of
 from .edge_topology import TopologyCache
 from .shape import AreaNewton, ElementGeometry, newton_step
-from ..model.state import NetState, Patch, seed_state
+from ..model.state import NetState, Patch, frozen, same_array, seed_state
 from ..model.disk import check_disk
 
 AREA_TOLERANCE = 1e-10
@@ -115,9 +117,10 @@ class HalfTurnUnfold:
         image_mask = geo.combined_mask(permute_bits(on_faces, self.faces), permute_bits(on_segments, self.segments))
         # the image of a counter-clockwise triangle is clockwise: reversed
         triangles = np.concatenate([T, remap[T][:, ::-1]]).astype(np.int32)
-        self.topology = dict(image=image, kind=np.concatenate([kind, k]), cid=np.concatenate([cid, c]),
-                             mask=np.concatenate([mask, image_mask]), triangles=triangles,
-                             springs=edges_of(triangles))
+        # read-only: the published nets share these arrays, the projection plan keys on them
+        self.topology = {name: frozen(array) for name, array in (
+            ("image", image), ("kind", np.concatenate([kind, k])), ("cid", np.concatenate([cid, c])),
+            ("mask", np.concatenate([mask, image_mask])), ("triangles", triangles), ("springs", edges_of(triangles)))}
         return self.topology
 
     def positions(self, X: np.ndarray) -> np.ndarray:
@@ -127,7 +130,45 @@ class HalfTurnUnfold:
         return self.geometry.project(whole, top["kind"], top["cid"])
 
 
+@dataclass(frozen=True)
+class SoapRunState:
+    """The soap engine's run state: the solver's progress and the remeshing's target factors."""
+
+    converged: bool  # the last check found the run's criterion met
+    since_factor: int  # Newton steps since the solver was reset (one refactors every refactor_every)
+    last_move: float  # the largest particle move of the last Newton step (inf before the first)
+    mean_edge: float  # the mean edge the Newton's trust region was sized by (0 before the first)
+    areas: tuple  # the solved part's area after each Newton step of the final level (the area window)
+    target: np.ndarray | None  # (n,) the solved part's target length factors (sizing.py), or None
+    factor_positions: np.ndarray | None  # (n, 3) where the last factorization was taken, or None
+
+    def to_array(self) -> np.ndarray:
+        """[converged, since_factor, last_move, mean_edge, len(areas), len(target), *areas, *target,
+        has factor_positions, *factor_positions] (the layout every snapshot since version 1.0 has)."""
+        target = np.empty(0) if self.target is None else self.target
+        fp = self.factor_positions
+        head = [float(self.converged), float(self.since_factor), self.last_move, self.mean_edge,
+                float(len(self.areas)), float(len(target))]
+        return np.concatenate([head, self.areas, target, [float(fp is not None)],
+                               np.empty(0) if fp is None else fp.ravel()]).astype(np.float64)
+
+    @classmethod
+    def from_array(cls, values: np.ndarray) -> "SoapRunState":
+        v = np.asarray(values, np.float64)
+        k, t = int(v[4]), int(v[5])
+        has_factor = bool(v[6 + k + t])
+        return cls(converged=bool(v[0]), since_factor=int(v[1]), last_move=float(v[2]), mean_edge=float(v[3]),
+                   areas=tuple(float(a) for a in v[6:6 + k]), target=v[6 + k:6 + k + t].copy() if t else None,
+                   factor_positions=v[7 + k + t:].reshape(-1, 3).copy() if has_factor else None)
+
+
+# what the solver reads of a net (the simulation rescales the rest lengths at a level's end)
+SOLVED_ARRAYS = ("positions", "kind", "constraint", "on_faces", "on_segments", "triangles", "springs")
+
+
 class SoapEngine:
+    run_state_type = SoapRunState
+
     def __init__(self, sim):
         self.geometry = ElementGeometry(sim.cell, sim.unit_constraints)
         self.unfold = HalfTurnUnfold(sim.cell, self.geometry) if sim.cell.half_turn_line >= 0 else None
@@ -171,7 +212,7 @@ class SoapEngine:
             self.whole = self.unfold.build(p.triangles, p.kind, p.constraint, p.mask)
         else:
             self.whole = dict(kind=p.kind, cid=p.constraint, mask=p.mask, triangles=p.triangles,
-                              springs=edges_of(p.triangles))
+                              springs=frozen(edges_of(p.triangles)))
         if keep_progress:
             self.newton = None
         else:
@@ -193,11 +234,16 @@ class SoapEngine:
         state = NetState(
             positions=positions,
             velocities=positions - old.positions if same else np.zeros_like(positions),
-            kind=w["kind"].copy(), constraint=w["cid"].copy(), on_faces=on_faces, on_segments=on_segments,
-            triangles=w["triangles"].copy(), springs=w["springs"].copy(),
+            kind=w["kind"], constraint=w["cid"], on_faces=on_faces, on_segments=on_segments,
+            triangles=w["triangles"], springs=w["springs"],
             rest_lengths=np.full(len(w["springs"]), rest_length))
         self.published = state
         return state
+
+    def is_published(self, net: NetState) -> bool:
+        """Whether ``net`` is the net this engine last published, up to what the solver never reads."""
+        old = self.published
+        return old is not None and all(same_array(getattr(old, name), getattr(net, name)) for name in SOLVED_ARRAYS)
 
     def adopt(self, state: NetState) -> None:
         """Take the solved part back from a state set from outside (a resumed snapshot)."""
@@ -231,7 +277,7 @@ class SoapEngine:
     def iterate(self, sim) -> tuple[NetState, Event]:
         """A level's first iterations are its remeshing steps (one each: a live tick is never more than
         a remeshing step or a Newton step); each after them is a Newton step, or the final check."""
-        if sim.net is not self.published:
+        if not self.is_published(sim.net):
             self.adopt(sim.net)
         s = sim.settings
         last = len(sim.levels) - 1
@@ -310,28 +356,30 @@ class SoapEngine:
                 and self.last_move <= MOVE_TOLERANCE * UNIT)
 
     # --- snapshots and figures -------------------------------------------------------------
-    def scalars(self) -> np.ndarray:
-        fp = self.factor_positions
-        target = [] if self.patch is None or self.patch.target is None else list(self.patch.target)
-        head = [float(self.converged), float(self.since_factor), self.last_move, self.mean_edge, float(len(self.areas)),
-                float(len(target))]
-        tail = [] if fp is None else list(fp.ravel())
-        return np.array(head + list(self.areas) + target + [float(fp is not None)] + tail, np.float64)
+    def run_state(self) -> SoapRunState:
+        return SoapRunState(converged=self.converged, since_factor=self.since_factor, last_move=self.last_move,
+                            mean_edge=self.mean_edge, areas=tuple(self.areas),
+                            target=None if self.patch is None else self.patch.target,
+                            factor_positions=self.factor_positions)
 
-    def restore(self, values: np.ndarray) -> None:
-        v = np.asarray(values, np.float64)
-        self.converged = bool(v[0])
-        self.since_factor = int(v[1])
-        self.last_move = float(v[2])
-        self.mean_edge = float(v[3])
-        k, t = int(v[4]), int(v[5])
-        self.areas = [float(a) for a in v[6:6 + k]]
-        target = v[6 + k:6 + k + t]
-        self.restored_target = target.copy() if t and np.isfinite(target).all() and (target > 0).all() else None
-        has_factor = bool(v[6 + k + t])
-        self.factor_positions = v[7 + k + t:].reshape(-1, 3).copy() if has_factor else None
+    def restore(self, run_state: SoapRunState) -> None:
+        r = run_state
+        self.converged, self.since_factor, self.last_move, self.mean_edge = (
+            r.converged, r.since_factor, r.last_move, r.mean_edge)
+        self.areas = list(r.areas)
+        target = r.target
+        valid = target is not None and np.isfinite(target).all() and (target > 0).all()
+        self.restored_target = target.copy() if valid else None
+        self.factor_positions = None if r.factor_positions is None else frozen(r.factor_positions.copy())
         self.newton = None
         self.published = None  # the next iteration adopts the resumed state
+
+    def half_turn_unfold(self, net: NetState) -> HalfTurnUnfold | None:
+        if self.unfold is None:
+            return None
+        if not self.is_published(net):
+            self.adopt(net)
+        return self.unfold
 
     def metrics(self, sim) -> dict:
         s = sim.settings
@@ -357,7 +405,7 @@ class SoapEngine:
         once per net."""
         p = self.patch
         X, T, kind, cid = p.positions, p.triangles, p.kind, p.constraint
-        if self._index_of[0] is not X:
+        if not same_array(self._index_of[0], X):
             e = X[T[:, [1, 2, 0]]] - X[T]
             newton = AreaNewton(self.geometry, T, kind, cid, float(np.sqrt(np.einsum("fkj,fkj->fk", e, e)).mean()))
             self._index_of = (X, newton.negative_eigenvalues(newton.hessian(newton.gradient(X)[3]), X))

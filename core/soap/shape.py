@@ -28,6 +28,7 @@ import numpy as np
 
 from ..model.cells import FACE, FREE, SEGMENT, Cell
 from ..model.mesh import cross_rows, dot_rows, lowest_bit, total_area, triangle_cross, unique_runs, vertex_normals
+from ..model.state import same_array
 from .ordering import nested_dissection
 
 
@@ -195,7 +196,7 @@ class AreaNewton:
             matrix = matrix + shift * sp.identity(self.m, format="csc")
         self.order = None
         if self.m >= DISSECTION_FROM:
-            if self._ordered_at is not positions:
+            if not same_array(self._ordered_at, positions):
                 self._order, self._ordered_at = nested_dissection(positions[self.moving], self.dof_edges()), positions
             self.order = self._order
             matrix = matrix[self.order][:, self.order]

@@ -14,6 +14,8 @@ no particle moved more than ``settle_tolerance * L`` in the last iteration, or a
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
+
 import numpy as np
 
 from ..model.cells import FACE, FREE, Cell
@@ -35,7 +37,7 @@ def retriangulate(cell: Cell, state: NetState, ideal_length: float, ring_radii: 
     tris, used = delaunay_patch(cell, state, size)
     tris = improve_thin_triangles(cell, state.positions, tris, size)
     new = keep_particles(state, used, tris)
-    new.rest_lengths = spring_rest_lengths(new, ideal_length, ring_radii)
+    new = replace(new, rest_lengths=spring_rest_lengths(new, ideal_length, ring_radii))
     check_disk(cell, new, size)
     return new
 
@@ -54,8 +56,9 @@ def spring_rest_lengths(state: NetState, ideal_length: float, ring_radii: tuple)
     return radius[state.springs[:, 0]] + radius[state.springs[:, 1]]
 
 
-def attach_free_particles_to_faces(constraints: CellConstraints, state: NetState) -> int:
-    """Free particles the cell clamp put on a face become particles of that face; how many.
+def attach_free_particles_to_faces(constraints: CellConstraints, state: NetState) -> tuple[NetState, int]:
+    """Free particles the cell clamp put on a face become particles of that face: (the state with
+    them, how many).
 
     A free particle is clamped into the cell (constraints.py); once it reaches a mirror it stays
     on it, sliding, as a boundary particle.
@@ -65,13 +68,13 @@ def attach_free_particles_to_faces(constraints: CellConstraints, state: NetState
     touching = distance <= 1e-12 * constraints.size
     hit = touching.any(axis=1)
     if not hit.any():
-        return 0
+        return state, 0
     idx, face = free[hit], np.argmax(touching[hit], axis=1)
-    state.kind[idx] = FACE
-    state.constraint[idx] = face
-    state.on_faces[idx] = np.left_shift(1, face.astype(np.int64))
-    state.topology_changed()
-    return len(idx)
+    kind, constraint, on_faces = state.kind.copy(), state.constraint.copy(), state.on_faces.copy()
+    kind[idx] = FACE
+    constraint[idx] = face
+    on_faces[idx] = np.left_shift(1, face.astype(np.int64))
+    return replace(state, kind=kind, constraint=constraint, on_faces=on_faces), len(idx)
 
 
 def grow_pass(cell: Cell, constraints: CellConstraints, state: NetState, ideal_length: float, ring_radii: tuple,
@@ -84,7 +87,7 @@ def grow_pass(cell: Cell, constraints: CellConstraints, state: NetState, ideal_l
 
     The projected Delaunay runs on every pass, so the springs follow the particles as they move.
     """
-    attached = attach_free_particles_to_faces(constraints, state)
+    state, attached = attach_free_particles_to_faces(constraints, state)
     lengths = spring_lengths(state)
     long_ = np.flatnonzero(lengths > split_threshold * state.rest_lengths)
     short = np.flatnonzero(lengths < collapse_threshold * state.rest_lengths)
@@ -108,7 +111,7 @@ def grow_pass(cell: Cell, constraints: CellConstraints, state: NetState, ideal_l
         offset = rng.normal(size=(int(free.sum()), 2)) * (SPLIT_JITTER * lengths[long_][free])[:, None]
         mid[free] += offset[:, :1] * cell.base_u + offset[:, 1:] * cell.base_v
     faces_new, segs_new = element_masks(cell, kind, cid, mid / constraints.size)
-    new_state = NetState(
+    kept = NetState(
         positions=np.concatenate([state.positions[~remove], mid]),
         velocities=np.concatenate([state.velocities[~remove], np.zeros_like(mid)]),
         kind=np.concatenate([state.kind[~remove], kind]),
@@ -119,14 +122,29 @@ def grow_pass(cell: Cell, constraints: CellConstraints, state: NetState, ideal_l
         springs=np.empty((0, 2), np.int32),
         rest_lengths=np.empty(0),
     )
-    n_old = int((~remove).sum())
-    new_state.positions[n_old:] = constraints.project(new_state, new_state.positions)[n_old:]
-    new_state = retriangulate(cell, new_state, ideal_length, ring_radii, constraints.size)
+    n_old = int((~remove).sum())  # the new particles (after them) go onto their constraints
+    projected = constraints.project(kept, kept.positions)
+    kept = replace(kept, positions=np.concatenate([kept.positions[:n_old], projected[n_old:]]))
+    new_state = retriangulate(cell, kept, ideal_length, ring_radii, constraints.size)
     return new_state, len(long_) + attached, int(remove.sum())
+
+
+@dataclass(frozen=True)
+class ThesisRunState:
+    settled: bool  # the last finished level ended by the settle rule, not the step cap
+
+    def to_array(self) -> np.ndarray:
+        return np.array([float(self.settled)])
+
+    @classmethod
+    def from_array(cls, values: np.ndarray) -> "ThesisRunState":
+        return cls(settled=bool(values[0]) if len(values) else False)
 
 
 class ThesisEngine:
     """The thesis's model (section 3.2): springs only, the feature line b-c not held."""
+
+    run_state_type = ThesisRunState
 
     def __init__(self, sim):
         self.forces = forces_for(sim.settings)
@@ -137,8 +155,7 @@ class ThesisEngine:
 
     def seed_state(self, sim) -> NetState:
         state = seed_state(sim.cell, UNIT, hold_feature_line=False, rest_length=sim.levels[0])
-        state.rest_lengths = spring_rest_lengths(state, sim.levels[0], sim.settings.ring_radii)
-        return state
+        return replace(state, rest_lengths=spring_rest_lengths(state, sim.levels[0], sim.settings.ring_radii))
 
     def iterate(self, sim) -> tuple[NetState, Event]:
         """Move; every ``topology_every`` iterations of a level, the growth pass."""
@@ -149,16 +166,15 @@ class ThesisEngine:
         return self.topology_pass(sim, state, level_iteration)
 
     def move(self, sim) -> NetState:
-        """Sum the forces, move, project the constraints (the solver step, without topology)."""
+        """Sum the forces, move, project the constraints (the solver step, without topology): the
+        moved net (``sim.net`` is left as it is)."""
         state = sim.net
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # checked just below
             force = sum(f(state) for f in self.forces)
             moved = sim.unit_constraints.project(state, state.positions + force * sim.settings.dt)
         if not np.isfinite(moved).all():
             raise SolverDiverged(f"the solver diverged at iteration {sim.iteration}")
-        state.velocities = moved - state.positions
-        state.positions = moved
-        return state
+        return replace(state, positions=moved, velocities=moved - state.positions)
 
     def topology_pass(self, sim, state: NetState, level_iteration: int) -> tuple[NetState, Event]:
         """The growth pass; the level ends when it settled, or at the level's step cap."""
@@ -176,11 +192,14 @@ class ThesisEngine:
             return new, Event.LEVEL_ENDED
         return new, Event.CHECKED
 
-    def scalars(self) -> np.ndarray:
-        return np.array([float(self.settled)])
+    def run_state(self) -> ThesisRunState:
+        return ThesisRunState(settled=self.settled)
 
-    def restore(self, values: np.ndarray) -> None:
-        self.settled = bool(values[0]) if len(values) else False
+    def restore(self, run_state: ThesisRunState) -> None:
+        self.settled = run_state.settled
+
+    def half_turn_unfold(self, net: NetState) -> None:
+        return None  # the thesis's springs hold the whole patch
 
     def metrics(self, sim) -> dict:
         return {

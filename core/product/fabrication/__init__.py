@@ -114,17 +114,6 @@ class Kit:
         return out
 
 
-def half_turn_unfold(sim):
-    """The soap engine's half-turn unfold built for ``sim.net`` (None when the state is not one)."""
-    engine = sim.engine
-    unfold = getattr(engine, "unfold", None)
-    if unfold is None:
-        return None
-    if sim.net is not engine.published:
-        engine.adopt(sim.net)
-    return unfold
-
-
 def reference_surface(sim) -> Reference:
     """The surface to hold: the cell's finest soap preset grown at the same size (the true minimal
     surface, to about 2e-6 a) when it is finer than the net, else the net itself.  A thesis net is
@@ -159,7 +148,7 @@ def make_kit(sim, settings: FabricationSettings) -> Kit:
     settings = settings.validated()
     cell, size, state = sim.cell, sim.size, sim.state
     geometry = ElementGeometry(cell, sim.constraints)
-    unfold = half_turn_unfold(sim)
+    unfold = sim.half_turn_unfold()
     group = symmetry_group(cell)
     seconds = {}
     started = time.perf_counter()
