@@ -10,8 +10,8 @@ Engines compute in units of a (the cell's edge is :data:`UNIT`): they read ``sim
 ``sim.unit_constraints``, ``sim.levels`` and ``sim.level_length``, never the cell's size, so a run is
 the same at every size.  An engine reads the simulation and never changes it: it returns new nets
 (a :class:`~.state.NetState`'s arrays are read-only), and only the simulation assigns its net, moves
-its counters, logs and goes to the next level.  An engine keeps its own state (solver figures,
-caches) on itself.
+its counters, logs and goes to the next level.  Its random numbers it draws from ``sim.rng`` (so a
+snapshot's random state resumes them); its own state (solver figures, caches) it keeps on itself.
 """
 
 from __future__ import annotations
