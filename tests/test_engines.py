@@ -114,6 +114,17 @@ def test_a_snapshot_written_by_the_code_before_resumes_bit_identically(preset, f
         assert np.array_equal(a[key], b[key], equal_nan=a[key].dtype.kind == "f"), key
 
 
+def test_a_resumed_run_saved_before_its_first_iteration_keeps_its_target_factors():
+    settings = load_preset("BATWING")[1]  # curvature sizing: the solved part has target factors
+    sim = Simulation(settings)
+    sim.step(1)
+    assert sim.engine.run_state().target is not None
+    arrays = sim.snapshot()
+    again = Simulation.from_snapshot(settings, arrays).snapshot()  # saved at once (a file saved on reopening)
+    for key in arrays:  # the batwing has no neck: its history logs NaN for the thesis's radius deviation
+        assert np.array_equal(arrays[key], again[key], equal_nan=arrays[key].dtype.kind == "f"), key
+
+
 def test_a_snapshot_whose_engine_vector_is_cut_short_is_one_line():
     settings = load_preset("P-fast")[1]
     sim = Simulation(settings)

@@ -42,7 +42,7 @@ class Counters:
     """Where a run is: stored in a snapshot as ``"counters"``, int64 in this order."""
 
     iteration: int  # iterations run in all
-    level: int  # the level running (len(levels) once finished; beyond it while polishing)
+    level: int  # the level running (len(levels) once finished, and while polishing after it)
     level_iteration: int  # iterations the level has run
     finished: bool  # the growth has ended
 

@@ -144,7 +144,8 @@ class SoapRunState:
 
     def to_array(self) -> np.ndarray:
         """[converged, since_factor, last_move, mean_edge, len(areas), len(target), *areas, *target,
-        has factor_positions, *factor_positions] (the layout every snapshot since version 1.0 has)."""
+        has factor_positions, *factor_positions]: the stored layout of snapshots written before these
+        fields had names (tests/test_engines.py resumes one)."""
         target = np.empty(0) if self.target is None else self.target
         fp = self.factor_positions
         head = [float(self.converged), float(self.since_factor), self.last_move, self.mean_edge,
@@ -357,9 +358,10 @@ class SoapEngine:
 
     # --- snapshots and figures -------------------------------------------------------------
     def run_state(self) -> SoapRunState:
+        # a resumed run's target factors wait in restored_target until its net is adopted
+        target = self.restored_target if self.restored_target is not None else self.patch.target
         return SoapRunState(converged=self.converged, since_factor=self.since_factor, last_move=self.last_move,
-                            mean_edge=self.mean_edge, areas=tuple(self.areas),
-                            target=None if self.patch is None else self.patch.target,
+                            mean_edge=self.mean_edge, areas=tuple(self.areas), target=target,
                             factor_positions=self.factor_positions)
 
     def restore(self, run_state: SoapRunState) -> None:
