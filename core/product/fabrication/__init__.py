@@ -114,24 +114,13 @@ class Kit:
         return out
 
 
-def half_turn_unfold(sim):
-    """The soap engine's half-turn unfold built for ``sim.net`` (None when the state is not one)."""
-    engine = sim.engine
-    unfold = getattr(engine, "unfold", None)
-    if unfold is None:
-        return None
-    if sim.net is not engine.published:
-        engine.adopt(sim.net)
-    return unfold
-
-
 def make_kit(sim, settings: FabricationSettings, reference: Reference) -> Kit:
     """Rationalize the grown patch of ``sim`` and make its parts (the simulation is not changed),
     the particles held on the ``reference`` surface (core.product.reference.fine_reference)."""
     settings = settings.validated()
     cell, size, state = sim.cell, sim.size, sim.state
     geometry = ElementGeometry(cell, sim.constraints)
-    unfold = half_turn_unfold(sim)
+    unfold = sim.half_turn_unfold()
     group = symmetry_group(cell)
     seconds = {}
     started = time.perf_counter()
