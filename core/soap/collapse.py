@@ -8,8 +8,8 @@ import numpy as np
 
 from ..model.cells import FIXED
 from ..model.mesh import cross_rows
-from ..model.state import Patch
-from .edge_topology import TopologyCache, has_edge, independent_winners, read_only, sized_lengths
+from ..model.state import Patch, frozen
+from .edge_topology import TopologyCache, has_edge, independent_winners, sized_lengths
 
 
 def collapse_short(patch: Patch, geo, Lmin: float, Lmax: float, rounds: int = 3, select=None,
@@ -118,8 +118,8 @@ def collapse_short(patch: Patch, geo, Lmin: float, Lmax: float, rounds: int = 3,
         keep = np.ones(n, bool)
         keep[a] = False
         patch = Patch(X, T, kind, constraint, mask, target).kept(keep)
-        X, T, kind, constraint, mask = (patch.positions, read_only(patch.triangles), read_only(patch.kind),
-                                        read_only(patch.constraint), read_only(patch.mask))
+        X, T, kind, constraint, mask = (patch.positions, frozen(patch.triangles), frozen(patch.kind),
+                                        frozen(patch.constraint), frozen(patch.mask))
         target = patch.target
         X = geo.project(X, kind, constraint)
         total += len(a)

@@ -3,7 +3,7 @@
 :class:`EdgeTopology` is built once per triangle array; :class:`TopologyCache` keeps the last ones for
 whoever runs a sequence of edits (a level's remeshing asks for the topology of an unchanged net many
 times).  The cache reuses a topology only for a read-only triangle array: the edits hand theirs out
-frozen (:func:`read_only`), so an array the cache knows cannot have been edited in place since.
+frozen (``model.state.frozen``; a Patch freezes its arrays too), so an array the cache knows cannot have been edited in place since.
 Also here: the sized edge lengths, the edges on a boundary element or a line, and the independent
 set that every batched edit acts on.
 """
@@ -13,12 +13,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.mesh import edge_lengths, sorted_order, unique_runs
-
-
-def read_only(array: np.ndarray) -> np.ndarray:
-    """``array``, frozen (the edits' new arrays: the caches may then trust their identity)."""
-    array.flags.writeable = False
-    return array
 
 
 def has_edge(sorted_keys: np.ndarray, n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:

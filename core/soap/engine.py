@@ -4,7 +4,7 @@ Each level starts with an adaptive remeshing pass at its target length L (remesh
 flip, tangential relaxation: the springs' job, evening out the spacing without changing the shape),
 then Newton steps on the area (shape.py) move the particles along their shape directions only.
 Coarse levels take ``newton_per_level`` steps; the last level first relaxes the spacing for
-``final_relax_iterations`` more iterations (the P presets: 10, cheaper than a spacing round there) and then
+``final_relax_iterations`` more iterations (cheaper than a spacing round there) and then
 iterates until the run's own criterion holds:
 
 - the relative change of the patch area over the last ``area_window`` iterations <= 1e-10,
@@ -16,8 +16,8 @@ never looked at.  A level's first iteration is its remeshing pass; each after it
 step, or the final check.  (So a live tick -- as many iterations as fit its time budget -- is never
 a remeshing pass and a Newton step at once.)
 
-The area window is a few Newton iterations (the presets: 2), not 100: that figure fits an explicit
-solver, whose area creeps; a Newton step from a gradient of at most 1e-8 A/a changes the area
+The area window is a few Newton iterations, not the hundred an explicit solver, whose area creeps,
+needs: a Newton step from a gradient of at most 1e-8 A/a changes the area
 by about the square of that, so once the gradient and move criteria hold, the area change over two
 steps (one of them on a reused factorization) is already at rounding level, and 98 more would only
 repeat it (tests: the larger of 100 and ten times the iterations after convergence change the area by
@@ -25,10 +25,10 @@ repeat it (tests: the larger of 100 and ten times the iterations after convergen
 
 The spacing rounds (remesh.even_out_spacing) run at every level with more than a few particles:
 ``spacing_rounds`` before the last level (the defects they make are inherited by every finer level,
-and cost little there) and ``final_spacing_rounds`` in the last level's pass (the P presets: none,
-their last level only relaxes; a round there costs more than the rest of the level's remeshing).
+and cost little there) and ``final_spacing_rounds`` in the last level's pass (a round there costs more
+than the rest of the level's remeshing).  Each preset's values: docs/settings.md.
 
-The last ``subdivided_levels`` levels (the batwing presets: 2) refine instead by midpoint subdivision
+The last ``subdivided_levels`` levels refine instead by midpoint subdivision
 (remesh.subdivide), as Surface Evolver's ``r`` does: every edge of the level before is split once, so
 the net keeps its triangles' shapes and spacing at half the length, and the level's Newton steps start
 from it at a fraction of a remeshing pass's cost.  Each such level must halve L (settings check it).
@@ -388,9 +388,9 @@ class SoapEngine:
         return {
             "converged": bool(self.converged),
             "convergence_criterion": (
-                f"relative patch-area change over the last {s.area_window} Newton iterations (area_window; not "
-                f"the issue's 100: Newton converges in 3-4 iterations, a plateau of 100 would only repeat the "
-                f"last one) <= {AREA_TOLERANCE:g}, "
+                f"relative patch-area change over the last {s.area_window} Newton iterations (area_window: "
+                f"Newton converges in 3-4 iterations, a longer plateau would only repeat the last one) "
+                f"<= {AREA_TOLERANCE:g}, "
                 f"max |area gradient along the shape directions| <= {GRADIENT_TOLERANCE:g}*A/a, "
                 f"max particle move <= {MOVE_TOLERANCE:g}*a; else stopped by level_step_cap = {s.level_step_cap}"),
             "solved_part": "half patch, unfolded by the half-turn about the feature line" if self.unfold is not None

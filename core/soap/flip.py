@@ -11,8 +11,8 @@ from typing import NamedTuple
 import numpy as np
 
 from ..model.mesh import cross_rows, triangle_angles
-from ..model.state import Patch
-from .edge_topology import TopologyCache, has_edge, independent_winners, read_only, sized_lengths
+from ..model.state import Patch, frozen
+from .edge_topology import TopologyCache, has_edge, independent_winners, sized_lengths
 
 
 def _angle_sums(X, T, n):
@@ -148,7 +148,7 @@ def _flip_rounds(patch: Patch, rounds, cos_min, score, topologies: TopologyCache
         win = sel[independent_winners(np.stack([a[sel], b[sel], c[sel], d[sel]], 1), -gain[sel], n)]
         net.flip(flippable[win], quads.take(win))
         total += len(win)
-    return (replace(patch, triangles=read_only(net.T)) if total else patch), total
+    return (replace(patch, triangles=frozen(net.T)) if total else patch), total
 
 
 def flip_valence(patch: Patch, rounds: int = 6, cos_min: float = 0.3,

@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.mesh import vertex_normals
-from ..model.state import Patch
-from .edge_topology import TopologyCache, read_only, sized_lengths
+from ..model.state import Patch, frozen
+from .edge_topology import TopologyCache, sized_lengths
 
 
 def _edge_normals(X, T, geo, E, common_mask):
@@ -65,9 +65,9 @@ def split_long(patch: Patch, geo, Lmax: float, select=None, topologies: Topology
     new_id = np.full(len(E), -1, np.int64)
     new_id[split] = n + np.arange(count)
     X2 = np.vstack([X, mid])
-    kind2 = read_only(np.concatenate([kind, new_kind]))
-    constraint2 = read_only(np.concatenate([constraint, new_constraint]))
-    mask2 = read_only(np.concatenate([mask, common_mask]))
+    kind2 = frozen(np.concatenate([kind, new_kind]))
+    constraint2 = frozen(np.concatenate([constraint, new_constraint]))
+    mask2 = frozen(np.concatenate([mask, common_mask]))
     X2 = geo.project(X2, kind2, constraint2)
     target2 = None if patch.target is None else np.concatenate(
         [patch.target, 0.5 * (patch.target[Es[:, 0]] + patch.target[Es[:, 1]])])
@@ -105,5 +105,5 @@ def split_long(patch: Patch, geo, Lmax: float, select=None, topologies: Topology
         me = new_id[triangle_edges[f]]
         out += [np.stack([v[:, 0], me[:, 0], me[:, 2]], 1), np.stack([me[:, 0], v[:, 1], me[:, 1]], 1),
                 np.stack([me[:, 2], me[:, 1], v[:, 2]], 1), me[:, [0, 1, 2]]]
-    T2 = read_only(np.vstack(out).astype(np.int32))
+    T2 = frozen(np.vstack(out).astype(np.int32))
     return Patch(X2, T2, kind2, constraint2, mask2, target2), count
