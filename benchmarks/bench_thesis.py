@@ -57,7 +57,7 @@ def main():
             s2 = Simulation.from_snapshot(sim.settings, saved)
             t0 = time.perf_counter()
             for _ in range(n_steps):
-                s2.engine.move(s2)
+                s2.net = s2.engine.move(s2)  # the simulation assigns what the engine returns
             return (time.perf_counter() - t0) / n_steps
 
         step_s = min(steps() for _ in range(3))

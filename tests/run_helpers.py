@@ -1,4 +1,6 @@
-"""Helpers of the engine tests that run a growth."""
+"""Helpers of the tests that run a growth, and of those that run Blender in a process of its own."""
+
+from pathlib import Path
 
 import numpy as np
 
@@ -24,3 +26,19 @@ def assert_resumes_bit_identically(settings, before: int, after: int) -> Simulat
     for key in a:
         assert np.array_equal(a[key], b[key], equal_nan=a[key].dtype.kind == "f"), key
     return part
+
+
+def blender_with_extension(root: Path, repo: str) -> str:
+    """The opening of a script for a fresh Python process: Blender (bpy) with a temporary user folder and
+    the extension at ``root`` enabled from a user repository ``repo`` (enabling it reads TPMS_DATA)."""
+    return f"""import os, sys, tempfile
+from pathlib import Path
+os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp()
+import bpy
+import addon_utils
+folder = Path(tempfile.mkdtemp())
+(folder / "tpms_grower").symlink_to({str(root)!r}, target_is_directory=True)
+bpy.ops.wm.read_homefile(use_empty=True)
+bpy.context.preferences.extensions.repos.new(name="{repo}", module="{repo}", custom_directory=str(folder), source="USER")
+addon_utils.enable("bl_ext.{repo}.tpms_grower", default_set=True, handle_error=None)
+"""

@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from run_helpers import blender_with_extension
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = "tpms_grower"
 LAYERS = ("core", "operators", "panels")
@@ -157,23 +159,13 @@ def test_a_cell_added_by_data_alone_grows_from_the_command_line(tmp_path):
     assert result.returncode == 2 and "unknown cell 'q'; available: BATWING, D, NEOVIUS, P" in result.stderr
 
 
-BLENDER_SCRIPT = """
-import os, sys, tempfile
-from pathlib import Path
-os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp()
-import bpy
-import addon_utils
-folder = Path(tempfile.mkdtemp())
-(folder / "tpms_grower").symlink_to({root!r}, target_is_directory=True)
-bpy.ops.wm.read_homefile(use_empty=True)
-bpy.context.preferences.extensions.repos.new(name="q", module="q", custom_directory=str(folder), source="USER")
-addon_utils.enable("bl_ext.q.tpms_grower", default_set=True, handle_error=None)
+BLENDER_SCRIPT = """  # after blender_with_extension's opening
 items = [item.identifier for item in bpy.types.Object.bl_rna.properties["tpms"].fixed_type.properties["cell"].enum_items]
 assert "Q" in items and "P" in items, items
-assert bpy.ops.tpms.add_surface(cell="Q") == {{"FINISHED"}}
+assert bpy.ops.tpms.add_surface(cell="Q") == {"FINISHED"}
 obj = bpy.context.active_object
 assert obj.tpms.cell == "Q"
-assert bpy.ops.tpms.grow(steps=30) == {{"FINISHED"}}
+assert bpy.ops.tpms.grow(steps=30) == {"FINISHED"}
 sim = sys.modules["bl_ext.q.tpms_grower.operators.registry"].cached(obj)
 assert sim.cell.name == "Q" and sim.state.particle_count > 20, sim.state.particle_count
 print("cell Q grown:", sim.state.particle_count)
@@ -184,7 +176,7 @@ def test_a_cell_added_by_data_alone_is_in_the_blender_cell_menu_and_grows(tmp_pa
     data = data_folder_with_a_new_cell(tmp_path / "data")
     env = dict(os.environ, TPMS_DATA=str(data))
     script = tmp_path / "q.py"
-    script.write_text(BLENDER_SCRIPT.format(root=str(ROOT)))
+    script.write_text(blender_with_extension(ROOT, "q") + BLENDER_SCRIPT)
     result = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, cwd=tmp_path)
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
     assert "cell Q grown:" in result.stdout

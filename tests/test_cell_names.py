@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from run_helpers import blender_with_extension
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = "tpms_grower"
@@ -63,35 +64,25 @@ def test_the_headless_render_of_a_data_cell_finds_it_in_blender_s_cell_menu(env,
     assert picture.is_file() and json.loads((tmp_path / "out/report.json").read_text())["cell"] == "Gyr"
 
 
-BLENDER_SCRIPT = """
-import os, sys, tempfile
-from pathlib import Path
-os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp()
-import bpy
-import addon_utils
-folder = Path(tempfile.mkdtemp())
-(folder / "tpms_grower").symlink_to({root!r}, target_is_directory=True)
-bpy.ops.wm.read_homefile(use_empty=True)
-bpy.context.preferences.extensions.repos.new(name="g", module="g", custom_directory=str(folder), source="USER")
-addon_utils.enable("bl_ext.g.tpms_grower", default_set=True, handle_error=None)  # reads TPMS_DATA
+BLENDER_SCRIPT = """  # after blender_with_extension's opening
 registry = sys.modules["bl_ext.g.tpms_grower.operators.registry"]
 items = [item.identifier for item in bpy.types.Object.bl_rna.properties["tpms"].fixed_type.properties["cell"].enum_items]
 assert "Gyr" in items and "GYR" not in items, items
-assert bpy.ops.tpms.add_surface(cell="Gyr") == {{"FINISHED"}}
+assert bpy.ops.tpms.add_surface(cell="Gyr") == {"FINISHED"}
 obj = bpy.context.active_object
 props = obj.tpms
 assert (props.cell, props.mode, props.length_levels) == ("Gyr", "SOAP", "0.384, 0.192, 0.096"), \\
     (props.cell, props.mode, props.length_levels)  # the cell's own preset "Gyr"
-assert bpy.ops.tpms.grow(steps=30) == {{"FINISHED"}}
+assert bpy.ops.tpms.grow(steps=30) == {"FINISHED"}
 sim = registry.cached(obj)
 assert (sim.cell.name, sim.settings.cell) == ("Gyr", "Gyr") and sim.state.particle_count > 5
 props.mode = "THESIS"  # the mode's default preset for the cell: "Gyr-thesis", which spells it "gyr"
 assert props.status.startswith("mode THESIS: preset Gyr-thesis applied"), props.status
 assert props.cell == "Gyr" and len(props.length_levels.split(",")) == 3
-assert bpy.ops.tpms.grow(steps=30) == {{"FINISHED"}}
+assert bpy.ops.tpms.grow(steps=30) == {"FINISHED"}
 sim = registry.cached(obj)
 assert (sim.settings.cell, sim.settings.mode, sim.iteration) == ("Gyr", "thesis", 30)
-assert bpy.ops.tpms.preset_apply(name="gyr") == {{"FINISHED"}}  # a preset's name in any case
+assert bpy.ops.tpms.preset_apply(name="gyr") == {"FINISHED"}  # a preset's name in any case
 assert (props.cell, props.mode, props.status) == ("Gyr", "SOAP", "preset Gyr applied: " + props.description)
 print("cell Gyr grown:", sim.state.particle_count)
 """
@@ -100,7 +91,7 @@ print("cell Gyr grown:", sim.state.particle_count)
 def test_a_mixed_case_data_cell_is_added_grown_and_given_its_presets_in_blender(env, tmp_path):
     pytest.importorskip("bpy")
     script = tmp_path / "gyr.py"
-    script.write_text(BLENDER_SCRIPT.format(root=str(ROOT)))
+    script.write_text(blender_with_extension(ROOT, "g") + BLENDER_SCRIPT)
     result = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, cwd=tmp_path)
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
     assert "cell Gyr grown:" in result.stdout
