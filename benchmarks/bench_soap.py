@@ -1,7 +1,7 @@
 """Soap-mode speed against Surface Evolver, in one run.  Prints Markdown tables.
 
     .venv/bin/python benchmarks/bench_soap.py [--quick] [--reach] [--ordering] [--sizing] [--processes-only] [--presets P-fast,D-fast] [--levels 4,5,6,7]
-                                                 [--repeats N] [--million L]
+                                                 [--repeats N] [--million L] [--fine P-fine,OTHER.json]
 
 1. Surface Evolver's P run to level 5 (``evolver-nox-d -i -x -frun_p96_l5.cmd p96.fe`` in a copy of
    ``/work/shared/docs/evolver``; skipped with a note when it is not installed): its area errors and
@@ -25,6 +25,12 @@
 7. ``--million L [--preset NAME]`` (only): the CLI on NAME (default P-fast) at L/a = L (about 10^6
    particles at 0.00028, ``--max-particles 1500000``) writing patch.ply and module.ply: growth seconds,
    writing seconds, peak RSS.
+
+8. ``--fine PRESETS`` (only): the fine presets (built-in names or preset files, comma-separated; default
+   P-fine) against Evolver's levels 0-6 of their cell's model (``run_p96b.cmd``, ``run_d48.cmd``, cut after
+   ``report(6)``), N rounds (``--repeats``, default 5) that alternate one Evolver run with one growth of each
+   preset: the best clock per level and our best CPU seconds, each preset's ratio to the clock of the Evolver
+   level nearest its error (on a log scale: the "comparable error") and to the first level at or below it.
 
 ``--ordering`` prints only table 4.  ``--reach`` prints only an in-process table for P, P-fast, D and
 D-fast against Evolver's levels 4-6 (run_p96b.cmd, run_d48.cmd), each of our rows the best of 5 runs.
@@ -463,6 +469,61 @@ def big_table():
     print()
 
 
+def fine_table(presets: list[str], repeats: int = REPEATS, last_level: int = 6):
+    """Fine presets against Evolver's levels up to ``last_level``, alternating runs (see the docstring, 8)."""
+    from tpms_grower.core.model.settings import load_preset
+
+    cells = {preset: load_preset(preset)[1].cell for preset in presets}
+    folder = Path(tempfile.mkdtemp(prefix="tpms-fine-"))
+    cut = {}  # cell: (datafile, its command file cut after report(last_level), exact area)
+    for cell in sorted(set(cells.values())):
+        datafile, commands, exact = EVOLVER_MODELS[cell]
+        text = (EVOLVER_DOCS / commands).read_text()
+        mark = f"report({last_level});"
+        path = folder / f"fine_{commands}"
+        path.write_text(text[: text.index(mark) + len(mark)] + "\nq\n")
+        cut[cell] = (datafile, str(path), exact)
+    clocks = {cell: {} for cell in cut}
+    ours = {preset: dict(wall=np.inf, cpu=np.inf) for preset in presets}
+    for _ in range(repeats):
+        for cell, (datafile, commands, exact) in cut.items():
+            run = evolver_run(datafile, commands, exact)
+            if run is None:
+                print("Surface Evolver (evolver-nox-d) is not installed: skipped.\n")
+                return
+            for level, ev in run["levels"].items():
+                best = clocks[cell].setdefault(level, ev)
+                best["clock"] = min(best["clock"], ev["clock"])
+        for preset in presets:
+            sim, wall, cpu = grow(preset, repeats=1)
+            ours[preset].update(metrics=sim.metrics(), wall=min(ours[preset]["wall"], wall),
+                                cpu=min(ours[preset]["cpu"], cpu))
+    shutil.rmtree(folder, ignore_errors=True)
+    print(f"### Fine presets against Surface Evolver's levels (best of {repeats} alternating rounds)\n")
+    for cell, levels in clocks.items():
+        print(f"{cell}: " + ", ".join(f"level {lv} {ev['error']:+.3e} in {ev['clock']:.3f} s"
+                                      for lv, ev in sorted(levels.items())) + "\n")
+    print("| preset | particles | our error | spacing CV | our seconds, wall / CPU | nearest Evolver level | its error "
+          "| its clock s | ratio, CPU | first level at or below ours | its error | its clock s | ratio, CPU |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for preset in presets:
+        m, levels = ours[preset]["metrics"], clocks[cells[preset]]
+        error, cpu = m["area_error"], ours[preset]["cpu"]
+        near = min((lv for lv in levels if levels[lv]["error"] > 0),
+                   key=lambda lv: abs(np.log(levels[lv]["error"] / error)))
+        below = [lv for lv in sorted(levels) if 0 < levels[lv]["error"] <= error]
+        row = (f"| {preset} | {m['particles']} | {error:+.3e} | {m['length_cv']:.4f} | {ours[preset]['wall']:.3f} / "
+               f"{cpu:.3f} | {near} | {levels[near]['error']:+.3e} | {levels[near]['clock']:.3f} | "
+               f"{cpu / levels[near]['clock']:.3f} |")
+        if below:
+            ev = levels[below[0]]
+            row += f" {below[0]} | {ev['error']:+.3e} | {ev['clock']:.3f} | {cpu / ev['clock']:.3f} |"
+        else:
+            row += " not reached | | | |"
+        print(row)
+    print()
+
+
 def main():
     print(f"## Soap-mode benchmark ({platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()})\n")
@@ -474,6 +535,9 @@ def main():
         return
     if "--sizing" in sys.argv:
         sizing_table()
+        return
+    if "--fine" in sys.argv:
+        fine_table(_option("--fine", "P-fine").split(","))
         return
     if "--million" in sys.argv:
         million_table(_option("--million", 0.00028), _option("--preset", "P-fast"))

@@ -55,7 +55,7 @@ def reflected(sim, counts=(1, 1, 1)):
 
 
 # --- accuracy -----------------------------------------------------------------------------------
-@pytest.mark.parametrize("name,tolerance", [("P", 1e-4), ("D", 1e-4), ("P-fine", 7e-6), ("D-fine", 7e-6),
+@pytest.mark.parametrize("name,tolerance", [("P", 1e-4), ("D", 1e-4), ("P-fine", 5e-6), ("D-fine", 7e-6),
                                             ("P-fast", 1e-4), ("D-fast", 1e-4)])
 def test_area_per_unit_cell_is_within_the_preset_tolerance(soap_metrics, name, tolerance):
     m = soap_metrics[name]
@@ -72,6 +72,12 @@ def test_area_error_falls_like_h_squared(soap_metrics, runs):
     assert lengths[0] == pytest.approx(2 * lengths[1]) and lengths[1] == pytest.approx(2 * lengths[2])
     for coarse, fine in zip(errors, errors[1:]):
         assert 3 <= coarse / fine <= 5, errors
+
+
+@pytest.mark.parametrize("name", ["P", "D", "P-fine", "D-fine", "P-fast", "D-fast"])
+def test_a_preset_grows_the_particles_it_expects(soap_metrics, name):
+    expected = json.loads(load_preset_path(name).read_text())["expected_particles"]
+    assert abs(soap_metrics[name]["particles"] - expected) <= 0.02 * expected, soap_metrics[name]["particles"]
 
 
 def test_p_corner_and_half_turn(soap_metrics):
@@ -300,7 +306,7 @@ def test_the_net_is_a_valid_disk_after_every_iteration():
 
 
 # --- spacing ------------------------------------------------------------------------------------
-@pytest.mark.parametrize("name", ["P", "D"])
+@pytest.mark.parametrize("name", ["P", "D", "P-fine", "D-fine"])
 def test_spacing_coefficient_of_variation_with_the_area_criterion_met(soap_metrics, name):
     m = soap_metrics[name]  # all spring lengths, boundary included
     assert m["length_cv"] <= 0.08 and abs(m["area_error"]) <= 1e-4 and m["converged"]
