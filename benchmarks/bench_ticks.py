@@ -7,6 +7,7 @@ whichever is larger -- can be read off.
     .venv/bin/python benchmarks/bench_ticks.py [--100k]   (--100k: also P-fine carried on to ~120 000 particles)
 """
 
+import json
 import os
 import platform
 import sys
@@ -35,6 +36,10 @@ def run(preset: str, display: str, levels: str = ""):
     obj.tpms.display = display
     if levels:
         obj.tpms.length_levels = levels
+        # every level remeshed: 0.0014 -> 0.0008 is no halving, so none is subdivided (P-fine's last two are)
+        extra = json.loads(obj.tpms.extra_settings or "{}")
+        extra.pop("subdivided_levels", None)
+        obj.tpms.extra_settings = json.dumps(extra) if extra else ""
         preset = f"{preset}, levels to {levels.split(',')[-1].strip()}"
     grow = sys.modules[MODULE + ".operators.grow"]
     session = grow.GrowSession(bpy.context, obj, timed=True)
