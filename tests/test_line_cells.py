@@ -9,6 +9,7 @@ TPMS_DATA folder built here), not the catalogue's CLP.
 """
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -116,8 +117,10 @@ def test_a_line_particle_knows_its_lines_and_no_bounding_face(clp_data):
 
 
 def test_a_boundary_spring_on_no_mirror_and_no_line_is_refused(clp_data):
-    net = Simulation(Settings(cell="CLP_LINES_ON_TWO_FACES", mode="soap", size=1.0, **SCHEDULE)).net.copy()
-    net.on_segments[1] = 0  # H1 off its lines: the springs H0-H1 and H1-H2 lie on nothing
+    net = Simulation(Settings(cell="CLP_LINES_ON_TWO_FACES", mode="soap", size=1.0, **SCHEDULE)).net
+    on_segments = net.on_segments.copy()
+    on_segments[1] = 0  # H1 off its lines: the springs H0-H1 and H1-H2 lie on nothing
+    net = replace(net, on_segments=on_segments)
     with pytest.raises(TopologyError, match="2 boundary springs lie on no mirror and no straight line"):
         check_disk(load_cell("CLP_LINES_ON_TWO_FACES"), net, UNIT, chart=False)
 
