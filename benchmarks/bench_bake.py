@@ -8,7 +8,7 @@ Each case runs in a process of its own (so its peak is its own): the surface is 
 process's peak resident memory is reset (``/proc/self/clear_refs``, Linux) and ``tpms.bake`` runs.
 "peak bytes per face" is (peak RSS during the bake - RSS before it) / faces baked, so it counts
 numpy's arrays and Blender's new mesh together; "faces per s" is faces baked / the operator's wall
-time.  Targets (issue 11): >= 1 M faces/s and <= 250 bytes per face.
+time.  Targets: >= 1 M faces/s and <= 250 bytes per face.
 """
 
 import json

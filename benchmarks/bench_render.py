@@ -4,7 +4,7 @@ the default P and D modules, Cycles and Workbench, through the operator; and the
 
     .venv/bin/python benchmarks/bench_render.py
 
-Target (issue 11): a PNG at the default settings in <= 60 s on the 2-core VM.
+Target: a PNG at the default settings in <= 60 s on the 2-core VM.
 """
 
 import os

@@ -275,7 +275,7 @@ def million_table(target: float, preset: str = "P-fast"):
 def reach_in_process_table(presets=("P", "P-fast", "D", "D-fast")):
     """In process, per preset (P and D: the uniform ones fabrication wants, and the fast ones): for each of
     Evolver's levels 4-6 the largest L/a (fewest particles) of a few around the h^2 estimate whose converged
-    error is at most Evolver's, our best wall and CPU seconds against Evolver's clock (issue 14's in-process
+    error is at most Evolver's, our best wall and CPU seconds against Evolver's clock (the in-process
     target: at most 0.15)."""
     from tpms_grower.core.model.cells import load_cell
 

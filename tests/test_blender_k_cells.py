@@ -1,4 +1,4 @@
-"""Neovius C(P) and the batwing in Blender (issue 12): the soap growth, its stack (48 copies, lattice
+"""Neovius C(P) and the batwing in Blender: the soap growth, its stack (48 copies, lattice
 multiples, welded), bake, save/reopen bit-identical, and the thesis mode refused with its reason."""
 
 import numpy as np

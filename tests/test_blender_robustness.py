@@ -1,4 +1,4 @@
-"""The Blender side under hostile input (issue 9): validate fully then apply, never lose the grown
+"""The Blender side under hostile input: validate fully then apply, never lose the grown
 patch, every engine error a report, preset names with one rule."""
 
 import json

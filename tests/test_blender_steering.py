@@ -1,4 +1,4 @@
-"""Live growth a designer can steer (issue 10): what a Blender user does to a growing surface."""
+"""Live growth a designer can steer: what a Blender user does to a growing surface."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""The command line under hostile input: nothing lost, nothing hangs, one clear line (issue 9)."""
+"""The command line under hostile input: nothing lost, nothing hangs, one clear line."""
 
 import json
 import os

@@ -1,4 +1,4 @@
-"""Curvature-line grids (issue 14): the square grid in the surface's curvature-line coordinates, the
+"""Curvature-line grids: the square grid in the surface's curvature-line coordinates, the
 conformal map onto the cell's polygon, and the error per triangle it buys."""
 
 import json
@@ -21,7 +21,7 @@ from tpms_grower.core.product.simulation import Simulation
 from run_helpers import SIZED_NEOVIUS, assert_resumes_bit_identically
 
 ROOT = Path(__file__).resolve().parent.parent
-EVOLVER_ERROR_X_TRIANGLES = {"P": 4.2, "D": 2.3}  # Surface Evolver's uniform refinement (issue 14)
+EVOLVER_ERROR_X_TRIANGLES = {"P": 4.2, "D": 2.3}  # Surface Evolver's uniform refinement
 
 
 def grown(preset, target=None, **changes):

@@ -1,4 +1,4 @@
-"""Neovius C(P) and Schoen's batwing (issue 12): P's cell K with b-c held, grown in the soap mode from a seed
+"""Neovius C(P) and Schoen's batwing: P's cell K with b-c held, grown in the soap mode from a seed
 of a few particles placed from cells.md's facts, and proved on the converged runs: area, O(h^2), the
 corners, the mirrors, the topology on the cube and the 3-torus, embedding and the Hessian index (0 for
 Neovius, a minimum; 1 for the batwing, a saddle)."""

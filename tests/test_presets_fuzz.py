@@ -1,6 +1,6 @@
 """Property-style: random presets, drawn from the schema's types with out-of-range and wrong-typed
 values, are each refused with one line or grow to completion within the caps -- never a traceback, a
-hang, or a file written outside --out (issue 9)."""
+hang, or a file written outside --out."""
 
 import json
 import subprocess

@@ -1,4 +1,4 @@
-"""The soap mode (issue 3): true minimal surfaces, checked against the exact figures on converged runs."""
+"""The soap mode: true minimal surfaces, checked against the exact figures on converged runs."""
 
 import json
 import subprocess
@@ -252,7 +252,7 @@ def test_ten_times_and_100_iterations_after_convergence_change_nothing(preset):
     sim.polish(more)
     assert sim.iteration == done + more and sim.engine.since_factor == since + more  # Newton steps, taken
     m = sim.metrics()
-    # the acceptance bound, and the issue's own window: the area changes by <= 1e-10 over (at least)
+    # the acceptance bound, and a hundred-iteration window: the area changes by <= 1e-10 over (at least)
     # 100 iterations after the run stopped on its 2-iteration window
     assert abs(m["patch_area"] / area - 1) <= 1e-6
     assert abs(m["patch_area"] / area - 1) <= 1e-10
