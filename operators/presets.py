@@ -23,9 +23,9 @@ from pathlib import Path
 import bpy
 from bpy.props import BoolProperty, StringProperty
 
-from ..core.model.settings import MIN_LENGTH_BY_MODE
 from ..core.model.errors import GROWTH_ERRORS, SettingsError
-from ..core.model.settings import PRESET_SCHEMA_VERSION, parse_preset_text, preset_files, settings_from_dict
+from ..core.model.settings import (MIN_LENGTH_BY_MODE, PRESET_SCHEMA_VERSION, parse_preset_text, preset_files,
+                                   settings_from_dict)
 from . import registry
 from .props_settings import apply_settings, applying, check_fits, exact_float, remember_exact, settings_from_props
 from .surface import active_surface, refresh

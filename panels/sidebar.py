@@ -5,9 +5,8 @@ from __future__ import annotations
 import bpy
 
 from ..core.model import estimate
-from ..core.model.settings import MODE_FIELDS
 from ..core.model.errors import SettingsError
-from ..core.model.settings import mode_unavailable
+from ..core.model.settings import MODE_FIELDS, mode_unavailable
 from ..operators import plots, registry, thickness
 from ..operators.grow import running_session
 from ..operators.props_settings import settings_from_props

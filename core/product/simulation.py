@@ -18,16 +18,15 @@ from dataclasses import astuple, dataclass, fields, replace
 
 import numpy as np
 
-from ..model.cells import load_cell
+from ..model.cells import FACE, FIXED, FREE, SEGMENT, load_cell
 from ..model.constraints import CellConstraints
-from ..model.engine import UNIT, Engine, Event
-from ..model.cells import FACE, FIXED, FREE, SEGMENT
-from ..model.errors import LimitExceeded, SnapshotError, SolverDiverged
-from .metrics import history_metrics, patch_metrics, shape_metrics
-from ..model.settings import Settings
-from ..model.mesh import edge_lengths, edges_of
-from ..model.state import LENGTH_ARRAYS, STATE_ARRAYS, NetState, element_masks
 from ..model.disk import check_disk
+from ..model.engine import UNIT, Engine, Event
+from ..model.errors import LimitExceeded, SnapshotError, SolverDiverged
+from ..model.mesh import edge_lengths, edges_of
+from ..model.settings import Settings
+from ..model.state import LENGTH_ARRAYS, STATE_ARRAYS, NetState, element_masks
+from .metrics import history_metrics, patch_metrics, shape_metrics
 
 HISTORY_COLUMNS = ("iteration", "level", "ideal_length", "particles", "springs", "triangles",
                    "mean_length_deviation", "length_deviation_spread", "length_cv", "mean_length", "patch_area",

@@ -3,8 +3,8 @@ types up to rotation within an angle tolerance, mirror images apart (they are di
 
 A module joint is a copy of a patch particle's star in the welded module: its springs in every
 copy of the patch that the seam map welds at it (a particle on a mirror or a straight line has its
-springs and their images; corner b of P gets twelve), mapped by the copy's symmetry operation.  A copy by an operation with determinant -1
-is the star's mirror image.  So the types are found on the 2V stars (each patch particle and its
+springs and their images; corner b of P gets twelve), mapped by the copy's symmetry operation.  A
+copy by an operation with determinant -1 is the star's mirror image.  So the types are found on the 2V stars (each patch particle and its
 mirror image) and counted over the module's joints; a joint on the module's boundary is counted
 with the neighbouring module's struts (the lattice's joint).
 
