@@ -5,15 +5,21 @@ from its BOUNDS); the translation to a ``Settings`` lives in ``operators/props_s
 fractions of the cell size ``a`` (L/a); the cell size itself is a scene distance.
 """
 
+import sys
+
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
-from .core.model.cells import available_cells, load_cell
+from .core.model.cells import load_cell, loadable_cells
 from .core.model.settings import BOUNDS, DEFAULT_MODE
 
-# every cell the engine has, from its data (core/model/cells/ and TPMS_DATA)
+# every cell the engine has, from its data (core/model/cells/ and TPMS_DATA); a malformed data file is
+# left out of the menu and said once, on the console Blender was started from
+_CELLS, _REFUSED_CELLS = loadable_cells()
+for _line in _REFUSED_CELLS:
+    print(f"TPMS Grower: skipped a cell: {_line}", file=sys.stderr)
 CELL_ITEMS = [(name, load_cell(name).title, f"{load_cell(name).title}: grown in its kaleidoscopic cell, "
-               f"{load_cell(name).group_order} copies per module") for name in available_cells()]
+               f"{load_cell(name).group_order} copies per module") for name in _CELLS]
 MODE_ITEMS = [
     ("SOAP", "Soap film", "Soap-film solver: the net relaxes towards a true minimal surface (area and spacing)"),
     ("THESIS", "Thesis", "The thesis's particle-spring model: springs only, one ideal length per level"),

@@ -7,7 +7,7 @@ import pytest
 from tpms_grower.core.model.cells import FIXED, FREE, SEGMENT, load_cell
 from tpms_grower.core.model.errors import CellError
 from tpms_grower.core.model.state import seed_state
-from tpms_grower.core.product.symmetry import group_closure
+from tpms_grower.core.model.group import group_closure
 
 
 def test_p_cell_faces_are_the_four_mirrors_of_the_orthoscheme():

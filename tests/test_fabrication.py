@@ -406,3 +406,16 @@ def test_schwarz_d_six_standard_lengths():
     assert f["share_within_1pct"] >= 0.85 and f["share_within_3pct"] >= 0.95, f
     assert f["surface_distance_max_a"] <= 1e-5 and abs(f["area_change"]) <= 1e-5
     assert f["module_manifold"] and f["module_euler_characteristic"] == 1 and f["constraint_residual_max_a"] <= 1e-12
+
+
+@pytest.mark.parametrize("tolerance", [1e-4, 0.25, 0.5])
+def test_every_length_tolerance_the_settings_accept_rationalizes(tolerance):
+    """The class windows widen in the first rounds: at the top of the accepted range (0.5) a window
+    must still span a finite ratio of lengths."""
+    sim = Simulation(load_preset("P-thesis-draft")[1])
+    sim.run()
+    kit = make_kit(sim, FabricationSettings(classes=2, tolerance=tolerance), fine_reference(sim))
+    nominal = kit.rationalized.classes.nominal
+    # a window as wide as 0.5 may cover every strut with one class
+    assert 1 <= len(nominal) <= 2 and np.isfinite(nominal).all() and (nominal > 0).all()
+    assert np.isfinite(kit.strut_lengths()).all()

@@ -21,7 +21,8 @@ from tpms_grower.core.model.errors import TopologyError
 from tpms_grower.core.model.settings import Settings
 from tpms_grower.core.product.metrics import mesh_topology
 from tpms_grower.core.product.simulation import Simulation
-from tpms_grower.core.product.symmetry import group_closure, reflect
+from tpms_grower.core.model.group import group_closure
+from tpms_grower.core.product.symmetry import reflect
 
 CLP_AREA = 1.7816507  # per cubic cell of edge 1 (catalogue.md: Surface Evolver, Richardson)
 HEXAGON = {"H0": [0, 0, 0], "H1": [0, 0, 0.5], "H2": [0.5, 0, 0.5], "H3": [0.5, 0, 0], "H4": [0.5, 0.5, 0],

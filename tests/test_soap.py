@@ -15,7 +15,8 @@ from tpms_grower.core.model.settings import load_preset
 from tpms_grower.core.model.errors import SolverDiverged
 from tpms_grower.core.product.simulation import Simulation
 from tpms_grower.core.model.state import seed_state
-from tpms_grower.core.product.symmetry import group_closure, reflect
+from tpms_grower.core.model.group import group_closure
+from tpms_grower.core.product.symmetry import reflect
 from tpms_grower.core.model.disk import check_disk, spring_lengths
 
 EXACT_T = 0.350181473514

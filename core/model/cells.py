@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import CellError
+from .group import group_closure
 from .mesh import closest_on_segment
 
 CELL_DIR = Path(__file__).with_name("cells")
@@ -30,6 +31,13 @@ FREE, FIXED, FACE, SEGMENT = 0, 1, 2, 3
 
 # A point lies on a plane or line of the cell when it is this close (units of a).
 ON_ELEMENT_TOLERANCE = 1e-9
+# Bounds a cell file must keep: the closure of its group costs up to GROUP_ORDER_LIMIT products per
+# generator, and a particle's element mask holds one bit per face and segment in an int64.
+GROUP_ORDER_LIMIT = 1536
+ELEMENT_LIMIT = 62
+# The operations are dyadic in units of a (entries 0, +-1, +-1/2, ..., multiples of 2^-DYADIC_BITS):
+# snapped to that grid, every product in the group closure is exact.
+DYADIC_BITS = 20
 
 
 @dataclass(frozen=True)
@@ -169,6 +177,19 @@ def available_cells() -> list[str]:
     return sorted(_cell_files())
 
 
+def loadable_cells() -> tuple[list[str], list[str]]:
+    """(the cells that load, one line for each cell file that does not): a menu of cells lists the
+    first and reports the second, so that one malformed data file leaves the others usable."""
+    names, refused = [], []
+    for name in available_cells():
+        try:
+            load_cell(name)
+            names.append(name)
+        except CellError as exc:
+            refused.append(str(exc))
+    return names, refused
+
+
 def cell_name(name: str) -> str:
     """The cell's own spelling of ``name`` (case-insensitive); CellError when there is no such cell."""
     by_lower = {n.lower(): n for n in available_cells()}
@@ -186,32 +207,98 @@ def load_cell(name: str) -> Cell:
 def _load(name: str) -> Cell:
     path = _cell_files()[name]
     try:
-        return _build_cell(json.loads(path.read_text()))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise CellError(f"cell file {path.name} is malformed: {exc}") from exc
+        data = json.loads(path.read_text())
+        if not isinstance(data, dict):
+            raise ValueError("it must hold one JSON object")
+        if data.get("name") != path.stem:  # the group and the presets find a cell by its name
+            raise ValueError(f"its name {data.get('name')!r} is not its file's name {path.stem!r}")
+        cell = _build_cell(data)
+        group_closure(cell)  # the group closes on the cell, in group_order operations
+        return cell
+    except (KeyError, TypeError, ValueError, IndexError, RecursionError, np.linalg.LinAlgError) as exc:
+        reason = f"{exc.args[0]!r} is missing" if isinstance(exc, KeyError) and exc.args else str(exc)
+        raise CellError(f"cell file {path.name} is malformed: {_one_line(reason)}") from None
+
+
+def _one_line(text: str, limit: int = 300) -> str:
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+def _vector(value, what: str, length: int = 3) -> np.ndarray:
+    """``value`` as ``length`` finite numbers; ValueError naming ``what`` else."""
+    if not isinstance(value, list) or len(value) != length or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        raise ValueError(f"{what} must be a list of {length} numbers")
+    out = np.asarray(value, float)
+    if not np.isfinite(out).all() or np.abs(out).max(initial=0.0) > 1e6:
+        raise ValueError(f"{what} must be finite numbers of size at most 1e6")
+    return out
+
+
+def _number(value, what: str, low: float = -1e6, high: float = 1e6, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) \
+            or not low <= value <= high or (positive and value <= 0):
+        raise ValueError(f"{what} must be a {'positive ' if positive else ''}number in [{low:g}, {high:g}]")
+    return float(value)
+
+
+def _names(value, what: str, known) -> list:
+    """``value`` as a list of names of ``known``."""
+    if not isinstance(value, list) or not all(isinstance(v, str) and v in known for v in value):
+        raise ValueError(f"{what} must be a list of names among {sorted(known)}")
+    return value
+
+
+def _mapping(value, what: str) -> dict:
+    if not isinstance(value, dict) or not value:
+        raise ValueError(f"{what} must be a non-empty object")
+    return value
 
 
 def _build_cell(data: dict) -> Cell:
-    points = {k: np.asarray(v, float) for k, v in data["points"].items()}
-    face_names = tuple(data["faces"])
-    segment_names = tuple(data["segments"])
-    interior = np.mean([points[p] for f in data["faces"].values() for p in f["points"]], axis=0)
+    """The cell of a file's JSON object, every key checked (ValueError, TypeError or KeyError naming
+    what is wrong)."""
+    for key in ("name", "title"):
+        if not isinstance(data[key], str) or not data[key].strip() or len(data[key]) > 200:
+            raise ValueError(f"{key} must be a non-empty text of at most 200 characters")
+    points = {k: _vector(v, f"point {k!r}") for k, v in _mapping(data["points"], "points").items()}
+    faces = _mapping(data["faces"], "faces")
+    segments = _mapping(data["segments"], "segments")
+    face_names = tuple(faces)
+    segment_names = tuple(segments)
+    if len(face_names) + len(segment_names) > ELEMENT_LIMIT:
+        raise ValueError(f"a cell has at most {ELEMENT_LIMIT} faces and segments together")
+    for name, face in faces.items():
+        if not isinstance(face, dict) or not isinstance(face.get("mirror"), bool):
+            raise ValueError(f"face {name!r} must be an object with \"points\" and \"mirror\" (true or false)")
+        if len(_names(face["points"], f"face {name!r}'s points", points)) < 3:
+            raise ValueError(f"face {name!r} needs at least 3 points")
+    for name, pair in segments.items():
+        if len(_names(pair, f"segment {name!r}", points)) != 2 or np.linalg.norm(points[pair[0]] - points[pair[1]]) < 1e-6:
+            raise ValueError(f"segment {name!r} must name two distinct points")
+    interior = np.mean([points[p] for f in faces.values() for p in f["points"]], axis=0)
 
     polygons, normals, offsets = [], [], []
     for name in face_names:
-        poly = np.array([points[p] for p in data["faces"][name]["points"]])
+        poly = np.array([points[p] for p in faces[name]["points"]])
         normal = np.cross(poly[1] - poly[0], poly[2] - poly[0])
+        if np.linalg.norm(normal) < 1e-9:
+            raise ValueError(f"face {name!r}: its first three points are on one line")
         normal /= np.linalg.norm(normal)
         if normal @ (interior - poly[0]) > 0:  # make it outward, polygon counter-clockwise
             normal, poly = -normal, poly[::-1].copy()
+        _check_convex_polygon(name, poly, normal)
         polygons.append(poly)
         normals.append(normal)
         offsets.append(normal @ poly[0])
     normals = np.array(normals)
     offsets = np.array(offsets)
+    if ((interior @ normals.T - offsets) > -1e-9).any():
+        raise ValueError("the faces bound no convex cell (their points' centre is not inside every face)")
 
-    ends = np.array([[points[a], points[b]] for a, b in data["segments"].values()])
-    mirrors = [bool(data["faces"][n]["mirror"]) for n in face_names]
+    ends = np.array([[points[a], points[b]] for a, b in segments.values()])
+    mirrors = [faces[n]["mirror"] for n in face_names]
     # a segment's particles lie on the mirrors that contain it (P's OE: two); the faces that are no
     # mirror only bound the free particles, so a line on one, two or none of them is the same line
     seg_mirror_mask = np.zeros(len(segment_names), np.int64)
@@ -221,48 +308,102 @@ def _build_cell(data: dict) -> Cell:
                 seg_mirror_mask[s] |= 1 << f
 
     seed = []
+    if not isinstance(data["seed"], list) or not 3 <= len(data["seed"]) <= 1000:
+        raise ValueError("seed must be a list of 3 to 1000 particles")
     for entry in data["seed"]:
+        if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
+            raise ValueError("each seed particle must be an object with a \"name\"")
         c = entry["constraint"]
+        at = _vector(entry["at"], f"seed {entry['name']!r}'s position")
         if c == "free":
             kind, cid = FREE, -1
         elif c == "fixed":
             kind, cid = FIXED, -1
-        elif "segment" in c:
+        elif isinstance(c, dict) and c.get("segment") in segment_names:
             kind, cid = SEGMENT, segment_names.index(c["segment"])
-        elif "face" in c:
+            if np.linalg.norm(closest_on_segment(at[None], *ends[cid])[0] - at) > ON_ELEMENT_TOLERANCE:
+                raise ValueError(f"seed {entry['name']!r} is not on its segment {c['segment']!r}")
+        elif isinstance(c, dict) and c.get("face") in face_names:
             kind, cid = FACE, face_names.index(c["face"])
+            if abs(normals[cid] @ at - offsets[cid]) > ON_ELEMENT_TOLERANCE:
+                raise ValueError(f"seed {entry['name']!r} is not on its face {c['face']!r}")
         else:
-            raise ValueError(f"seed constraint {c!r}")
-        seed.append(SeedParticle(entry["name"], np.asarray(entry["at"], float), kind, cid,
-                                 bool(entry.get("on_feature_line", False))))
+            raise ValueError(f"seed {entry['name']!r}: constraint must be \"free\", \"fixed\", "
+                             f"{{\"face\": <a face>}} or {{\"segment\": <a segment>}}")
+        if (at @ normals.T - offsets > ON_ELEMENT_TOLERANCE).any():
+            raise ValueError(f"seed {entry['name']!r} is outside the cell")
+        seed.append(SeedParticle(entry["name"], at, kind, cid, bool(entry.get("on_feature_line", False))))
     seed_names = [p.name for p in seed]
-    seed_tris = np.array([[seed_names.index(n) for n in tri] for tri in data["seed_triangles"]], np.int32)
+    if len(set(seed_names)) != len(seed_names):
+        raise ValueError("seed particles need distinct names")
+    seed_tris = _triangles(data["seed_triangles"], "seed_triangles", seed_names, [p.position for p in seed])
 
     generators, fixed = [], []
-    # The cells' operations are dyadic (entries 0, +-1, +-1/2, +-1/4 in units of a): snapping them to
-    # a 2^-20 grid makes every product in the group closure exact.
-    snap = lambda m: np.round(m * 2.0**20) / 2.0**20
+    snap = lambda m: np.round(m * 2.0**DYADIC_BITS) / 2.0**DYADIC_BITS  # checked dyadic: exact products
+    if not isinstance(data["generators"], list) or not data["generators"]:
+        raise ValueError("generators must be a non-empty list")
     for g in data["generators"]:
-        if "mirror" in g:
+        if isinstance(g, dict) and g.get("mirror") in face_names:
             f = face_names.index(g["mirror"])
             if not mirrors[f]:  # the welding finds a mirror's particles by their mirror bits
                 raise ValueError(f"generator {g!r}: face {g['mirror']!r} is no mirror")
-            generators.append(snap(reflection_matrix(normals[f], offsets[f])))
+            matrix = reflection_matrix(normals[f], offsets[f])
             fixed.append(("face", f))
-        else:
+        elif isinstance(g, dict) and g.get("half_turn") in segment_names:
             s = segment_names.index(g["half_turn"])
-            generators.append(snap(half_turn_matrix(ends[s, 0], ends[s, 1] - ends[s, 0])))
+            matrix = half_turn_matrix(ends[s, 0], ends[s, 1] - ends[s, 0])
             fixed.append(("segment", s))
+        else:
+            raise ValueError(f"generator {_one_line(repr(g), 80)}: must be {{\"mirror\": <a mirror face>}} "
+                             f"or {{\"half_turn\": <a segment>}}")
+        _check_dyadic(g, matrix)
+        generators.append(snap(matrix))
 
-    base = data["base_plane"]
+    base = _mapping(data["base_plane"], "base_plane")
+    base_normal, base_u, base_v = (_vector(base[k], f"base_plane's {k}") for k in ("normal", "u", "v"))
+    if np.linalg.norm(base_normal) < 1e-9 or np.linalg.norm(np.cross(base_u, base_v)) < 1e-9:
+        raise ValueError("base_plane needs a non-zero normal and two directions u, v that span a plane")
     feature = data.get("feature_line")
-    lines = data.get("surface_lines", [feature] if feature else [])
+    if feature is not None and feature not in segment_names:
+        raise ValueError(f"feature_line must name a segment among {list(segment_names)}")
+    lines = _names(data.get("surface_lines", [feature] if feature else []), "surface_lines", segment_names)
     half = data.get("half_patch")
+    if half is not None and not (isinstance(half, dict) and half.get("line") in segment_names):
+        raise ValueError("half_patch must be an object whose \"line\" names a segment")
+    chart = data.get("chart", [])
+    if not isinstance(chart, list) or not all(isinstance(pair, list) and len(_names(pair, "chart", face_names)) == 2
+                                              and pair[0] != pair[1] for pair in chart):
+        raise ValueError("chart must be a list of pairs of distinct faces")
+    order = data["group_order"]
+    if isinstance(order, bool) or not isinstance(order, int) or not 1 <= order <= GROUP_ORDER_LIMIT:
+        raise ValueError(f"group_order must be a whole number from 1 to {GROUP_ORDER_LIMIT}")
+    copies = data["copies_per_unit_cell"]
+    if isinstance(copies, bool) or not isinstance(copies, int) or not 1 <= copies <= 100 * GROUP_ORDER_LIMIT:
+        raise ValueError(f"copies_per_unit_cell must be a whole number from 1 to {100 * GROUP_ORDER_LIMIT}")
+    box = data["module_box"]
+    if not isinstance(box, list) or len(box) != 2:
+        raise ValueError("module_box must be [[low x, y, z], [high x, y, z]]")
+    box = np.array([_vector(box[0], "module_box's low corner"), _vector(box[1], "module_box's high corner")])
+    if not (box[1] - box[0] > 1e-6).all():
+        raise ValueError("module_box's high corner must exceed its low corner in x, y and z")
+    period = _number(data["lattice_period"], "lattice_period", 1e-6, 1e6, positive=True)
+    placement = data.get("placement_point")
+    neck, check = data.get("neck"), data.get("corner_check")
+    if neck is not None:
+        if not isinstance(neck, dict) or neck.get("face") not in face_names:
+            raise ValueError("neck must be an object whose \"face\" names a face")
+        _vector(neck["center"], "neck's center")
+        _number(neck["radius"], "neck's radius", positive=True)
+    if check is not None:
+        _check_corner_check(check, segment_names)
+    unavailable = data.get("thesis_unavailable")
+    if unavailable is not None and not isinstance(unavailable, str):
+        raise ValueError("thesis_unavailable must be a text")
     return Cell(
         name=data["name"],
         title=data["title"],
-        reference_area=float(data["reference_area_per_unit_cell"]),
-        copies_per_unit_cell=int(data["copies_per_unit_cell"]),
+        reference_area=_number(data["reference_area_per_unit_cell"], "reference_area_per_unit_cell", positive=True),
+        copies_per_unit_cell=copies,
         face_names=face_names,
         face_polygons=tuple(polygons),
         face_normals=normals,
@@ -274,38 +415,96 @@ def _build_cell(data: dict) -> Cell:
         feature_line=segment_names.index(feature) if feature else -1,
         seed=tuple(seed),
         seed_triangles=seed_tris,
-        chart=tuple((face_names.index(f0), face_names.index(f1)) for f0, f1 in data.get("chart", ())),
-        base_normal=np.asarray(base["normal"], float),
-        base_u=np.asarray(base["u"], float),
-        base_v=np.asarray(base["v"], float),
+        chart=tuple((face_names.index(f0), face_names.index(f1)) for f0, f1 in chart),
+        base_normal=base_normal,
+        base_u=base_u,
+        base_v=base_v,
         generators=tuple(generators),
         generator_fixed=tuple(fixed),
-        group_order=int(data["group_order"]),
-        module_box=np.asarray(data["module_box"], float),
-        lattice_period=float(data["lattice_period"]),
-        neck=data.get("neck"),
-        corner_check=data.get("corner_check"),
-        surface_lines=int(sum(1 << segment_names.index(name) for name in lines)),
+        group_order=order,
+        module_box=box,
+        lattice_period=period,
+        neck=neck,
+        corner_check=check,
+        surface_lines=int(sum(1 << segment_names.index(name) for name in set(lines))),
         half_turn_line=segment_names.index(half["line"]) if half else -1,
-        half_seed_triangles=(np.array([[seed_names.index(n) for n in tri] for tri in half["seed_triangles"]], np.int32)
-                             if half else None),
-        placement_point=np.asarray(data["placement_point"], float) if "placement_point" in data else None,
-        thesis_unavailable=data.get("thesis_unavailable"),
+        half_seed_triangles=(_triangles(half["seed_triangles"], "half_patch's seed_triangles", seed_names,
+                                        [p.position for p in seed]) if half else None),
+        placement_point=_vector(placement, "placement_point") if placement is not None else None,
+        thesis_unavailable=unavailable,
         curvature_grid=_curvature_grid(data["curvature_grid"], face_names, mirrors, segment_names)
         if "curvature_grid" in data else None,
     )
+
+
+def _triangles(value, what: str, names: list, positions: list) -> np.ndarray:
+    """(t, 3) int32 indices of the triangles ``value`` names, each with three distinct corners that
+    do not lie on one line."""
+    if not isinstance(value, list) or not 1 <= len(value) <= 2000 or not all(
+            isinstance(tri, list) and len(_names(tri, what, names)) == 3 for tri in value):
+        raise ValueError(f"{what} must be a list of triangles, each three seed names")
+    tris = np.array([[names.index(n) for n in tri] for tri in value], np.int32)
+    p = np.array(positions)[tris]
+    if (np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1) < 1e-12).any():
+        raise ValueError(f"{what}: a triangle's corners lie on one line")
+    return tris
+
+
+def _check_convex_polygon(name: str, poly: np.ndarray, normal: np.ndarray) -> None:
+    """A face is a planar convex polygon (the projections clamp to it as one)."""
+    offset = normal @ poly[0]
+    if np.abs(poly @ normal - offset).max() > ON_ELEMENT_TOLERANCE:
+        raise ValueError(f"face {name!r}: its points are not on one plane")
+    edges = np.roll(poly, -1, axis=0) - poly
+    turns = np.cross(edges, np.roll(edges, -1, axis=0)) @ normal
+    if (turns <= 1e-12).any():
+        raise ValueError(f"face {name!r}: its points do not make a convex polygon")
+
+
+def _check_dyadic(generator, matrix: np.ndarray) -> None:
+    """Welding and the placement of copies take each operation as a signed permutation of the axes
+    with a dyadic shift; an axis or plane off that grid would not close into a finite group."""
+    rotation = matrix[:3, :3]
+    unit = np.isclose(np.abs(rotation), 1.0, atol=1e-12)
+    if not ((unit.sum(axis=1) == 1).all() and (unit.sum(axis=0) == 1).all()
+            and np.allclose(rotation[~unit], 0.0, atol=1e-12)):
+        raise ValueError(f"generator {_one_line(repr(generator), 80)}: its plane or axis is not along the "
+                         f"axes or their diagonals (the operation must permute the axes)")
+    shift = matrix[:3, 3] * 2.0**DYADIC_BITS
+    if not np.allclose(shift, np.round(shift), atol=1e-6):
+        raise ValueError(f"generator {_one_line(repr(generator), 80)}: its shift is not a multiple of "
+                         f"2^-{DYADIC_BITS} a")
+
+
+def _check_corner_check(check, segment_names) -> None:
+    if not isinstance(check, dict) or check.get("segment") not in segment_names:
+        raise ValueError("corner_check must be an object whose \"segment\" names a segment")
+    _number(check["exact_t"], "corner_check's exact_t")
+    pair = check.get("half_turn_pair")
+    if pair is not None:
+        if not isinstance(pair, dict) or len(_names(pair.get("segments"), "half_turn_pair's segments",
+                                                    segment_names)) != 2:
+            raise ValueError("half_turn_pair must name two segments")
+        axes = pair["axis"] if isinstance(pair["axis"], list) else [pair["axis"]] * 2
+        if len(axes) != 2 or not all(isinstance(a, int) and not isinstance(a, bool) and 0 <= a <= 2 for a in axes):
+            raise ValueError("half_turn_pair's axis must be 0, 1, 2 or a list of two of them")
+        _number(pair["sum"], "half_turn_pair's sum")
 
 
 def _curvature_grid(data: dict, face_names, mirrors, segment_names) -> CurvatureGrid:
     """The cell's ``curvature_grid``: ``corners`` [[u, v], ...] and ``sides`` (the element of each side,
     corner i to corner i + 1, a mirror or a segment); ValueError unless the polygon is convex, its
     corners on a lattice and its sides axis-parallel or diagonal."""
-    corners = np.asarray(data["corners"], float)
-    sides = list(data["sides"])
+    if not isinstance(data, dict) or not isinstance(data.get("corners"), list) or not isinstance(data.get("sides"), list):
+        raise ValueError("curvature_grid must be an object with lists \"corners\" and \"sides\"")
+    corners = np.array([_vector(c, "a curvature_grid corner", 2) for c in data["corners"]]).reshape(-1, 2)
+    sides = data["sides"]
     if corners.ndim != 2 or corners.shape[1] != 2 or len(corners) < 3 or len(sides) != len(corners):
         raise ValueError("curvature_grid needs at least 3 corners [u, v] and one side element per corner")
     bits = []
     for name in sides:
+        if not isinstance(name, str):
+            raise ValueError("curvature_grid sides must be names")
         if name in face_names:
             if not mirrors[face_names.index(name)]:  # no particle carries such a face's bit
                 raise ValueError(f"curvature_grid side {name!r} is a face that is no mirror")

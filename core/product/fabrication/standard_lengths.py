@@ -78,6 +78,7 @@ W_PENALTY = 1e-6  # the weight of (w / surface tolerance)^2 against the (normali
 # +-1 % it then needs K = 8, with it 9, as before these changes).
 START_SCALE, DECAY, FINAL_SCALE = 10.0, 0.8, 1.0
 SELECT_START = 2.0
+SELECT_LIMIT = 0.75  # a window of relative half-width t spans (1 + t) / (1 - t): finite below 1
 EDGE, EDGE_SCALE, EDGE_WEIGHT = 2.5, 2.0, 0.5
 
 
@@ -429,7 +430,8 @@ def rationalize(geometry, state, weights: np.ndarray, k: int, tolerance: float, 
         return np.linalg.norm(X[S[:, 1]] - X[S[:, 0]], axis=1)
 
     def targets(lengths, rnd):  # the classes chosen with windows narrowing to the tolerance
-        classes = coverage_classes(lengths, weights, k, tolerance * max(1.0, SELECT_START * DECAY**rnd))
+        widened = tolerance * max(1.0, SELECT_START * DECAY**rnd)
+        classes = coverage_classes(lengths, weights, k, min(widened, max(tolerance, SELECT_LIMIT)))
         return classes.nominal[nearest_class(lengths, classes.nominal)[0]]
 
     def scale(rnd):  # graduated: a wide loss first (every strut pulls), narrowing to the tolerance
