@@ -213,7 +213,7 @@ def resolve_fabrication(args, settings):
 
 def grow(args) -> int:
     from . import outputs
-    from .core.model.errors import SettingsError
+    from .core.model.errors import CellError, SettingsError
 
     try:
         name, settings = resolve_settings(args)
@@ -222,7 +222,7 @@ def grow(args) -> int:
         render = render_options(args, settings.size)  # before any folder is made
         out = outputs.target_folder(args.out if args.out is not None else outputs.default_folder(name))
         partial = outputs.partial_folder(out)
-    except (SettingsError, outputs.OutputError) as exc:
+    except (SettingsError, CellError, outputs.OutputError) as exc:
         raise InputError(str(exc)) from None
     try:
         if args.time_limit is not None and not 0 < args.time_limit <= 1e6:  # also NaN
@@ -230,7 +230,7 @@ def grow(args) -> int:
         report, sim = run_growth(name, settings, partial, args.time_limit, fabrication, args.rings, args.hubs,
                                  mesh_format, meshes, (args.lattice,) * 3)
         outputs.publish(partial, out)
-    except (outputs.OutputError, SettingsError) as exc:  # SettingsError: a coverage no K reaches
+    except (outputs.OutputError, SettingsError, CellError) as exc:  # a coverage no K reaches, a seed no disk
         raise InputError(str(exc)) from None
     finally:
         if partial.exists():

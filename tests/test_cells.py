@@ -93,3 +93,61 @@ def test_a_curvature_grid_side_on_a_face_that_is_no_mirror_is_refused(tmp_path, 
                                                     lambda cell: cell["curvature_grid"].update(sides=["y0", "BC", "yz"])))
     with pytest.raises(CellError, match="D_SIDE_ON_Y0.json is malformed: curvature_grid side 'y0' is a face that is no mirror"):
         load_cell("D_SIDE_ON_Y0")
+
+
+def p_cell_changed(tmp_path, name: str, change, stem: str | None = None) -> str:
+    """A TPMS_DATA folder holding P's cell named ``name`` in the file ``stem``.json, edited by ``change(cell)``."""
+    cell = json.loads((Path(__file__).parents[1] / "core/model/cells/P.json").read_text())
+    cell["name"] = name
+    change(cell)
+    (tmp_path / "cells").mkdir(exist_ok=True)
+    (tmp_path / f"cells/{stem or name}.json").write_text(json.dumps(cell))
+    return str(tmp_path)
+
+
+WHOLE_CELL_CHECKS = {
+    # P's geometry in a file named Q1 but calling itself D would be reflected with D's group
+    "name_is_not_the_file_s": (lambda c: c.update(name="D"), "its name 'D' is not its file's name 'Q1'"),
+    "negative_period": (lambda c: c.update(lattice_period=-1), "lattice_period must be a positive number"),
+    "empty_module_box": (lambda c: c.update(module_box=[]), "module_box must be"),
+    "flat_module_box": (lambda c: c.update(module_box=[[0, 0, 0], [1, 0, 1]]), "high corner must exceed"),
+    "zero_base_plane": (lambda c: c["base_plane"].update(u=[0, 0, 0], v=[0, 0, 0]), "base_plane needs"),
+    "huge_group_order": (lambda c: c.update(group_order=10**6), "group_order must be a whole number from 1 to 1536"),
+    "irrational_half_turn": (lambda c: (c["points"].update(Z=[0.45, 0.1 * 2**0.5, 0.5]),
+                                        c["segments"].update(cZ=["c", "Z"]),
+                                        c["generators"].append({"half_turn": "cZ"})),
+                             "not along the axes or their diagonals"),
+    "group_not_closing_in_its_order": (lambda c: c.update(group_order=24), "more than group_order = 24 operations"),
+    "group_smaller_than_its_order": (lambda c: c.update(group_order=96), "make 48 operations, not group_order = 96"),
+    "seed_off_its_segment": (lambda c: c["seed"][2].update(at=[0.25, 0.01, 0.25]), "seed 'p_a' is not on its segment 'OE'"),
+    "seed_outside_the_cell": (lambda c: c["seed"][4].update(at=[0.25, -0.2, 0.375]), "seed 'm' is outside the cell"),
+    "unknown_face_of_a_seed": (lambda c: c["seed"][2].update(constraint={"face": "nowhere"}), "constraint must be"),
+    "flat_seed_triangle": (lambda c: c.update(seed_triangles=[["b", "b", "m"]]), "a triangle's corners lie on one line"),
+    "non_convex_face": (lambda c: c["faces"]["OFE"].update(points=["O", "E", "F", "c"]), "face 'OFE'"),
+    "nan_point": (lambda c: c["points"].update(O=[float("nan"), 0, 0]), "point 'O' must be finite numbers"),
+    "text_area": (lambda c: c.update(reference_area_per_unit_cell="2.3"), "reference_area_per_unit_cell must be"),
+    "missing_generators": (lambda c: c.pop("generators"), "'generators' is missing"),
+    "list_instead_of_cell": (None, "it must hold one JSON object"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(WHOLE_CELL_CHECKS))
+def test_a_cell_is_checked_whole_when_it_loads_and_refused_in_one_line(tmp_path, monkeypatch, case):
+    change, message = WHOLE_CELL_CHECKS[case]
+    if change is None:
+        (tmp_path / "cells").mkdir()
+        (tmp_path / "cells/Q1.json").write_text("[1, 2]")
+        monkeypatch.setenv("TPMS_DATA", str(tmp_path))
+    else:
+        monkeypatch.setenv("TPMS_DATA", p_cell_changed(tmp_path, "Q1", change))
+    with pytest.raises(CellError) as refused:
+        load_cell("Q1")
+    text = str(refused.value)
+    assert text.startswith("cell file Q1.json is malformed: ") and message in text, text
+    assert "\n" not in text and len(text) < 400
+
+
+def test_the_shipped_cells_pass_the_whole_cell_checks():
+    for name in ("P", "D", "NEOVIUS", "BATWING"):
+        cell = load_cell(name)
+        assert group_closure(cell).order == cell.group_order == 48

@@ -158,6 +158,29 @@ def half_turn_matrix(point: np.ndarray, direction: np.ndarray) -> np.ndarray:
     return m
 
 
+def element_permutations(cell: "Cell", matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where an affine map of the cell onto itself sends each face and segment (index arrays);
+    ValueError when it sends one onto none."""
+    rot, shift = matrix[:3, :3], matrix[:3, 3]
+    faces = np.empty(cell.face_count, np.int64)
+    for f, poly in enumerate(cell.face_polygons):
+        image = poly @ rot.T + shift
+        match = [g for g in range(cell.face_count)
+                 if np.allclose(image @ cell.face_normals[g], cell.face_offsets[g], atol=1e-9)]
+        if len(match) != 1:
+            raise ValueError(f"the half-turn does not map face {cell.face_names[f]!r} onto a face")
+        faces[f] = match[0]
+    segments = np.empty(len(cell.segment_names), np.int64)
+    for s, ends in enumerate(cell.segment_ends):
+        image = ends @ rot.T + shift
+        match = [t for t, other in enumerate(cell.segment_ends)
+                 if np.allclose(image, other, atol=1e-9) or np.allclose(image, other[::-1], atol=1e-9)]
+        if len(match) != 1:
+            raise ValueError(f"the half-turn does not map segment {cell.segment_names[s]!r} onto a segment")
+        segments[s] = match[0]
+    return faces, segments
+
+
 def data_files(builtin: Path, kind: str) -> dict[str, Path]:
     """Name -> file of the JSON files in ``builtin`` and in the folder ``kind`` ("cells", "presets")
     of each folder named by ``TPMS_DATA``; the built-in ones win over a data folder's of the same name."""
@@ -214,8 +237,11 @@ def _load(name: str) -> Cell:
             raise ValueError(f"its name {data.get('name')!r} is not its file's name {path.stem!r}")
         cell = _build_cell(data)
         group_closure(cell)  # the group closes on the cell, in group_order operations
+        if cell.half_turn_line >= 0:  # the solved half's image is a half of the same cell
+            p0, p1 = cell.segment_ends[cell.half_turn_line]
+            element_permutations(cell, half_turn_matrix(p0, p1 - p0))
         return cell
-    except (KeyError, TypeError, ValueError, IndexError, RecursionError, np.linalg.LinAlgError) as exc:
+    except (KeyError, TypeError, ValueError, IndexError, OverflowError, RecursionError, np.linalg.LinAlgError) as exc:
         reason = f"{exc.args[0]!r} is missing" if isinstance(exc, KeyError) and exc.args else str(exc)
         raise CellError(f"cell file {path.name} is malformed: {_one_line(reason)}") from None
 

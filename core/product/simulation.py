@@ -22,7 +22,7 @@ from ..model.cells import FACE, FIXED, FREE, SEGMENT, load_cell
 from ..model.constraints import CellConstraints
 from ..model.disk import check_disk
 from ..model.engine import UNIT, Engine, Event
-from ..model.errors import LimitExceeded, SnapshotError, SolverDiverged
+from ..model.errors import CellError, LimitExceeded, SnapshotError, SolverDiverged, TopologyError
 from ..model.mesh import edge_lengths, edges_of
 from ..model.settings import Settings
 from ..model.state import LENGTH_ARRAYS, STATE_ARRAYS, NetState, element_masks
@@ -88,7 +88,10 @@ class Simulation:
         self.engine = make_engine(self)
         self.net = self.engine.seed_state(self)
         # the chart (the thesis's projected triangulation) exists only for patches that are graphs
-        check_disk(self.cell, self.net, UNIT, chart=settings.mode == "thesis")
+        try:
+            check_disk(self.cell, self.net, UNIT, chart=settings.mode == "thesis")
+        except TopologyError as exc:  # the seed is the cell's data
+            raise CellError(f"cell {self.cell.name}: its seed is not a disk the cell can grow ({exc})") from None
         self.iteration = 0
         self.level = 0
         self.level_iteration = 0

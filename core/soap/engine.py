@@ -46,7 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model.cells import FACE, SEGMENT, half_turn_matrix
+from ..model.cells import FACE, SEGMENT, element_permutations, half_turn_matrix
 from ..model.engine import UNIT, Event
 from ..model.errors import SolverDiverged, TopologyError
 from ..model.mesh import edges_of
@@ -58,28 +58,6 @@ from ..model.disk import check_disk
 AREA_TOLERANCE = 1e-10
 GRADIENT_TOLERANCE = 1e-8  # times A/a
 MOVE_TOLERANCE = 1e-9  # times a
-
-
-def element_permutations(cell, matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Where an affine map of the cell onto itself sends each face and segment (index arrays)."""
-    rot, shift = matrix[:3, :3], matrix[:3, 3]
-    faces = np.empty(cell.face_count, np.int64)
-    for f, poly in enumerate(cell.face_polygons):
-        image = poly @ rot.T + shift
-        match = [g for g in range(cell.face_count)
-                 if np.allclose(image @ cell.face_normals[g], cell.face_offsets[g], atol=1e-9)]
-        if len(match) != 1:
-            raise ValueError(f"cell {cell.name}: the half-turn does not map face {cell.face_names[f]} onto a face")
-        faces[f] = match[0]
-    segments = np.empty(len(cell.segment_names), np.int64)
-    for s, ends in enumerate(cell.segment_ends):
-        image = ends @ rot.T + shift
-        match = [t for t, other in enumerate(cell.segment_ends)
-                 if np.allclose(image, other, atol=1e-9) or np.allclose(image, other[::-1], atol=1e-9)]
-        if len(match) != 1:
-            raise ValueError(f"cell {cell.name}: the half-turn does not map segment {cell.segment_names[s]} onto a segment")
-        segments[s] = match[0]
-    return faces, segments
 
 
 def permute_bits(mask: np.ndarray, permutation: np.ndarray) -> np.ndarray:
