@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import math
 import os
+import tempfile
 
 import bpy
 import numpy as np
 from bpy.props import BoolProperty, EnumProperty, IntProperty, IntVectorProperty, StringProperty
 from mathutils import Matrix, Vector
 
+from ..core.product.io import png_problem
 from ..core.product.symmetry import symmetry_group
 from ..core.model.errors import SettingsError
 from . import registry, stack
@@ -188,6 +190,28 @@ def render_presentation(context, obj, filepath: str, engine: str = "CYCLES", res
         path += ".png"
     if not os.path.isdir(os.path.dirname(path)):
         raise SettingsError(f"cannot write {path}: its folder does not exist")
+    try:  # rendered beside it and renamed into place when whole: a failed render leaves what was there
+        handle, rendering = tempfile.mkstemp(prefix=".tpms-render-", suffix=".png", dir=os.path.dirname(path))
+        os.close(handle)
+    except OSError as exc:
+        raise SettingsError(f"cannot write {path}: {exc.strerror or exc}") from None
+    try:
+        _render_whole(context, obj, rendering, engine, width, height, samples, struts)
+        problem = png_problem(rendering, width, height)
+        if problem:
+            raise SettingsError(f"the {engine.lower()} engine's picture for {path} is damaged: {problem}")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(rendering, 0o666 & ~umask)  # mkstemp makes it private; a picture is the user's file
+        os.replace(rendering, path)
+    finally:
+        if os.path.exists(rendering):
+            os.remove(rendering)
+    return path
+
+
+def _render_whole(context, obj, path: str, engine: str, width: int, height: int, samples: int, struts: bool) -> None:
+    """Render the presentation scene (made here, removed after) to the PNG ``path``."""
     sim, _ = registry.load_simulation(obj, settings_from_props(obj.tpms))
     stack.update_stack(obj, len(sim.state.triangles))
 
@@ -280,7 +304,7 @@ def render_presentation(context, obj, filepath: str, engine: str = "CYCLES", res
             raise SettingsError(f"the {engine.lower()} engine could not render here: "
                                 f"{str(exc).strip().splitlines()[-1]}") from None
         if result != {'FINISHED'} or not os.path.isfile(path):
-            raise SettingsError(f"the {engine.lower()} engine wrote no picture to {path}")
+            raise SettingsError(f"the {engine.lower()} engine wrote no picture")
     finally:
         bpy.data.scenes.remove(scene)
         for kind, items in made.items():
@@ -290,7 +314,6 @@ def render_presentation(context, obj, filepath: str, engine: str = "CYCLES", res
                     collection.remove(item)
                 except ReferenceError:  # removed with its user already
                     pass
-    return path
 
 
 def _mean_edge(sim) -> float:

@@ -194,3 +194,28 @@ def test_presentation_render_refuses_bad_input_in_one_line(scene, tmp_path, monk
     with pytest.raises(RuntimeError, match="struts .* as tubes"):
         bpy.ops.tpms.render_presentation(filepath=str(tmp_path / "x.png"), struts=True)
     assert scene_state() == before and "struts" in obj.tpms.status and not (tmp_path / "x.png").exists()
+
+
+def test_a_picture_the_disk_cuts_short_is_refused_and_the_earlier_one_kept(scene, tmp_path):
+    """A full disk (here a file-size limit) leaves the renderer's PNG short while it reports success:
+    the picture is checked before it replaces the file there."""
+    import resource
+    import signal
+
+    obj = grown()
+    path = tmp_path / "picture.png"
+    path.write_bytes(b"the designer's earlier picture")
+    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
+    previous = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails, it does not kill
+    resource.setrlimit(resource.RLIMIT_FSIZE, (2000, hard))
+    try:
+        with pytest.raises(RuntimeError, match=r"picture for .*picture.png is damaged: it (is cut short|is no PNG)"):
+            bpy.ops.tpms.render_presentation(filepath=str(path), engine='WORKBENCH', resolution=SIZE)
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
+        signal.signal(signal.SIGXFSZ, previous)
+    assert path.read_bytes() == b"the designer's earlier picture"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["picture.png"]  # no temporary left
+    assert "damaged" in obj.tpms.status
+    assert bpy.ops.tpms.render_presentation(filepath=str(path), engine='WORKBENCH', resolution=SIZE) == {'FINISHED'}
+    assert load_png(path).shape == (SIZE[1], SIZE[0], 3)

@@ -236,3 +236,28 @@ def _finite(value):
     if isinstance(value, (list, tuple)):
         return [_finite(v) for v in value]
     return value
+
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def png_problem(path: Path, width: int, height: int) -> str | None:
+    """Why the file at ``path`` is not a whole ``width`` x ``height`` PNG (its signature, its header's
+    size and its closing IEND chunk are read), or None when it is one: a full disk leaves a picture
+    short, or empty, while the renderer reports success."""
+    try:
+        size = Path(path).stat().st_size
+        with open(path, "rb") as f:
+            head = f.read(24)
+            f.seek(max(0, size - 12))
+            tail = f.read(12)
+    except OSError as exc:
+        return f"it cannot be read ({exc.strerror or exc})"
+    if len(head) < 24 or head[:8] != PNG_SIGNATURE or head[12:16] != b"IHDR":
+        return f"it is no PNG ({size} bytes)"
+    shown = (int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big"))
+    if shown != (width, height):
+        return f"it is {shown[0]}x{shown[1]} pixels, not {width}x{height}"
+    if tail[4:8] != b"IEND":
+        return f"it is cut short ({size} bytes): is the disk full?"
+    return None
