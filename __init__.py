@@ -48,7 +48,7 @@ def _make_handlers():
         """Before a render: one line when its TPMS surfaces would need more memory than there is."""
         message = display.render_memory_message(scene)
         if message:
-            print(f"TPMS: {message}")
+            print(f"TPMS: {message}: it may fail; a smaller lattice or the module renders safely")
 
     return [(bpy.app.handlers.load_pre, tpms_load_pre), (bpy.app.handlers.save_pre, tpms_save_pre),
             (bpy.app.handlers.load_post, tpms_load_post),

@@ -189,6 +189,42 @@ def resolve_settings(args):
     return name, settings.validated()
 
 
+KIT_FILES_PER_MODULE_OBJ = 8  # a kit's files (cut list, joints, module, patch) against its module.obj: 7 on P-thesis-draft
+
+
+def check_budget(settings, fabrication, mesh_format: str, meshes: tuple[str, ...], lattice, render, out: Path) -> None:
+    """Before the growth: the files' bytes, estimated from the particles the settings give, against the
+    free disk where --out goes, and a render's memory against the memory available; InputError when
+    either does not fit (a lattice of ten modules a side can need terabytes)."""
+    import shutil
+
+    from .core.model.estimate import RENDER_BYTES_PER_FACE, available_memory, patch_particles, lattice_particles
+    from .core.product.io import mesh_bytes
+
+    def size(level, counts):  # (vertices, triangles) of the patch, the module or the lattice
+        vertices = patch_particles(settings) if level == "patch" else lattice_particles(settings, counts)
+        return vertices, 2 * vertices  # a disk of V particles has about 2V triangles
+
+    if fabrication is not None:
+        need = KIT_FILES_PER_MODULE_OBJ * mesh_bytes("obj", *size("module", (1, 1, 1)))
+    else:
+        need = sum(mesh_bytes(mesh_format, *size(name, (1, 1, 1) if name == "module" else lattice))
+                   for name in meshes)
+    folder = out
+    while not folder.exists():  # the disk it will be on
+        folder = folder.parent
+    free = shutil.disk_usage(folder).free
+    if need > free:
+        raise InputError(f"the outputs need about {need / 1e9:,.1f} GB on disk, {free / 1e9:,.1f} GB are free at "
+                         f"{folder}: fewer modules (--lattice), fewer outputs or a longer target length")
+    if render is not None:
+        faces = size(render["display"], render["counts"])[1] * (2 if render["thickness"] > 0 else 1)
+        memory, have = faces * RENDER_BYTES_PER_FACE, available_memory()
+        if memory > have:
+            raise InputError(f"--render: about {faces:,} faces to render, about {memory / 2**30:.1f} GB, more than "
+                             f"the {have / 2**30:.1f} GB of memory available: a smaller --lattice or --display module")
+
+
 def resolve_fabrication(args, settings):
     """The parts settings asked for on the command line or by the preset (``standard_lengths``), or None."""
     if args.standard_lengths is None and args.coverage is None and settings.standard_lengths:
@@ -221,6 +257,7 @@ def grow(args) -> int:
         mesh_format, meshes = output_options(args, settings, fabrication)
         render = render_options(args, settings.size)  # before any folder is made
         out = outputs.target_folder(args.out if args.out is not None else outputs.default_folder(name))
+        check_budget(settings, fabrication, mesh_format, meshes, (args.lattice,) * 3, render, out)
         partial = outputs.partial_folder(out)
     except (SettingsError, CellError, outputs.OutputError) as exc:
         raise InputError(str(exc)) from None
@@ -360,11 +397,8 @@ def _write_mesh(path: Path, fmt: str, vertices, faces, comment: str, table=None,
 
     n, f = counts if counts is not None else (len(vertices), len(faces))
     size = mesh_bytes(fmt, n, f, comment)
-    estimate = size is None
-    if estimate:  # an OBJ: about 3 x 20 characters a vertex line, "f " and three numbers a face line
-        size = n * 62 + f * (5 + 3 * len(str(max(n, 1))))
     if size > SIZE_NOTICE:
-        print(f"writing {path.name}: {'about ' if estimate else ''}{size / 1e6:,.0f} MB", file=sys.stderr)
+        print(f"writing {path.name}: {'about ' if fmt == 'obj' else ''}{size / 1e6:,.0f} MB", file=sys.stderr)
     write_mesh(path, fmt, vertices, faces, comment, table, counts)
 
 

@@ -4,9 +4,8 @@ a bake of it would need.  Decided from the properties alone, below the stack and
 
 from __future__ import annotations
 
-import os
-
 from ..core.model.cells import load_cell
+from ..core.model.estimate import RENDER_BYTES_PER_FACE, available_memory
 
 # Faces above which a display level falls back to the next smaller one.
 VIEW_FACE_LIMIT = {False: 8_000_000, True: 2_000_000}  # live instances, welded (realized) geometry
@@ -30,27 +29,6 @@ def needs_seam_normals(props, triangles: int) -> bool:
     return not props.weld and effective_display(props, triangles) != "PATCH"
 
 
-# Memory per face that Blender needs to render realized geometry (mesh, BVH, shading data), about;
-# a render over the available memory is announced in one line before it starts.
-RENDER_BYTES_PER_FACE = 400
-FALLBACK_MEMORY = 8 << 30  # where the available memory cannot be read
-
-
-def available_memory() -> int:
-    """Bytes of memory available now (Linux: MemAvailable; elsewhere the free physical pages, or a fallback)."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return FALLBACK_MEMORY
-
-
 def render_faces(props, triangles: int) -> int:
     """Faces a render of the surface realizes: its asked-for level, both sheets with a thickness."""
     copies = load_cell(props.cell).group_order
@@ -68,4 +46,4 @@ def render_memory_message(scene) -> str:
     if need <= have:
         return ""
     return (f"this render realizes {faces:,} faces of TPMS surfaces, about {need / 2**30:.1f} GB, more than the "
-            f"{have / 2**30:.1f} GB of memory available: it may fail; a smaller lattice or the module renders safely")
+            f"{have / 2**30:.1f} GB of memory available")

@@ -295,9 +295,9 @@ def _render_whole(context, obj, path: str, engine: str, width: int, height: int,
             shading.show_cavity = True
             shading.background_type = 'WORLD'
             scene.display.render_aa = '8'
-        warning = render_memory_message(scene)
-        if warning:
-            print(f"TPMS: {warning}")
+        too_much = render_memory_message(scene)
+        if too_much:  # Blender would fail, or crash, part way: refused before it starts
+            raise SettingsError(f"{too_much}: not rendered; a smaller lattice or the module renders safely")
         try:
             result = bpy.ops.render.render(write_still=True, scene=scene.name)
         except RuntimeError as exc:

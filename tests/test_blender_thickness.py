@@ -203,6 +203,18 @@ def test_a_render_over_the_memory_budget_is_announced_in_one_line(scene, monkeyp
     assert display.render_faces(obj.tpms, len(obj.data.polygons)) == 2 * faces
 
 
+def test_a_presentation_render_over_the_memory_budget_is_refused_before_it_starts(scene, monkeypatch, tmp_path):
+    """Blender fails, or crashes, part way through a render it has no memory for: the presentation
+    render is refused in one line, nothing written."""
+    obj = grown_p("LATTICE", lattice_x=2, lattice_y=2, lattice_z=2)
+    display = ext("operators.display")
+    faces = display.render_faces(obj.tpms, len(obj.data.polygons))
+    monkeypatch.setattr(display, "available_memory", lambda: faces * display.RENDER_BYTES_PER_FACE // 2)
+    with pytest.raises(RuntimeError, match=rf"realizes {faces:,} faces .* not rendered; a smaller lattice"):
+        bpy.ops.tpms.render_presentation(filepath=str(tmp_path / "big.png"), engine='WORKBENCH', resolution=(32, 24))
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("cell, display, counts", [("P", "MODULE", (1, 1, 1)), ("D", "MODULE", (1, 1, 1)),
                                                    ("D", "LATTICE", (2, 1, 1))])
 def test_the_thick_render_is_one_closed_solid_wound_outwards_and_smooth_across_seams(scene, cell, display, counts):

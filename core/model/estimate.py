@@ -11,11 +11,32 @@ at about 0.84 L (P: 2 221 estimated, 2 351 grown; D: 1 817 and 1 914).  Used by 
 from __future__ import annotations
 
 import math
+import os
 
 from .cells import load_cell
 
 PARTICLE_AREA = math.sqrt(3.0) / 2.0
 MEAN_EDGE = {"thesis": 1.0, "soap": 0.84}  # mean spring / L of grown nets (see above)
+
+
+# Memory per face that Blender needs to render realized geometry (mesh, BVH, shading data), about.
+RENDER_BYTES_PER_FACE = 400
+FALLBACK_MEMORY = 8 << 30  # where the available memory cannot be read
+
+
+def available_memory() -> int:
+    """Bytes of memory available now (Linux: MemAvailable; elsewhere the free physical pages, or a fallback)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return FALLBACK_MEMORY
 
 
 def patch_particles(settings) -> int:
@@ -54,3 +75,8 @@ def mean_strut(settings) -> float:
 def lattice_particles(settings, counts: tuple[int, int, int]) -> int:
     """Estimated vertices of the lattice of ``counts`` modules (before welding, an upper bound)."""
     return patch_particles(settings) * module_copies(settings) * counts[0] * counts[1] * counts[2]
+
+
+def lattice_triangles(settings, counts: tuple[int, int, int]) -> int:
+    """Estimated triangles of the lattice of ``counts`` modules: a disk of V particles has about 2V."""
+    return 2 * lattice_particles(settings, counts)

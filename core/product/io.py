@@ -77,9 +77,9 @@ def _obj_pieces(vertex_rows, face_rows, comment, table, counts):
             yield _lines(b"v ", _strings(values), codes.reshape(-1, 3))
         else:
             yield _lines(b"v ", strings, rows)
-    numbers = _digit_table(counts[0])  # each vertex number's digits, made once
-    for rows in face_rows:
-        yield _lines(b"f ", numbers, rows)
+    for rows in face_rows:  # each block's vertex numbers (1-based) made for it: memory of one block
+        numbers = _digits(np.asarray(rows, np.int64).ravel() + 1).view(np.uint8)
+        yield _lines(b"f ", numbers, np.arange(len(numbers)).reshape(-1, 3))
 
 
 def _ply_pieces(vertex_rows, face_rows, comment, table, counts):
@@ -100,11 +100,12 @@ def ply_header(vertex_count: int, face_count: int, comment: str = "") -> bytes:
             f"element face {face_count}\nproperty list uchar int vertex_indices\nend_header\n").encode()
 
 
-def mesh_bytes(fmt: str, vertex_count: int, face_count: int, comment: str = "") -> int | None:
-    """The size of a PLY file before it is written (None for an OBJ: its lines' lengths vary)."""
-    if fmt != "ply":
-        return None
-    return len(ply_header(vertex_count, face_count, comment)) + 24 * vertex_count + 13 * face_count
+def mesh_bytes(fmt: str, vertex_count: int, face_count: int, comment: str = "") -> int:
+    """The size of a mesh file before it is written: exact for a PLY; for an OBJ, whose lines' lengths
+    vary, about 3 x 20 characters a vertex line and "f " with three vertex numbers a face line."""
+    if fmt == "ply":
+        return len(ply_header(vertex_count, face_count, comment)) + 24 * vertex_count + 13 * face_count
+    return len(comment) + 2 * comment.count("\n") + 4 + vertex_count * 62 + face_count * (5 + 3 * len(str(max(vertex_count, 1))))
 
 
 def _chunks(rows):
@@ -156,19 +157,9 @@ def _four_digit_tables() -> tuple[np.ndarray, np.ndarray]:
 _FOUR_DIGITS, _LEADING_DIGITS = _four_digit_tables()
 
 
-def _digit_table(count: int) -> np.ndarray:
-    """(count, 4q) uint8: the OBJ numbers 1..count (vertex i is number i + 1), NUL-padded on the left."""
-    width = 4 * max(1, -(-len(str(count)) // 4))
-    table = np.empty((count, width), np.uint8)
-    for start in range(0, count, CHUNK):
-        part = _digits(np.arange(start + 1, min(start + CHUNK, count) + 1, dtype=np.int64))
-        table[start:start + len(part)] = _widened(part, width // 4).view(np.uint8)
-    return table
-
-
 def _lines(prefix: bytes, strings: np.ndarray, rows: np.ndarray) -> bytes:
     """Lines ``prefix a b c``: each row's fields looked up in ``strings`` (a NUL-padded table, from
-    :func:`_strings` or :func:`_digit_table`), filled into one record per line whose padding is
+    :func:`_strings` or :func:`_digits`), filled into one record per line whose padding is
     then deleted (bytes.translate: a pass at memory speed)."""
     rows = np.asarray(rows)
     field = np.dtype((np.void, strings.shape[1]))
@@ -182,13 +173,6 @@ def _lines(prefix: bytes, strings: np.ndarray, rows: np.ndarray) -> bytes:
         np.take(table, rows[:, j], out=line[f"f{j}"])
         line[f"s{j}"] = b"\n" if j == rows.shape[1] - 1 else b" "
     return line.tobytes().translate(None, b"\0")
-
-
-def _widened(groups: np.ndarray, width: int) -> np.ndarray:
-    """Digit groups padded on the left with NUL groups to ``width`` groups."""
-    if groups.shape[1] == width:
-        return groups
-    return np.concatenate([np.zeros((len(groups), width - groups.shape[1]), np.uint32), groups], axis=1)
 
 
 def read_ply(path: Path) -> tuple[np.ndarray, np.ndarray]:
