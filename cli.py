@@ -249,8 +249,11 @@ def resolve_fabrication(args, settings):
 
 def grow(args) -> int:
     from . import outputs
+    from .core.model.deadline import Deadline
     from .core.model.errors import CellError, SettingsError
 
+    # --time-limit covers the whole command (checked below); the phases after the growth are said as they start
+    deadline = Deadline(args.time_limit, announce=lambda doing: print(f"parts: {doing}", file=sys.stderr))
     try:
         name, settings = resolve_settings(args)
         fabrication = resolve_fabrication(args, settings)
@@ -264,7 +267,7 @@ def grow(args) -> int:
     try:
         if args.time_limit is not None and not 0 < args.time_limit <= 1e6:  # also NaN
             raise InputError(f"--time-limit must be a number of seconds in (0, 1e6], got {args.time_limit!r}")
-        report, sim = run_growth(name, settings, partial, args.time_limit, fabrication, args.rings, args.hubs,
+        report, sim = run_growth(name, settings, partial, deadline, fabrication, args.rings, args.hubs,
                                  mesh_format, meshes, (args.lattice,) * 3)
         outputs.publish(partial, out)
     except (outputs.OutputError, SettingsError, CellError) as exc:  # a coverage no K reaches, a seed no disk
@@ -273,7 +276,7 @@ def grow(args) -> int:
         if partial.exists():
             shutil.rmtree(partial, ignore_errors=True)
     if report["stopped"]:
-        print(f"tpms_grower: the growth stopped: {report['stopped']}; written to {out}/ (converged: false)",
+        print(f"tpms_grower: stopped: {report['stopped']}; written to {out}/ (converged: {str(report['converged']).lower()})",
               file=sys.stderr)
         return EXIT_GROWTH_FAILED
     print(f"wrote {out}/", file=sys.stderr)
@@ -289,7 +292,7 @@ def grow(args) -> int:
     return 0
 
 
-def run_growth(preset_name: str, settings, folder: Path, time_limit: float | None = None, fabrication=None,
+def run_growth(preset_name: str, settings, folder: Path, deadline=None, fabrication=None,
                rings: bool = False, hub_diameter: float | None = None, mesh_format: str = "obj",
                meshes: tuple[str, ...] = DEFAULT_OUTPUTS, lattice=(2, 2, 2)) -> tuple[dict, object]:
     """Grow, reflect and write every output file into ``folder``; report.json is written last.
@@ -297,12 +300,16 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
     copy (symmetry.WeldedBlocks: never the whole mesh in memory); their topology figures come from
     the patch and the seam map (symmetry.welded_topology).  With ``fabrication``
     (core.fabrication.FabricationSettings) the patch and the module are written as rationalized,
-    with the parts' files beside them.  Returns the report and the Simulation (for a render)."""
+    with the parts' files beside them.  ``deadline`` (core.model.deadline) stops the growth, and any
+    phase of the parts, once passed: parts not made, the grown surface is written.  Returns the report
+    and the Simulation (for a render)."""
+    from .core.model.deadline import UNLIMITED
     from .core.product import io
     from .core.product.simulation import HISTORY_COLUMNS, Simulation
     from .core.model.errors import LimitExceeded, SolverDiverged, TopologyError
     from .core.product.symmetry import welded_topology
 
+    deadline = deadline or UNLIMITED
     sim = Simulation(settings)
     levels = len(sim.lengths)
 
@@ -314,26 +321,31 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
     started = time.perf_counter()
     stopped = None
     try:
-        sim.run(progress=progress, time_limit=time_limit)
+        sim.run(progress=progress, deadline=deadline)
     except (SolverDiverged, LimitExceeded, TopologyError) as exc:  # the simulation kept its last good state
         stopped = str(exc)
     seconds = time.perf_counter() - started
 
     st = sim.state
     header = f"TPMS Grower, cell {sim.cell.name}, preset {preset_name}, cube edge {sim.size:g}; Z up"
-    kit = None
+    kit, unmade = None, None
     extra = {}
     if fabrication is not None:
         from .core.product.fabrication import make_kit
         from .core.product.fabrication.export import write_parts
+        from .core.product.fabrication.rings import make_rings
         from .core.product.reference import fine_reference
 
-        kit = make_kit(sim, fabrication, fine_reference(sim))
-        ring_set = None
-        if rings:
-            from .core.product.fabrication.rings import make_rings
-
-            ring_set = make_rings(kit)
+        try:
+            kit = make_kit(sim, fabrication, fine_reference(sim, deadline), deadline)
+            ring_set = None
+            if rings:
+                deadline.phase("making the rings")
+                ring_set = make_rings(kit)
+            deadline.phase("writing the parts")
+        except LimitExceeded as exc:  # the grown surface is written as without parts
+            kit, unmade = None, f"{exc}: no parts made"
+    if kit is not None:
         started_export = time.perf_counter()
         write_parts(kit, folder, header, ring_set, hub_diameter)
         kit.seconds["export"] = time.perf_counter() - started_export
@@ -368,7 +380,7 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
     report.update(
         written_by="tpms_grower",
         files=sorted(p.name for p in folder.iterdir()) + ["report.json"],
-        stopped=stopped,
+        stopped=stopped or unmade,
         module_triangles=module_figures[3],
         seconds=seconds,
         valence_histogram={str(k): v for k, v in m["valence_histogram"].items()},

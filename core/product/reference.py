@@ -6,8 +6,8 @@ not for the springs' error.  The fine net is grown once per cell and process."""
 
 from __future__ import annotations
 
-from functools import lru_cache
-
+from ..model.deadline import UNLIMITED, Deadline
+from ..model.errors import LimitExceeded
 from ..model.settings import builtin_presets, load_preset
 from ..model.state import NetState
 from .fabrication.standard_lengths import Reference
@@ -19,9 +19,10 @@ def net_reference(state: NetState, name: str = "the grown net") -> Reference:
     return Reference(state.positions, state.triangles, state.on_faces, name, state.kind, state.constraint)
 
 
-def fine_reference(sim) -> Reference:
-    """The reference for the grown ``sim``: its cell's fine preset when that is finer, else its own net."""
-    fine = _fine_net(sim.cell.name)
+def fine_reference(sim, deadline: Deadline = UNLIMITED) -> Reference:
+    """The reference for the grown ``sim``: its cell's fine preset when that is finer, else its own net
+    (LimitExceeded when the fine net's growth would pass ``deadline``)."""
+    fine = _fine_net(sim.cell.name, deadline)
     if fine is None or fine[0].particle_count <= sim.state.particle_count:
         return net_reference(sim.state)
     state, name, size = fine
@@ -29,12 +30,22 @@ def fine_reference(sim) -> Reference:
                      f"preset {name} grown ({state.particle_count} particles)", state.kind, state.constraint)
 
 
-@lru_cache(maxsize=4)
-def _fine_net(cell_name: str) -> tuple[NetState, str, float] | None:
-    name = f"{cell_name}-fine"
-    if name not in builtin_presets():
-        return None
-    _, settings = load_preset(name)
-    sim = Simulation(settings)
-    sim.run()
-    return sim.state, name, sim.size
+_FINE_NETS: dict[str, tuple[NetState, str, float] | None] = {}  # by cell: the grown ones only
+
+
+def _fine_net(cell_name: str, deadline: Deadline) -> tuple[NetState, str, float] | None:
+    if cell_name not in _FINE_NETS:
+        name = f"{cell_name}-fine"
+        if name not in builtin_presets():
+            _FINE_NETS[cell_name] = None
+        else:
+            doing = f"growing the reference surface {name}"
+            deadline.phase(doing)
+            sim = Simulation(load_preset(name)[1])
+            try:
+                sim.run(deadline=deadline)
+            except LimitExceeded:
+                deadline.check(doing)  # said as this phase's
+                raise
+            _FINE_NETS[cell_name] = (sim.state, name, sim.size)
+    return _FINE_NETS[cell_name]

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..model.cells import FACE, FIXED, FREE, SEGMENT, load_cell
 from ..model.constraints import CellConstraints
+from ..model.deadline import Deadline
 from ..model.disk import check_disk
 from ..model.engine import UNIT, Engine, Event
 from ..model.errors import CellError, LimitExceeded, SnapshotError, SolverDiverged, TopologyError
@@ -145,13 +146,14 @@ class Simulation:
             done += 1
         return done
 
-    def run(self, progress=None, time_limit: float | None = None) -> None:
+    def run(self, progress=None, time_limit: float | None = None, deadline: Deadline | None = None) -> None:
         """Run until the growth finishes; ``progress(sim)`` after each level.  With ``time_limit``
-        (seconds), LimitExceeded once it has passed (checked at every iteration)."""
-        deadline = None if time_limit is None else time.perf_counter() + time_limit
+        (seconds from now) or a ``deadline`` (a command's, begun before), LimitExceeded once it has
+        passed (checked at every iteration)."""
+        deadline = deadline if deadline is not None else Deadline(time_limit)
         while not self.finished:
-            if deadline is not None and time.perf_counter() > deadline:
-                raise LimitExceeded(f"the time limit of {time_limit:g} s passed at iteration {self.iteration}; "
+            if deadline.passed():
+                raise LimitExceeded(f"the time limit of {deadline.seconds:g} s passed at iteration {self.iteration}; "
                                     f"kept the state reached")
             if self._iterate() is Event.LEVEL_ENDED and progress:
                 progress(self)

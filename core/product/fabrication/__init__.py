@@ -19,6 +19,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ...model.deadline import UNLIMITED, Deadline
 from ...model.errors import SettingsError
 from ..metrics import MeshTopology, mesh_topology
 from ...model.settings import MAX_FABRICATION_STARTS, MAX_STANDARD_LENGTHS as MAX_CLASSES
@@ -114,10 +115,12 @@ class Kit:
         return out
 
 
-def make_kit(sim, settings: FabricationSettings, reference: Reference) -> Kit:
+def make_kit(sim, settings: FabricationSettings, reference: Reference, deadline: Deadline = UNLIMITED) -> Kit:
     """Rationalize the grown patch of ``sim`` and make its parts (the simulation is not changed),
-    the particles held on the ``reference`` surface (core.product.reference.fine_reference)."""
+    the particles held on the ``reference`` surface (core.product.reference.fine_reference);
+    LimitExceeded when a phase would pass ``deadline``."""
     settings = settings.validated()
+    deadline.phase("rationalizing the strut lengths")
     cell, size, state = sim.cell, sim.size, sim.state
     geometry = ElementGeometry(cell, sim.constraints)
     unfold = sim.half_turn_unfold()
@@ -129,7 +132,8 @@ def make_kit(sim, settings: FabricationSettings, reference: Reference) -> Kit:
 
     def attempt(k, edge_weight=EDGE_WEIGHT):
         return rationalize(geometry, state, weights, k, settings.tolerance, settings.surface_tolerance, unfold,
-                           reference, starts=settings.starts, seed=sim.settings.seed, edge_weight=edge_weight)
+                           reference, starts=settings.starts, seed=sim.settings.seed, edge_weight=edge_weight,
+                           deadline=deadline)
 
     searched = []
     if settings.classes is not None:
@@ -139,17 +143,20 @@ def make_kit(sim, settings: FabricationSettings, reference: Reference) -> Kit:
     seconds["rationalize"] = time.perf_counter() - started
     moved = state.copy()
     moved.positions = result.positions
+    deadline.phase("making the module's struts")
     started = time.perf_counter()
     module = reflect(cell, moved, size)
     struts = module_struts(cell, moved, module)
     topology = mesh_topology(len(module.vertices), module.faces)
     seconds["module"] = time.perf_counter() - started
+    deadline.phase("typing the joints")
     started = time.perf_counter()
     stars = module_stars(cell, moved.positions, moved.springs, moved.on_faces, moved.on_segments)
     owner = solved_part(moved, unfold, size).owner  # a half-turn image's star is its owner's, turned
     tolerances = sorted(set(JOINT_TOLERANCES_DEG) | {settings.joint_tolerance_deg})
     joints, joint_type = {}, None
     for t in tolerances:
+        deadline.check("typing the joints")
         joints[t], per_joint = joint_types(stars, module.source, group.matrices, t, owner)
         if t == settings.joint_tolerance_deg:
             joint_type = per_joint

@@ -50,6 +50,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ...model.cells import FACE, FREE, SEGMENT
+from ...model.deadline import UNLIMITED, Deadline
 from ...model.mesh import cross_rows, dot_rows, total_area, triangle_cross, vertex_normals
 from .classes import LengthClasses, coverage_classes, nearest_class, weighted_share_within
 
@@ -369,12 +370,14 @@ def _triangle_normals(X, T):
 
 
 def fit_rounds(geometry, state, solved: Solved, reference: Reference, weights, target_of, scale_of,
-               rounds: int, iterations: int, surface_tolerance: float = 0.0, jitter=None, edge=None) -> np.ndarray:
+               rounds: int, iterations: int, surface_tolerance: float = 0.0, jitter=None, edge=None,
+               deadline: Deadline = UNLIMITED) -> np.ndarray:
     """Rounds of: charts anchored at the current positions, the targets chosen on the current
     lengths (``target_of(lengths, round)``), LM steps towards them with the loss scale
     ``scale_of(round)`` (and the edge term ``edge``: LengthFit.edge).
     ``jitter`` (a random generator) starts from random moves in the surface of up to
-    START_JITTER of the mean spring.  Returns the whole patch's positions."""
+    START_JITTER of the mean spring.  Returns the whole patch's positions (LimitExceeded when a
+    round would start past ``deadline``)."""
     S = state.springs
     X = _on_reference_segments(state, solved, reference)
     fit = LengthFit(solved, S, state.triangles, np.asarray(weights, float),
@@ -382,6 +385,7 @@ def fit_rounds(geometry, state, solved: Solved, reference: Reference, weights, t
     fit.edge = edge
     lam = 1e-3
     for rnd in range(rounds):
+        deadline.check("rationalizing the strut lengths")
         fit.anchor(SurfaceCharts(geometry, state, X, solved, surface_tolerance, reference))
         if jitter is not None and rnd == 0:
             spread = START_JITTER * float(np.linalg.norm(X[S[:, 1]] - X[S[:, 0]], axis=1).mean())
@@ -412,7 +416,8 @@ def _on_reference_segments(state, solved: Solved, reference: Reference) -> np.nd
 
 def rationalize(geometry, state, weights: np.ndarray, k: int, tolerance: float, surface_tolerance: float = 0.0,
                 unfold=None, reference: Reference | None = None, starts: int = 1, seed: int = 0,
-                edge_weight: float = EDGE_WEIGHT, rounds: int = ROUNDS, iterations: int = ITERATIONS) -> Rationalized:
+                edge_weight: float = EDGE_WEIGHT, rounds: int = ROUNDS, iterations: int = ITERATIONS,
+                deadline: Deadline = UNLIMITED) -> Rationalized:
     """Move the particles of ``state`` (the whole patch) so that its springs take ``k`` standard
     lengths; ``weights``: module struts per spring (struts.ModuleStruts.weights); ``reference``:
     the surface to hold (default: the net itself).  Tolerances are relative to the length
@@ -445,7 +450,7 @@ def rationalize(geometry, state, weights: np.ndarray, k: int, tolerance: float, 
     best = None
     for start in range(starts):
         X = fit_rounds(geometry, state, solved, reference, weights, targets, scale, rounds, iterations,
-                       surface_tolerance * size, jitter=rng if start else None, edge=edge)
+                       surface_tolerance * size, jitter=rng if start else None, edge=edge, deadline=deadline)
         length = lengths_of(X)
         classes = coverage_classes(length, weights, k, tolerance)
         cls, dev = nearest_class(length, classes.nominal)
