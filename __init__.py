@@ -66,6 +66,8 @@ def register():
     import bpy
 
     from . import operators, panels, properties
+    from .core.model.settings import shadowed_data_files
+    from .operators.presets import hidden_user_presets
 
     for cls in properties.classes:
         bpy.utils.register_class(cls)
@@ -77,6 +79,8 @@ def register():
     _handlers[:] = _make_handlers()
     for handlers, fn in _handlers:
         handlers.append(fn)
+    for line in shadowed_data_files() + hidden_user_presets():  # once, at enabling: the menus leave these out
+        print(f"TPMS: {line}")
 
 
 def unregister():

@@ -164,8 +164,10 @@ def output_options(args, settings, fabrication) -> tuple[str, tuple[str, ...]]:
 
 
 def resolve_settings(args):
-    from .core.model.settings import DEFAULT_MODE, DEFAULT_PRESET, load_preset, preset_for
+    from .core.model.settings import DEFAULT_MODE, DEFAULT_PRESET, load_preset, preset_for, shadowed_data_files
 
+    for line in shadowed_data_files():
+        print(f"tpms_grower: {line}", file=sys.stderr)
     for option in ("preset", "cell", "mode", "quality"):
         value = getattr(args, option)
         if value is not None and not value.strip():
@@ -406,5 +408,7 @@ def _raise_interrupted(signum, _frame):
 
 
 def _fail(message: str, code: int) -> int:
-    print(f"tpms_grower: {message}", file=sys.stderr)
+    from .core.model.files import printable  # a file's name in the message may hold escape sequences
+
+    print(f"tpms_grower: {printable(message)}", file=sys.stderr)
     return code

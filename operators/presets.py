@@ -24,8 +24,9 @@ import bpy
 from bpy.props import BoolProperty, StringProperty
 
 from ..core.model.errors import GROWTH_ERRORS, SettingsError
+from ..core.model.files import json_files, printable, shadowed, write_text
 from ..core.model.settings import (MIN_LENGTH_BY_MODE, PRESET_SCHEMA_VERSION, parse_preset_text, preset_files,
-                                   settings_from_dict)
+                                   read_preset_text, settings_from_dict)
 from . import registry
 from .props_settings import apply_settings, applying, check_fits, exact_float, remember_exact, settings_from_props
 from .surface import active_surface, refresh
@@ -40,12 +41,22 @@ def _package() -> str:
     return __package__.rpartition(".")[0]
 
 
-def user_dir(create: bool = True) -> Path:
+def _user_dir_path(create: bool) -> str:
+    """Blender's path for the user's presets ("" when ``create`` fails: then a file is in its place)."""
     try:
-        return Path(bpy.utils.extension_path_user(_package(), path="presets", create=create))
+        return bpy.utils.extension_path_user(_package(), path="presets", create=create)
     except (ValueError, RuntimeError):  # imported outside an extension repository (development)
-        path = Path(bpy.utils.user_resource('CONFIG', path="tpms_grower_presets", create=create))
-        return path
+        return bpy.utils.user_resource('CONFIG', path="tpms_grower_presets", create=create)
+
+
+def user_dir(create: bool = True) -> Path:
+    """The folder of the user's presets, made when ``create``; SettingsError (one line) when it cannot
+    be a folder: a preset is saved there or nowhere."""
+    path = Path(_user_dir_path(False))
+    if create and (not _user_dir_path(True) or not path.is_dir()):
+        why = "is a file, not a folder" if path.exists() else "cannot be made"
+        raise SettingsError(f"the presets folder {printable(str(path))} {why}: nothing saved")
+    return path
 
 
 def builtin_paths() -> list[Path]:
@@ -54,8 +65,25 @@ def builtin_paths() -> list[Path]:
 
 
 def user_paths() -> list[Path]:
+    """The user's presets: one file per name in any case, none that a shipped name (any case) hides."""
     folder = user_dir(create=False)
-    return sorted(folder.glob("*.json"), key=lambda p: p.stem.lower()) if folder.is_dir() else []
+    shipped = {path.stem.lower() for path in builtin_paths()}
+    mine = json_files([folder]) if folder.is_dir() else {}
+    return sorted((path for name, path in mine.items() if name.lower() not in shipped), key=lambda p: p.stem.lower())
+
+
+def hidden_user_presets() -> list[str]:
+    """One line for each file in the user's presets folder that the preset menu leaves out (its name,
+    in some case, is a shipped preset's or another file's of that folder)."""
+    folder = user_dir(create=False)
+    if not folder.is_dir():
+        return []
+    shipped = {path.stem.lower(): path for path in builtin_paths()}
+    lines = [f"your preset {printable(str(path))} is not listed: {printable(winner.name)} has its name"
+             for path, winner in shadowed([folder])]
+    lines += [f"your preset {printable(str(path))} is not listed: the shipped preset {printable(shipped[name.lower()].stem)} "
+              "has its name" for name, path in json_files([folder]).items() if name.lower() in shipped]
+    return lines
 
 
 def parse_preset(text: str, source: str):
@@ -93,11 +121,7 @@ def parse_preset(text: str, source: str):
 
 def read_preset(path: Path):
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SettingsError(f"preset {path.name}: cannot be read ({exc})") from None
-    return parse_preset(text, path.name)
+    return parse_preset(read_preset_text(path), printable(path.name))
 
 
 def apply_preset(obj, path: Path) -> str:
@@ -115,7 +139,7 @@ def apply_preset(obj, path: Path) -> str:
             raise
     sim = registry.reset_simulation(obj, settings_from_props(props))
     refresh(obj, sim)
-    props.status = f"preset {Path(path).stem} applied: {settings.description or 'no description'}"
+    props.status = f"preset {printable(Path(path).stem)} applied: {settings.description or 'no description'}"
     return props.status
 
 
@@ -219,14 +243,19 @@ class TPMS_OT_preset_save(bpy.types.Operator):
         try:
             data = preset_dict(obj, name)
             parse_preset(json.dumps(data), name)  # never save what could not be loaded
+            folder = user_dir()
         except GROWTH_ERRORS as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
-        if existing is not None:
-            existing.unlink()  # the same name in another case: one file per name
-        path = user_dir() / f"{name}.json"
-        path.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-        self.report({'INFO'}, f"saved preset {name} to {path}")
+        path = folder / f"{name}.json"
+        try:
+            write_text(path, json.dumps(data, indent=2) + "\n")  # the old file stays whole until the new one is
+            if existing is not None and existing.name != path.name and not existing.samefile(path):
+                existing.unlink()  # the same name in another case: one file per name, once the new one is in
+        except OSError as exc:
+            self.report({'ERROR'}, f"cannot save preset {name} in {printable(str(folder))}: {exc.strerror or exc}")
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"saved preset {name} to {printable(str(path))}")
         return {'FINISHED'}
 
 
@@ -244,8 +273,12 @@ class TPMS_OT_preset_delete(bpy.types.Operator):
     def execute(self, context):
         path = find_preset(self.name, user_paths())
         if path is not None:
-            path.unlink()
-            self.report({'INFO'}, f"deleted preset {path.stem}")
+            try:
+                path.unlink()
+            except OSError as exc:
+                self.report({'ERROR'}, f"cannot delete preset {printable(path.stem)}: {exc.strerror or exc}")
+                return {'CANCELLED'}
+            self.report({'INFO'}, f"deleted preset {printable(path.stem)}")
             return {'FINISHED'}
         self.report({'ERROR'}, f"no preset of yours called {self.name!r} (shipped presets cannot be deleted)")
         return {'CANCELLED'}
@@ -258,13 +291,13 @@ class TPMS_MT_presets(bpy.types.Menu):
     def draw(self, context):
         layout = self.layout
         for path in builtin_paths():
-            layout.operator(TPMS_OT_preset_apply.bl_idname, text=path.stem).name = path.stem
+            layout.operator(TPMS_OT_preset_apply.bl_idname, text=printable(path.stem)).name = path.stem
         users = user_paths()
         if users:
             layout.separator()
             for path in users:
                 row = layout.row(align=True)
-                row.operator(TPMS_OT_preset_apply.bl_idname, text=path.stem).filepath = str(path)
+                row.operator(TPMS_OT_preset_apply.bl_idname, text=printable(path.stem)).filepath = str(path)
                 row.operator(TPMS_OT_preset_delete.bl_idname, text="", icon='X').name = path.stem
         layout.separator()
         layout.operator(TPMS_OT_preset_save.bl_idname, icon='ADD')

@@ -13,7 +13,6 @@ from the cell's interior); segments are straight cell edges or lines of the surf
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -21,9 +20,11 @@ from pathlib import Path
 import numpy as np
 
 from .errors import CellError
+from .files import DataFileError, data_folders, json_files, printable, read_text
 from .mesh import closest_on_segment
 
 CELL_DIR = Path(__file__).with_name("cells")
+CELL_SIZE_LIMIT = 1_000_000  # bytes: the shipped cells have 2-5 kB
 
 # Particle kinds (the ``kind`` array of a state).
 FREE, FIXED, FACE, SEGMENT = 0, 1, 2, 3
@@ -152,13 +153,9 @@ def half_turn_matrix(point: np.ndarray, direction: np.ndarray) -> np.ndarray:
 
 def data_files(builtin: Path, kind: str) -> dict[str, Path]:
     """Name -> file of the JSON files in ``builtin`` and in the folder ``kind`` ("cells", "presets")
-    of each folder named by ``TPMS_DATA``; the built-in ones win over a data folder's of the same name."""
-    roots = [Path(p) for p in os.environ.get("TPMS_DATA", "").split(os.pathsep) if p]
-    files = {}
-    for folder in [builtin] + [root / kind for root in roots]:
-        for path in sorted(folder.glob("*.json")):
-            files.setdefault(path.stem, path)
-    return files
+    of each folder named by ``TPMS_DATA``; names compare case-insensitively, and a built-in file wins
+    over a data folder's of the same name in any case (files.shadowed lists the ones left out)."""
+    return json_files(data_folders(builtin, kind))
 
 
 def _cell_files() -> dict[str, Path]:
@@ -173,7 +170,7 @@ def cell_name(name: str) -> str:
     """The cell's own spelling of ``name`` (case-insensitive); CellError when there is no such cell."""
     by_lower = {n.lower(): n for n in available_cells()}
     if not isinstance(name, str) or name.lower() not in by_lower:
-        raise CellError(f"unknown cell {name!r}; available: {', '.join(available_cells())}")
+        raise CellError(f"unknown cell {name!r}; available: {', '.join(map(printable, available_cells()))}")
     return by_lower[name.lower()]
 
 
@@ -186,9 +183,13 @@ def load_cell(name: str) -> Cell:
 def _load(name: str) -> Cell:
     path = _cell_files()[name]
     try:
-        return _build_cell(json.loads(path.read_text()))
+        text = read_text(path, CELL_SIZE_LIMIT, f"cell file {printable(path.name)}")
+    except DataFileError as exc:
+        raise CellError(str(exc)) from None
+    try:
+        return _build_cell(json.loads(text))
     except (KeyError, TypeError, ValueError) as exc:
-        raise CellError(f"cell file {path.name} is malformed: {exc}") from exc
+        raise CellError(f"cell file {printable(path.name)} is malformed: {exc}") from exc
 
 
 def _build_cell(data: dict) -> Cell:

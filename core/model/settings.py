@@ -8,8 +8,9 @@ import sys
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
-from .cells import cell_name, data_files, load_cell
+from .cells import CELL_DIR, cell_name, data_files, load_cell
 from .errors import CellError, SettingsError
+from .files import DataFileError, data_folders, printable, read_text, shadowed
 
 PRESET_DIR = Path(__file__).resolve().parents[2] / "presets"
 PRESET_SCHEMA_VERSION = 1
@@ -374,6 +375,18 @@ def preset_files() -> dict[str, Path]:
     return data_files(PRESET_DIR, "presets")
 
 
+def shadowed_data_files() -> list[str]:
+    """One line for each cell or preset file of a TPMS_DATA folder that is left out: a shipped file (or
+    an earlier data folder's) has its name, in some case."""
+    lines = []
+    for kind, builtin in (("cell", CELL_DIR), ("preset", PRESET_DIR)):
+        for path, winner in shadowed(data_folders(builtin, f"{kind}s")):
+            owner = "shipped" if winner.parent == builtin else f"{printable(str(winner))}'s"
+            lines.append(f"TPMS_DATA's {printable(str(path))} is ignored: the {owner} {kind} "
+                         f"{printable(winner.stem)} has its name")
+    return lines
+
+
 def builtin_presets() -> list[str]:
     return sorted(preset_files())
 
@@ -384,21 +397,23 @@ def load_preset(name_or_path: str) -> tuple[str, Settings]:
     by_lower = {n.lower(): n for n in builtin_presets()}
     if name_or_path.lower() in by_lower:
         path = preset_files()[by_lower[name_or_path.lower()]]
-    elif not path.suffix == ".json" or not path.is_file():
-        raise SettingsError(
-            f"unknown preset {name_or_path!r}; built-in: {', '.join(builtin_presets())}, or a path to a .json file")
-    return path.stem, settings_from_dict(read_preset_json(path), path.name)
+    elif not path.suffix == ".json" or not path.exists():  # any other file is refused by read_preset_json
+        raise SettingsError(f"unknown preset {name_or_path!r}; built-in: {', '.join(map(printable, builtin_presets()))}"
+                            ", or a path to a .json file")
+    return path.stem, settings_from_dict(read_preset_json(path), printable(path.name))
 
 
 def read_preset_json(path: Path):
     """The JSON of a preset file, at most PRESET_SIZE_LIMIT bytes and PRESET_DEPTH_LIMIT deep."""
+    return parse_preset_text(read_preset_text(path), printable(path.name))
+
+
+def read_preset_text(path: Path) -> str:
+    """The text of a preset file: a regular file of at most PRESET_SIZE_LIMIT bytes; SettingsError otherwise."""
     try:
-        if path.stat().st_size > PRESET_SIZE_LIMIT:
-            raise SettingsError(f"preset {path.name}: {path.stat().st_size:,} bytes, more than a preset can be "
-                                f"({PRESET_SIZE_LIMIT:,})")
-        return parse_preset_text(path.read_text(), path.name)
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SettingsError(f"preset {path.name}: cannot be read ({exc})") from None
+        return read_text(path, PRESET_SIZE_LIMIT, f"preset {printable(path.name)}")
+    except DataFileError as exc:
+        raise SettingsError(str(exc)) from None
 
 
 def parse_preset_text(text: str, source: str):
