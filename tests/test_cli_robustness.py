@@ -247,3 +247,57 @@ def test_report_json_is_strict_json(tmp_path):
 
     report = json.loads((tmp_path / "d" / "report.json").read_text(), parse_constant=refuse)
     assert report["thesis_radius_deviation"] is None  # D has no neck to measure
+
+
+# --- the files it reads: regular files within their bound, their names shown printable -------------------
+def data_folder(folder: Path) -> Path:
+    """A TPMS_DATA folder: the cells FIFOCELL (a FIFO) and ZERO (a link to /dev/zero), each with a valid
+    thesis preset, and the presets fifo (a FIFO) and zero (a link to /dev/zero)."""
+    (folder / "cells").mkdir(parents=True)
+    (folder / "presets").mkdir()
+    for name in ("FIFOCELL", "ZERO"):
+        preset_file(folder / f"presets/{name}-thesis-draft.json", cell=name, name=f"{name}-thesis-draft")
+    os.mkfifo(folder / "cells/FIFOCELL.json")
+    os.mkfifo(folder / "presets/fifo.json")
+    (folder / "cells/ZERO.json").symlink_to("/dev/zero")
+    (folder / "presets/zero.json").symlink_to("/dev/zero")
+    return folder
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--preset", "fifo"), "preset fifo.json: not a regular file"),
+    (("--preset", "ZERO"), "preset zero.json: not a regular file"),
+    (("--cell", "fifocell", "--mode", "thesis", "--quality", "draft"), "cell file FIFOCELL.json: not a regular file"),
+    (("--preset", "zero-thesis-draft"), "cell file ZERO.json: not a regular file"),
+])
+def test_a_fifo_or_a_device_as_preset_or_cell_is_refused_in_one_line_without_blocking(tmp_path, args, message):
+    env = dict(os.environ, TPMS_DATA=str(data_folder(tmp_path / "data")))
+    one_line(run_cli(*args, "--out", str(tmp_path / "o"), env=env, timeout=60), 2, message)
+    for preset in ("fifo", "zero"):  # the same by path
+        one_line(run_cli("--preset", str(tmp_path / f"data/presets/{preset}.json"), env=env, timeout=60), 2,
+                 f"preset {preset}.json: not a regular file")
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_cell_file_is_bounded_like_a_preset(tmp_path):
+    cell = json.loads((ROOT / "core/model/cells/P.json").read_text())
+    cell.update(name="BIG", title="x" * 1_100_000)
+    (tmp_path / "cells").mkdir()
+    (tmp_path / "cells/BIG.json").write_text(json.dumps(cell))
+    preset_file(tmp_path / "big.json", cell="BIG")
+    one_line(run_cli("--preset", str(tmp_path / "big.json"), "--out", str(tmp_path / "o"),
+                     env=dict(os.environ, TPMS_DATA=str(tmp_path)), timeout=60), 2,
+             "cell file BIG.json: more than 1,000,000 bytes")
+
+
+def test_file_names_with_escape_sequences_are_shown_printable(tmp_path):
+    preset = tmp_path / "\x1b[2J\x1b[31mevil.json"
+    preset.write_text("{not json")
+    result = run_cli("--preset", str(preset), "--out", str(tmp_path / "o"))
+    one_line(result, 2, "preset \\x1b[2J\\x1b[31mevil.json: cannot be read as JSON")
+    assert "\x1b" not in result.stderr
+    (tmp_path / "cells").mkdir()
+    (tmp_path / "cells/\x1b]0;owned\x07X.json").write_text("{}")
+    result = run_cli("--cell", "q", env=dict(os.environ, TPMS_DATA=str(tmp_path)), cwd=tmp_path)
+    one_line(result, 2, "unknown cell 'q'; available: \\x1b]0;owned\\x07X, BATWING, D, NEOVIUS, P")
+    assert "\x1b" not in result.stderr and "\x07" not in result.stderr

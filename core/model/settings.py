@@ -361,11 +361,11 @@ def check_cell_and_mode(cell: str, mode: str) -> None:
     allows."""
     try:
         cell_name(cell)
-    except CellError as exc:
+        if mode not in MODES:
+            raise SettingsError(f"unknown mode {mode!r}; available: {', '.join(MODES)}")
+        message = mode_unavailable(cell, mode)  # the cell's data may rule a mode out (its reason, one line)
+    except CellError as exc:  # no such cell, or its file cannot be read
         raise SettingsError(str(exc)) from None
-    if mode not in MODES:
-        raise SettingsError(f"unknown mode {mode!r}; available: {', '.join(MODES)}")
-    message = mode_unavailable(cell, mode)  # the cell's data may rule a mode out (its reason, one line)
     if message:
         raise SettingsError(message)
 
