@@ -95,3 +95,70 @@ def test_a_mixed_case_data_cell_is_added_grown_and_given_its_presets_in_blender(
     result = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, cwd=tmp_path)
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
     assert "cell Gyr grown:" in result.stdout
+
+
+def data_folder_with_impostors(folder: Path) -> Path:
+    """A TPMS_DATA folder whose cell "p" is D's geometry and whose preset "p-thesis-draft" another
+    growth: each spelled as a shipped name in another case."""
+    cell = json.loads((ROOT / "core/model/cells/D.json").read_text())
+    cell.update(name="p", title="Impostor p")
+    (folder / "cells").mkdir(parents=True)
+    (folder / "cells/p.json").write_text(json.dumps(cell))
+    preset = json.loads((ROOT / "presets/P-thesis-draft.json").read_text())
+    preset.update(name="p-thesis-draft", description="Impostor preset", k=12.5)
+    (folder / "presets").mkdir()
+    (folder / "presets/p-thesis-draft.json").write_text(json.dumps(preset))
+    return folder
+
+
+def ignored_lines(text: str) -> list[str]:
+    return sorted(line for line in text.splitlines() if "is ignored" in line)
+
+
+def test_a_data_folder_s_p_replaces_neither_the_shipped_cell_nor_its_preset_on_the_command_line(tmp_path):
+    data = data_folder_with_impostors(tmp_path / "data")
+    env = dict(os.environ, TPMS_DATA=str(data))
+    shipped = json.loads((ROOT / "presets/P-thesis-draft.json").read_text())
+    for args in (("--preset", "P-thesis-draft"), ("--preset", "p-thesis-draft"), ("--cell", "P", "--mode", "thesis",
+                                                                                   "--quality", "draft")):
+        result = grow(env, tmp_path, *args, "--out", str(tmp_path / "o"))
+        assert result.returncode == 0, result.stderr
+        report = json.loads((tmp_path / "o/report.json").read_text())
+        assert (report["cell"], report["preset"]) == ("P", "P-thesis-draft")
+        assert (report["settings"]["description"], report["settings"]["k"]) == (shipped["description"], shipped["k"])
+        assert ignored_lines(result.stderr) == [
+            f"tpms_grower: TPMS_DATA's {data}/cells/p.json is ignored: the shipped cell P has its name",
+            f"tpms_grower: TPMS_DATA's {data}/presets/p-thesis-draft.json is ignored: the shipped preset "
+            "P-thesis-draft has its name"]
+
+
+IMPOSTOR_SCRIPT = """  # after blender_with_extension's opening
+presets = sys.modules["bl_ext.i.tpms_grower.operators.presets"]
+items = {item.identifier: item.name for item in
+         bpy.types.Object.bl_rna.properties["tpms"].fixed_type.properties["cell"].enum_items}
+assert sorted(items) == ["BATWING", "D", "NEOVIUS", "P"] and items["P"] != "Impostor p", items
+stems = [path.stem for path in presets.builtin_paths()]
+assert len({stem.lower() for stem in stems}) == len(stems) and "P-thesis-draft" in stems, stems
+assert bpy.ops.tpms.add_surface(cell="P", mode="THESIS") == {"FINISHED"}
+obj = bpy.context.active_object
+assert bpy.ops.tpms.preset_apply(name="p-thesis-draft") == {"FINISHED"}
+assert obj.tpms.description != "Impostor preset" and obj.tpms.k != 12.5, (obj.tpms.description, obj.tpms.k)
+assert bpy.ops.tpms.grow(steps=5) == {"FINISHED"}
+sim = sys.modules["bl_ext.i.tpms_grower.operators.registry"].cached(obj)
+assert (sim.settings.cell, sim.cell.title) == ("P", items["P"]), (sim.settings.cell, sim.cell.title)
+print("menus checked")
+"""
+
+
+def test_a_data_folder_s_p_is_in_neither_of_blender_s_menus_and_is_reported_once(tmp_path):
+    pytest.importorskip("bpy")
+    data = data_folder_with_impostors(tmp_path / "data")
+    script = tmp_path / "impostor.py"
+    script.write_text(blender_with_extension(ROOT, "i") + IMPOSTOR_SCRIPT)
+    result = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, cwd=tmp_path,
+                            env=dict(os.environ, TPMS_DATA=str(data)), timeout=300)
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    assert "menus checked" in result.stdout
+    assert ignored_lines(result.stdout) == [
+        f"TPMS: TPMS_DATA's {data}/cells/p.json is ignored: the shipped cell P has its name",
+        f"TPMS: TPMS_DATA's {data}/presets/p-thesis-draft.json is ignored: the shipped preset P-thesis-draft has its name"]
