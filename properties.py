@@ -9,11 +9,27 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
 from .core.model.cells import available_cells, load_cell
+from .core.model.errors import CellError
+from .core.model.files import printable
 from .core.model.settings import BOUNDS, DEFAULT_MODE
 
-# every cell the engine has, from its data (core/model/cells/ and TPMS_DATA)
-CELL_ITEMS = [(name, load_cell(name).title, f"{load_cell(name).title}: grown in its kaleidoscopic cell, "
-               f"{load_cell(name).group_order} copies per module") for name in available_cells()]
+
+def _cell_items() -> list[tuple[str, str, str]]:
+    """Every cell the engine has, from its data (core/model/cells/ and TPMS_DATA); a data folder's cell
+    that cannot be loaded is left out of the menu, said in one line (once: at enabling)."""
+    items = []
+    for name in available_cells():
+        try:
+            cell = load_cell(name)
+        except CellError as exc:
+            print(f"TPMS: the cell {printable(name)} is left out: {exc}")
+            continue
+        title = printable(cell.title)
+        items.append((name, title, f"{title}: grown in its kaleidoscopic cell, {cell.group_order} copies per module"))
+    return items
+
+
+CELL_ITEMS = _cell_items()
 MODE_ITEMS = [
     ("SOAP", "Soap film", "Soap-film solver: the net relaxes towards a true minimal surface (area and spacing)"),
     ("THESIS", "Thesis", "The thesis's particle-spring model: springs only, one ideal length per level"),

@@ -1,8 +1,15 @@
 """Presets: JSON only, shipped ones load and grow, malformed and out-of-bounds ones change nothing."""
 
 import json
+import os
+import resource
+import shutil
+import signal
+import subprocess
+import sys
 
 import pytest
+from run_helpers import blender_with_extension
 
 import bpy  # noqa: I001
 from blender_helpers import ROOT, add_surface, ext, extension, scene  # noqa: F401
@@ -142,3 +149,124 @@ def test_a_preset_applied_in_blender_gives_exactly_the_engines_settings(scene, n
     assert settings_from_props(obj.tpms) == replace(settings, size=2.0)
     obj.tpms.dt = 0.0015  # a user's own value is taken as it is shown
     assert settings_from_props(obj.tpms).dt == float(obj.tpms.dt)
+
+
+def user_files(folder):
+    return sorted(p.name for p in folder.iterdir())
+
+
+def test_a_failing_preset_save_leaves_the_old_preset_whole_and_no_other_file(scene):
+    """Saved over "mine" as "MINE" or "mine" with a file-size limit: each write fails, and the old file is
+    as it was (never unlinked first, never truncated); without the limit "MINE" replaces it."""
+    presets = ext("operators.presets")
+    obj = add_surface()
+    assert bpy.ops.tpms.preset_save(name="mine") == {'FINISHED'}
+    folder = presets.user_dir()
+    old = (folder / "mine.json").read_text()
+    obj.tpms.k = 44.0
+    handler = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # the write fails with EFBIG instead of killing Blender
+    limits = resource.getrlimit(resource.RLIMIT_FSIZE)
+    try:
+        for name in ("MINE", "mine"):
+            resource.setrlimit(resource.RLIMIT_FSIZE, (200, limits[1]))
+            try:
+                with pytest.raises(RuntimeError) as err:
+                    bpy.ops.tpms.preset_save(name=name, overwrite=True)
+            finally:
+                resource.setrlimit(resource.RLIMIT_FSIZE, limits)
+            assert f"cannot save preset {name} in {folder}: File too large" in str(err.value)
+            assert "Traceback" not in str(err.value)
+            assert user_files(folder) == ["mine.json"] and (folder / "mine.json").read_text() == old
+        assert bpy.ops.tpms.preset_save(name="MINE", overwrite=True) == {'FINISHED'}
+        assert user_files(folder) == ["MINE.json"] and json.loads((folder / "MINE.json").read_text())["k"] == 44.0
+    finally:
+        signal.signal(signal.SIGXFSZ, handler)
+        for path in folder.iterdir():
+            path.unlink()
+
+
+def test_a_presets_path_that_is_a_file_refuses_the_save_and_nothing_is_written_elsewhere(scene, tmp_path, monkeypatch):
+    presets = ext("operators.presets")
+    folder = presets.user_dir()
+    shutil.rmtree(folder)
+    folder.write_text("not a folder")
+    monkeypatch.chdir(tmp_path)  # Blender's working directory: where a save must never land
+    add_surface()
+    try:
+        with pytest.raises(RuntimeError) as err:
+            bpy.ops.tpms.preset_save(name="Mine")
+        assert f"the presets folder {folder} is a file, not a folder: nothing saved" in str(err.value)
+        assert "Traceback" not in str(err.value)
+        assert list(tmp_path.iterdir()) == [] and folder.read_text() == "not a folder"
+        assert presets.user_paths() == []  # the menu lists none
+    finally:
+        folder.unlink()
+        presets.user_dir()
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a read-only folder")
+def test_a_read_only_presets_folder_refuses_the_save_and_the_delete_in_one_line(scene):
+    presets = ext("operators.presets")
+    add_surface()
+    assert bpy.ops.tpms.preset_save(name="mine") == {'FINISHED'}
+    folder = presets.user_dir()
+    folder.chmod(0o555)
+    try:
+        for op, message in ((lambda: bpy.ops.tpms.preset_save(name="other"), "cannot save preset other in"),
+                            (lambda: bpy.ops.tpms.preset_delete(name="mine"), "cannot delete preset mine")):
+            with pytest.raises(RuntimeError) as err:
+                op()
+            assert message in str(err.value) and "Permission denied" in str(err.value)
+            assert "Traceback" not in str(err.value)
+        assert user_files(folder) == ["mine.json"]
+    finally:
+        folder.chmod(0o755)
+        (folder / "mine.json").unlink()
+
+
+UNREADABLE_SCRIPT = """  # after blender_with_extension's opening
+presets = sys.modules["bl_ext.u.tpms_grower.operators.presets"]
+items = [item.identifier for item in bpy.types.Object.bl_rna.properties["tpms"].fixed_type.properties["cell"].enum_items]
+assert items == ["BATWING", "D", "NEOVIUS", "P"], items
+mine = presets.user_dir()
+os.mkfifo(mine / "myfifo.json")
+(mine / "\x1b[31mred.json").write_text(json.dumps({"schema_version": 1, "cell": "P", "mode": "thesis"}))
+assert bpy.ops.tpms.add_surface(cell="P", mode="THESIS") == {"FINISHED"}
+obj = bpy.context.active_object
+for name, message in (("fifo", "preset fifo.json: not a regular file"), ("zero", "preset zero.json: not a regular file"),
+                      ("myfifo", "preset myfifo.json: not a regular file")):
+    try:
+        bpy.ops.tpms.preset_apply(name=name)
+    except RuntimeError as exc:
+        assert message in str(exc) and "Traceback" not in str(exc), str(exc)
+    else:
+        raise AssertionError(name)
+labels = []
+layout = type("Layout", (), {"separator": lambda self: None, "row": lambda self, **kw: self,
+                             "operator": lambda self, idname, text="", **kw: labels.append(text) or
+                             type("Props", (), {})()})()
+presets.TPMS_MT_presets.draw(type("Menu", (), {"layout": layout})(), bpy.context)
+assert "\\\\x1b[31mred" in labels and not any("\x1b" in label for label in labels), labels
+assert bpy.ops.tpms.preset_apply(filepath=str(mine / "\x1b[31mred.json")) == {"FINISHED"}
+assert obj.tpms.status.startswith("preset \\\\x1b[31mred applied"), obj.tpms.status
+print("unreadable files refused")
+"""
+
+
+def test_fifos_and_devices_as_cells_or_presets_neither_block_the_enabling_nor_an_apply(tmp_path):
+    data = tmp_path / "data"
+    (data / "cells").mkdir(parents=True)
+    (data / "presets").mkdir()
+    os.mkfifo(data / "cells/FIFOCELL.json")
+    (data / "cells/ZERO.json").symlink_to("/dev/zero")
+    os.mkfifo(data / "presets/fifo.json")
+    (data / "presets/zero.json").symlink_to("/dev/zero")
+    script = tmp_path / "unreadable.py"
+    script.write_text("import json\n" + blender_with_extension(ROOT, "u") + UNREADABLE_SCRIPT)
+    result = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, cwd=tmp_path,
+                            env=dict(os.environ, TPMS_DATA=str(data)), timeout=300)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    assert "unreadable files refused" in result.stdout
+    left_out = sorted(line for line in result.stdout.splitlines() if "is left out" in line)
+    assert left_out == ["TPMS: the cell FIFOCELL is left out: cell file FIFOCELL.json: not a regular file",
+                        "TPMS: the cell ZERO is left out: cell file ZERO.json: not a regular file"], result.stdout
