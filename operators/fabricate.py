@@ -21,6 +21,7 @@ import numpy as np
 from bpy.props import FloatProperty, IntProperty, StringProperty
 
 from ..core.model.errors import GROWTH_ERRORS, SettingsError
+from ..core.model.files import read_text
 from ..core.product.fabrication import FabricationSettings, make_kit
 from ..core.product.fabrication.export import SPECIAL, class_names, strut_table, write_parts
 from ..core.product.reference import fine_reference
@@ -31,6 +32,7 @@ from .props_settings import settings_from_props
 from .surface import SurfaceOperator, active_surface
 
 MANIFEST = "tpms_parts.json"  # lists the files an export wrote: only those are ever replaced
+MANIFEST_LIMIT = 1_000_000  # bytes: a kit's manifest lists some tens of names
 TUBE_SIDES = 6
 CLASS_COLOURS = [(0.85, 0.2, 0.2), (0.2, 0.4, 0.85), (0.2, 0.7, 0.25), (0.8, 0.4, 0.8), (0.95, 0.6, 0.1),
                  (0.1, 0.7, 0.7), (0.6, 0.4, 0.2), (0.5, 0.5, 0.5)]
@@ -157,8 +159,8 @@ def export_into(kit, folder: Path, header: str, rings=None, hub_diameter=None) -
     ours = set()
     if manifest.is_file():
         try:
-            ours = set(json.loads(manifest.read_text()).get("files", []))
-        except (OSError, ValueError):
+            ours = set(json.loads(read_text(manifest, MANIFEST_LIMIT, MANIFEST))["files"])
+        except (ValueError, KeyError, TypeError):  # DataFileError and JSONDecodeError are ValueErrors
             ours = set()
     try:
         tmp = Path(tempfile.mkdtemp(prefix=".tpms_parts.", dir=folder))

@@ -81,8 +81,9 @@ def hidden_user_presets() -> list[str]:
     shipped = {path.stem.lower(): path for path in builtin_paths()}
     lines = [f"your preset {printable(str(path))} is not listed: {printable(winner.name)} has its name"
              for path, winner in shadowed([folder])]
-    lines += [f"your preset {printable(str(path))} is not listed: the shipped preset {printable(shipped[name.lower()].stem)} "
-              "has its name" for name, path in json_files([folder]).items() if name.lower() in shipped]
+    lines += [f"your preset {printable(str(path))} is not listed: the shipped preset "
+              f"{printable(shipped[name.lower()].stem)} has its name"
+              for name, path in json_files([folder]).items() if name.lower() in shipped]
     return lines
 
 

@@ -226,15 +226,16 @@ def test_a_read_only_presets_folder_refuses_the_save_and_the_delete_in_one_line(
 
 UNREADABLE_SCRIPT = """  # after blender_with_extension's opening
 presets = sys.modules["bl_ext.u.tpms_grower.operators.presets"]
-items = [item.identifier for item in bpy.types.Object.bl_rna.properties["tpms"].fixed_type.properties["cell"].enum_items]
+cell_property = bpy.types.Object.bl_rna.properties["tpms"].fixed_type.properties["cell"]
+items = [item.identifier for item in cell_property.enum_items]
 assert items == ["BATWING", "D", "NEOVIUS", "P"], items
 mine = presets.user_dir()
 os.mkfifo(mine / "myfifo.json")
 (mine / "\x1b[31mred.json").write_text(json.dumps({"schema_version": 1, "cell": "P", "mode": "thesis"}))
 assert bpy.ops.tpms.add_surface(cell="P", mode="THESIS") == {"FINISHED"}
 obj = bpy.context.active_object
-for name, message in (("fifo", "preset fifo.json: not a regular file"), ("zero", "preset zero.json: not a regular file"),
-                      ("myfifo", "preset myfifo.json: not a regular file")):
+for name in ("fifo", "zero", "myfifo"):
+    message = f"preset {name}.json: not a regular file"
     try:
         bpy.ops.tpms.preset_apply(name=name)
     except RuntimeError as exc:
@@ -270,3 +271,20 @@ def test_fifos_and_devices_as_cells_or_presets_neither_block_the_enabling_nor_an
     left_out = sorted(line for line in result.stdout.splitlines() if "is left out" in line)
     assert left_out == ["TPMS: the cell FIFOCELL is left out: cell file FIFOCELL.json: not a regular file",
                         "TPMS: the cell ZERO is left out: cell file ZERO.json: not a regular file"], result.stdout
+
+
+def test_the_menu_lists_one_preset_of_yours_per_name_and_none_named_as_a_shipped_one(scene):
+    presets = ext("operators.presets")
+    folder = presets.user_dir()
+    text = json.dumps({"schema_version": 1, "cell": "P", "mode": "thesis"})
+    for name in ("MINE", "mine", "p-thesis"):
+        (folder / f"{name}.json").write_text(text)
+    try:
+        assert [p.name for p in presets.user_paths()] == ["MINE.json"]
+        assert presets.find_preset("p-THESIS").parent == ext("core.model.settings").PRESET_DIR
+        assert sorted(presets.hidden_user_presets()) == [
+            f"your preset {folder}/mine.json is not listed: MINE.json has its name",
+            f"your preset {folder}/p-thesis.json is not listed: the shipped preset P-thesis has its name"]
+    finally:
+        for path in folder.iterdir():
+            path.unlink()

@@ -161,4 +161,5 @@ def test_a_data_folder_s_p_is_in_neither_of_blender_s_menus_and_is_reported_once
     assert "menus checked" in result.stdout
     assert ignored_lines(result.stdout) == [
         f"TPMS: TPMS_DATA's {data}/cells/p.json is ignored: the shipped cell P has its name",
-        f"TPMS: TPMS_DATA's {data}/presets/p-thesis-draft.json is ignored: the shipped preset P-thesis-draft has its name"]
+        f"TPMS: TPMS_DATA's {data}/presets/p-thesis-draft.json is ignored: the shipped preset P-thesis-draft "
+        "has its name"]

@@ -229,8 +229,8 @@ class Settings:
             except CellError as exc:  # a malformed cell file: its own line
                 raise SettingsError(str(exc)) from None
             if grid is None:
-                raise SettingsError(f"cell {self.cell} has no curvature-line grid (no curvature_grid in its data): "
-                                    f"set curvature_grid_levels 0")
+                raise SettingsError(f"cell {printable(self.cell)} has no curvature-line grid (no curvature_grid in "
+                                    "its data): set curvature_grid_levels 0")
         # The thesis's collapse has no long-edge check (the soap remeshing refuses a collapse that would
         # make an edge longer than split_threshold * L), so there the halves of a split must stay.
         if self.mode == "thesis" and 2 * self.collapse_threshold >= self.split_threshold:
@@ -438,7 +438,7 @@ def parse_preset_text(text: str, source: str):
 def mode_unavailable(cell: str, mode: str) -> str | None:
     """The one line saying why a cell cannot be grown in this mode (its cell data says so), or None."""
     reason = load_cell(cell).thesis_unavailable if mode == "thesis" else None
-    return f"the thesis mode is not available for cell {load_cell(cell).name}: {reason}" if reason else None
+    return f"the thesis mode is not available for cell {printable(load_cell(cell).name)}: {reason}" if reason else None
 
 
 def preset_for(cell: str, mode: str, quality: str) -> str:
@@ -451,6 +451,6 @@ def preset_for(cell: str, mode: str, quality: str) -> str:
     name = spelled + ("" if mode == "soap" else f"-{mode}") + ("" if quality == "default" else f"-{quality}")
     by_lower = {p.lower(): p for p in builtin_presets()}
     if name.lower() not in by_lower:
-        raise SettingsError(f"no built-in preset for cell {spelled}, mode {mode}, quality {quality}")
+        raise SettingsError(f"no built-in preset for cell {printable(spelled)}, mode {mode}, quality {quality}")
     return by_lower[name.lower()]
 
