@@ -7,7 +7,9 @@ written), makes a surface holding the grown state and runs ``tpms.render_present
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
+import io
 import os
 import shutil
 import sys
@@ -36,7 +38,8 @@ def render_grown(sim, path: Path, engine: str, resolution: tuple[int, int], samp
     prefs = bpy.context.preferences
     prefs.extensions.repos.new(name=REPO, module=REPO, custom_directory=str(folder), source='USER')
     try:
-        addon_utils.enable(MODULE, default_set=True, handle_error=None)
+        with contextlib.redirect_stdout(io.StringIO()):  # what enabling says (data files left out) was said already
+            addon_utils.enable(MODULE, default_set=True, handle_error=None)
         ext = sys.modules[MODULE]
         registry = sys.modules[MODULE + ".operators.registry"]
         props_settings = sys.modules[MODULE + ".operators.props_settings"]

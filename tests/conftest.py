@@ -43,7 +43,8 @@ SLOW_MODULES = {
     "test_blender_thickness.py", "test_install.py", "test_build_extension.py", "test_presets_fuzz.py",
 }
 SLOW_TESTS = {  # module -> test functions (every parameter of each), or one parameter: "test_x[1]"
-    "test_cell_names.py": {"test_the_headless_render_of_a_data_cell_finds_it_in_blender_s_cell_menu"},
+    "test_cell_names.py": {"test_the_headless_render_of_a_data_cell_finds_it_in_blender_s_cell_menu",
+                           "test_the_headless_render_reports_a_data_folder_s_impostor_once"},
     "test_cli.py": {"test_grow_render_writes_a_presentation_png_headless", "test_a_rerun_replaces_the_previous_output"},
     "test_cli_robustness.py": {"test_a_signal_gives_one_line_and_leaves_nothing",
                                "test_concurrent_runs_into_one_folder_both_succeed"},

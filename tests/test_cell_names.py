@@ -132,6 +132,15 @@ def test_a_data_folder_s_p_replaces_neither_the_shipped_cell_nor_its_preset_on_t
             "P-thesis-draft has its name"]
 
 
+def test_the_headless_render_reports_a_data_folder_s_impostor_once(tmp_path):
+    pytest.importorskip("bpy")
+    data = data_folder_with_impostors(tmp_path / "data")
+    result = grow(dict(os.environ, TPMS_DATA=str(data)), tmp_path, "--preset", "P-thesis-draft", "--render",
+                  str(tmp_path / "P.png"), "--engine", "workbench", "--resolution", "32x24", "--out", str(tmp_path / "o"))
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert len(ignored_lines(result.stdout + result.stderr)) == 2, result.stdout + result.stderr
+
+
 IMPOSTOR_SCRIPT = """  # after blender_with_extension's opening
 presets = sys.modules["bl_ext.i.tpms_grower.operators.presets"]
 items = {item.identifier: item.name for item in

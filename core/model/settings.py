@@ -381,9 +381,8 @@ def shadowed_data_files() -> list[str]:
     lines = []
     for kind, builtin in (("cell", CELL_DIR), ("preset", PRESET_DIR)):
         for path, winner in shadowed(data_folders(builtin, f"{kind}s")):
-            owner = "shipped" if winner.parent == builtin else f"{printable(str(winner))}'s"
-            lines.append(f"TPMS_DATA's {printable(str(path))} is ignored: the {owner} {kind} "
-                         f"{printable(winner.stem)} has its name")
+            kept = f"the shipped {kind} {winner.stem}" if winner.parent == builtin else str(winner)
+            lines.append(f"TPMS_DATA's {printable(str(path))} is ignored: {printable(kept)} has its name")
     return lines
 
 
@@ -398,8 +397,8 @@ def load_preset(name_or_path: str) -> tuple[str, Settings]:
     if name_or_path.lower() in by_lower:
         path = preset_files()[by_lower[name_or_path.lower()]]
     elif not path.suffix == ".json" or not path.exists():  # any other file is refused by read_preset_json
-        raise SettingsError(f"unknown preset {name_or_path!r}; built-in: {', '.join(map(printable, builtin_presets()))}"
-                            ", or a path to a .json file")
+        shown = ", ".join(map(printable, builtin_presets()))
+        raise SettingsError(f"unknown preset {name_or_path!r}; built-in: {shown}, or a path to a .json file")
     return path.stem, settings_from_dict(read_preset_json(path), printable(path.name))
 
 
@@ -438,7 +437,8 @@ def parse_preset_text(text: str, source: str):
 def mode_unavailable(cell: str, mode: str) -> str | None:
     """The one line saying why a cell cannot be grown in this mode (its cell data says so), or None."""
     reason = load_cell(cell).thesis_unavailable if mode == "thesis" else None
-    return f"the thesis mode is not available for cell {printable(load_cell(cell).name)}: {reason}" if reason else None
+    name = printable(load_cell(cell).name)
+    return f"the thesis mode is not available for cell {name}: {reason}" if reason else None
 
 
 def preset_for(cell: str, mode: str, quality: str) -> str:
