@@ -34,6 +34,6 @@ def test_a_malformed_data_cell_leaves_the_extension_and_the_other_cells_usable(t
                             env=dict(os.environ, TPMS_DATA=str(tmp_path / "data")))
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
     assert "grown: Good" in result.stdout
-    skipped = [line for line in result.stderr.splitlines() if "Broken" in line]
-    assert skipped == ["TPMS Grower: skipped a cell: cell file Broken.json is malformed: lattice_period must be a "
-                       "positive number in [1e-06, 1e+06]"], result.stderr[-2000:]
+    skipped = [line for line in result.stdout.splitlines() if "Broken" in line]
+    assert skipped == ["TPMS: the cell Broken is left out: cell file Broken.json is malformed: lattice_period must be "
+                       "a positive number in [1e-06, 1e+06]"], result.stdout[-2000:]

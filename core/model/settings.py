@@ -8,8 +8,9 @@ import sys
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
-from .cells import cell_name, data_files, load_cell
+from .cells import CELL_DIR, cell_name, data_files, load_cell
 from .errors import CellError, SettingsError
+from .files import DataFileError, data_folders, printable, read_text, shadowed
 
 PRESET_DIR = Path(__file__).resolve().parents[2] / "presets"
 PRESET_SCHEMA_VERSION = 1
@@ -228,8 +229,8 @@ class Settings:
             except CellError as exc:  # a malformed cell file: its own line
                 raise SettingsError(str(exc)) from None
             if grid is None:
-                raise SettingsError(f"cell {self.cell} has no curvature-line grid (no curvature_grid in its data): "
-                                    f"set curvature_grid_levels 0")
+                raise SettingsError(f"cell {printable(self.cell)} has no curvature-line grid (no curvature_grid in "
+                                    "its data): set curvature_grid_levels 0")
         # The thesis's collapse has no long-edge check (the soap remeshing refuses a collapse that would
         # make an edge longer than split_threshold * L), so there the halves of a split must stay.
         if self.mode == "thesis" and 2 * self.collapse_threshold >= self.split_threshold:
@@ -360,11 +361,11 @@ def check_cell_and_mode(cell: str, mode: str) -> None:
     allows."""
     try:
         cell_name(cell)
-    except CellError as exc:
+        if mode not in MODES:
+            raise SettingsError(f"unknown mode {mode!r}; available: {', '.join(MODES)}")
+        message = mode_unavailable(cell, mode)  # the cell's data may rule a mode out (its reason, one line)
+    except CellError as exc:  # no such cell, or its file cannot be read
         raise SettingsError(str(exc)) from None
-    if mode not in MODES:
-        raise SettingsError(f"unknown mode {mode!r}; available: {', '.join(MODES)}")
-    message = mode_unavailable(cell, mode)  # the cell's data may rule a mode out (its reason, one line)
     if message:
         raise SettingsError(message)
 
@@ -372,6 +373,17 @@ def check_cell_and_mode(cell: str, mode: str) -> None:
 def preset_files() -> dict[str, Path]:
     """Name -> file of every preset: the shipped ones and those of the TPMS_DATA folders."""
     return data_files(PRESET_DIR, "presets")
+
+
+def shadowed_data_files() -> list[str]:
+    """One line for each cell or preset file of a TPMS_DATA folder that is left out: a shipped file (or
+    an earlier data folder's) has its name, in some case."""
+    lines = []
+    for kind, builtin in (("cell", CELL_DIR), ("preset", PRESET_DIR)):
+        for path, winner in shadowed(data_folders(builtin, f"{kind}s")):
+            kept = f"the shipped {kind} {winner.stem}" if winner.parent == builtin else str(winner)
+            lines.append(f"TPMS_DATA's {printable(str(path))} is ignored: {printable(kept)} has its name")
+    return lines
 
 
 def builtin_presets() -> list[str]:
@@ -384,21 +396,23 @@ def load_preset(name_or_path: str) -> tuple[str, Settings]:
     by_lower = {n.lower(): n for n in builtin_presets()}
     if name_or_path.lower() in by_lower:
         path = preset_files()[by_lower[name_or_path.lower()]]
-    elif not path.suffix == ".json" or not path.is_file():
-        raise SettingsError(
-            f"unknown preset {name_or_path!r}; built-in: {', '.join(builtin_presets())}, or a path to a .json file")
-    return path.stem, settings_from_dict(read_preset_json(path), path.name)
+    elif not path.suffix == ".json" or not path.exists():  # any other file is refused by read_preset_json
+        shown = ", ".join(map(printable, builtin_presets()))
+        raise SettingsError(f"unknown preset {name_or_path!r}; built-in: {shown}, or a path to a .json file")
+    return path.stem, settings_from_dict(read_preset_json(path), printable(path.name))
 
 
 def read_preset_json(path: Path):
     """The JSON of a preset file, at most PRESET_SIZE_LIMIT bytes and PRESET_DEPTH_LIMIT deep."""
+    return parse_preset_text(read_preset_text(path), printable(path.name))
+
+
+def read_preset_text(path: Path) -> str:
+    """The text of a preset file: a regular file of at most PRESET_SIZE_LIMIT bytes; SettingsError otherwise."""
     try:
-        if path.stat().st_size > PRESET_SIZE_LIMIT:
-            raise SettingsError(f"preset {path.name}: {path.stat().st_size:,} bytes, more than a preset can be "
-                                f"({PRESET_SIZE_LIMIT:,})")
-        return parse_preset_text(path.read_text(), path.name)
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SettingsError(f"preset {path.name}: cannot be read ({exc})") from None
+        return read_text(path, PRESET_SIZE_LIMIT, f"preset {printable(path.name)}")
+    except DataFileError as exc:
+        raise SettingsError(str(exc)) from None
 
 
 def parse_preset_text(text: str, source: str):
@@ -423,7 +437,8 @@ def parse_preset_text(text: str, source: str):
 def mode_unavailable(cell: str, mode: str) -> str | None:
     """The one line saying why a cell cannot be grown in this mode (its cell data says so), or None."""
     reason = load_cell(cell).thesis_unavailable if mode == "thesis" else None
-    return f"the thesis mode is not available for cell {load_cell(cell).name}: {reason}" if reason else None
+    name = printable(load_cell(cell).name)
+    return f"the thesis mode is not available for cell {name}: {reason}" if reason else None
 
 
 def preset_for(cell: str, mode: str, quality: str) -> str:
@@ -436,6 +451,6 @@ def preset_for(cell: str, mode: str, quality: str) -> str:
     name = spelled + ("" if mode == "soap" else f"-{mode}") + ("" if quality == "default" else f"-{quality}")
     by_lower = {p.lower(): p for p in builtin_presets()}
     if name.lower() not in by_lower:
-        raise SettingsError(f"no built-in preset for cell {spelled}, mode {mode}, quality {quality}")
+        raise SettingsError(f"no built-in preset for cell {printable(spelled)}, mode {mode}, quality {quality}")
     return by_lower[name.lower()]
 
