@@ -5,7 +5,6 @@ from its BOUNDS); the translation to a ``Settings`` lives in ``operators/props_s
 fractions of the cell size ``a`` (L/a); the cell size itself is a scene distance.
 """
 
-
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
