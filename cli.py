@@ -290,6 +290,10 @@ def grow(args) -> int:
         except SettingsError as exc:
             print(f"tpms_grower: the render failed: {exc}", file=sys.stderr)
             return EXIT_GROWTH_FAILED
+        except (KeyboardInterrupt, Interrupted) as exc:  # the render is stopped; the outputs stay written
+            signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
+            return _fail(f"interrupted ({signal.Signals(signum).name}) while rendering: {out}/ is written, "
+                         f"no picture", 128 + signum)
         print(f"wrote {written}", file=sys.stderr)
     return 0
 

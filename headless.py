@@ -1,17 +1,26 @@
 """The presentation render from the command line: Blender as a Python module (``bpy``), headless.
 
-``grow … --render FILE.png`` grows as usual, then enables this folder as an extension in a
-temporary Blender user folder and repository (nothing of the user's Blender settings is read or
-written), makes a surface holding the grown state and runs ``tpms.render_presentation`` on it.
+``grow … --render FILE.png`` grows as usual, then renders in a process of its own: it enables this
+folder as an extension in a temporary Blender user folder and repository (nothing of the user's
+Blender settings is read or written), makes a surface holding the grown state and runs
+``tpms.render_presentation`` on it.  Blender renders in C and sees no Python signal until it is done,
+so the render runs in a child the command kills at once when it is interrupted; the child dies with
+the command (Linux: PR_SET_PDEATHSIG).  The state, the Blender folders and the child's answer live in
+one work folder (``tpms-render-…`` in the temporary folder), locked while its command runs: the
+command removes it, and a later render removes one whose command was killed.
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import importlib.util
 import io
+import json
 import os
 import shutil
+import signal
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -24,15 +33,115 @@ def bpy_available() -> bool:
     return importlib.util.find_spec("bpy") is not None
 
 
+WORK_PREFIX = "tpms-render-"
+LOCK = "lock"  # the file a running command holds locked in its work folder
+
+
 def render_grown(sim, path: Path, engine: str, resolution: tuple[int, int], samples: int, display: str,
                  counts: tuple[int, int, int], thickness: float, struts: bool) -> Path:
-    """Render the grown simulation's presentation picture to ``path``; raises SettingsError (one line)."""
-    user = tempfile.mkdtemp(prefix="tpms-blender-user-")
-    os.environ["BLENDER_USER_RESOURCES"] = user  # before bpy is imported: never the user's own settings
+    """Render the grown simulation's presentation picture to ``path`` in a child process; raises
+    SettingsError (one line).  An interruption (KeyboardInterrupt, or the command's own signal
+    exception) kills the child and removes the work folder before it goes on."""
+    import numpy as np
+
+    from .core.model.errors import SettingsError
+    from .core.model.settings import PRESET_SCHEMA_VERSION
+
+    remove_abandoned(Path(tempfile.gettempdir()))
+    work = Path(tempfile.mkdtemp(prefix=WORK_PREFIX))
+    try:
+        with open(work / LOCK, "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)  # held until the work folder goes
+            np.savez(work / "state.npz", **sim.snapshot())
+            (work / "job.json").write_text(json.dumps({
+                "settings": dict(sim.settings.to_json_dict(), schema_version=PRESET_SCHEMA_VERSION),
+                "path": str(path), "engine": engine,
+                "resolution": list(resolution), "samples": samples, "display": display, "counts": list(counts),
+                "thickness": thickness, "struts": struts}))
+            # the child imports this package as this process did: by its name, from the folder above it
+            above = str(Path(__file__).parent.parent)
+            (work / "tmp").mkdir()  # Blender's own temporary folder too: a killed child leaves it here
+            env = dict(os.environ, TMPDIR=str(work / "tmp"), PYTHONPATH=os.pathsep.join(
+                [above] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+            with open(work / "stderr.txt", "wb") as errors:
+                child = subprocess.Popen([sys.executable, "-m", f"{__package__}.headless", str(work)], env=env,
+                                         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=errors,
+                                         preexec_fn=_die_with_parent)
+                try:
+                    code = child.wait()
+                finally:
+                    if child.poll() is None:  # interrupted: the render stops now, not when Blender is done
+                        child.kill()
+                        child.wait()
+            answer = work / "answer.json"
+            if not answer.is_file():  # it crashed: its last words, if any
+                reason = f"signal {signal.Signals(-code).name}" if code < 0 else f"exit {code}"
+                said = (work / "stderr.txt").read_bytes()[-2000:].decode(errors="replace").strip().splitlines()
+                raise SettingsError(f"Blender stopped while rendering ({reason}){': ' + said[-1] if said else ''}")
+            answer = json.loads(answer.read_text())
+            if "error" in answer:
+                raise SettingsError(answer["error"])
+            return Path(answer["written"])
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def remove_abandoned(folder: Path) -> None:
+    """Remove the work folders in ``folder`` whose command no longer holds their lock (it was killed)."""
+    for entry in folder.glob(f"{WORK_PREFIX}*"):
+        lock_path = entry / LOCK
+        if entry.is_symlink() or not entry.is_dir() or not lock_path.is_file():
+            continue  # not one of ours
+        try:
+            with open(lock_path) as lock:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:  # held: its command is running
+            continue
+        shutil.rmtree(entry, ignore_errors=True)
+
+
+def _die_with_parent() -> None:
+    """In the child, before it runs: the kernel kills it when the command dies (even by SIGKILL)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: an interrupted command still kills it itself
+        pass
+
+
+def _render_job(work: Path) -> None:
+    """The child: render the job in ``work`` and write its answer there."""
+    import numpy as np
+
+    from .core.model.errors import SettingsError
+    from .core.model.settings import settings_from_dict
+    from .core.product.simulation import Simulation
+
+    job = json.loads((work / "job.json").read_text())
+    settings = settings_from_dict(job["settings"], "the render's job")
+    with np.load(work / "state.npz") as arrays:
+        sim = Simulation.from_snapshot(settings, {k: arrays[k] for k in arrays.files})
+    try:
+        written = _render_here(sim, Path(job["path"]), job["engine"], tuple(job["resolution"]), job["samples"],
+                               job["display"], tuple(job["counts"]), job["thickness"], job["struts"], work)
+        answer = {"written": str(written)}
+    except SettingsError as exc:
+        answer = {"error": str(exc)}
+    (work / "answer.json").write_text(json.dumps(answer))
+
+
+def _render_here(sim, path: Path, engine: str, resolution: tuple[int, int], samples: int, display: str,
+                 counts: tuple[int, int, int], thickness: float, struts: bool, work: Path) -> Path:
+    """Render in this process (the child), with Blender's folders inside ``work``."""
+    user = work / "blender-user"
+    user.mkdir()
+    os.environ["BLENDER_USER_RESOURCES"] = str(user)  # before bpy is imported: never the user's own settings
     import bpy  # noqa: I001
     import addon_utils
 
-    folder = Path(tempfile.mkdtemp(prefix="tpms-blender-repo-"))
+    folder = work / "blender-repo"
+    folder.mkdir()
     (folder / "tpms_grower").symlink_to(Path(__file__).resolve().parent, target_is_directory=True)
     bpy.ops.wm.read_homefile(use_empty=True)
     prefs = bpy.context.preferences
@@ -73,8 +182,10 @@ def render_grown(sim, path: Path, engine: str, resolution: tuple[int, int], samp
             raise SettingsError(str(exc)) from None
         return Path(written)
     finally:
-        addon_utils.disable(MODULE, default_set=True, handle_error=None)
         # the repository entry stays (removing one crashes bpy 4.2 at exit); it lives in the temporary
-        # user folder, removed with it
-        shutil.rmtree(folder, ignore_errors=True)
-        shutil.rmtree(user, ignore_errors=True)
+        # user folder, removed with the work folder
+        addon_utils.disable(MODULE, default_set=True, handle_error=None)
+
+
+if __name__ == "__main__":
+    _render_job(Path(sys.argv[1]))
