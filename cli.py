@@ -9,7 +9,6 @@ of a log file holding its traceback.  The output folder is the product's alone (
 from __future__ import annotations
 
 import argparse
-import shutil
 import signal
 import sys
 import tempfile
@@ -214,27 +213,27 @@ def resolve_fabrication(args, settings):
 def grow(args) -> int:
     from . import outputs
     from .core.model.errors import SettingsError
+    from .core.product.folders import FolderError, publish
 
     try:
         name, settings = resolve_settings(args)
         fabrication = resolve_fabrication(args, settings)
         mesh_format, meshes = output_options(args, settings, fabrication)
-        render = render_options(args, settings.size)  # before any folder is made
-        out = outputs.target_folder(args.out if args.out is not None else outputs.default_folder(name))
-        partial = outputs.partial_folder(out)
-    except (SettingsError, outputs.OutputError) as exc:
-        raise InputError(str(exc)) from None
-    try:
+        render = render_options(args, settings.size)
         if args.time_limit is not None and not 0 < args.time_limit <= 1e6:  # also NaN
             raise InputError(f"--time-limit must be a number of seconds in (0, 1e6], got {args.time_limit!r}")
-        report, sim = run_growth(name, settings, partial, args.time_limit, fabrication, args.rings, args.hubs,
+        out = outputs.target_folder(args.out if args.out is not None else outputs.default_folder(name))
+        partial = outputs.partial_folder(out)  # the first thing made: every argument is checked
+    except (SettingsError, FolderError) as exc:
+        raise InputError(str(exc)) from None
+    try:
+        report, sim = run_growth(name, settings, partial.output, args.time_limit, fabrication, args.rings, args.hubs,
                                  mesh_format, meshes, (args.lattice,) * 3)
-        outputs.publish(partial, out)
-    except (outputs.OutputError, SettingsError) as exc:  # SettingsError: a coverage no K reaches
+        publish(partial, out)
+    except (FolderError, SettingsError) as exc:  # SettingsError: a coverage no K reaches
         raise InputError(str(exc)) from None
     finally:
-        if partial.exists():
-            shutil.rmtree(partial, ignore_errors=True)
+        partial.remove()
     if report["stopped"]:
         print(f"tpms_grower: the growth stopped: {report['stopped']}; written to {out}/ (converged: false)",
               file=sys.stderr)
@@ -262,6 +261,7 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
     (core.fabrication.FabricationSettings) the patch and the module are written as rationalized,
     with the parts' files beside them.  Returns the report and the Simulation (for a render)."""
     from .core.product import io
+    from .core.product.folders import listing
     from .core.product.simulation import HISTORY_COLUMNS, Simulation
     from .core.model.errors import LimitExceeded, SolverDiverged, TopologyError
     from .core.product.symmetry import welded_topology
@@ -330,7 +330,7 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
         report["converged"] = False
     report.update(
         written_by="tpms_grower",
-        files=sorted(p.name for p in folder.iterdir()) + ["report.json"],
+        files=listing(folder) + ["report.json"],
         stopped=stopped,
         module_triangles=module_figures[3],
         seconds=seconds,

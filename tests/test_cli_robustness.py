@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -108,6 +109,129 @@ def test_concurrent_runs_into_one_folder_both_succeed(tmp_path):
         assert run.returncode == 0, err
     assert json.loads((out / "report.json").read_text())["settings"]["seed"] in (1, 2, 3)
     assert hidden(tmp_path) == []
+
+
+KIT = ("--preset", "P-thesis-draft", "--standard-lengths", "2", "--hubs", "5")
+
+
+def tree(folder: Path) -> dict:
+    """Every file under ``folder`` by its relative path, with its bytes."""
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_the_report_lists_the_files_of_sub_folders(tmp_path):
+    out = tmp_path / "o"
+    assert run_cli(*KIT, "--out", str(out)).returncode == 0
+    listed = json.loads((out / "report.json").read_text())["files"]
+    assert sorted(listed) == sorted(tree(out)) and "hubs/J001.stl" in listed and "hubs" not in listed
+
+
+@pytest.mark.parametrize("intrusion", ["hubs/my_notes.txt", "growth.csv/precious.txt", "hubs/mine/deeper.txt"])
+def test_a_users_file_anywhere_in_an_earlier_output_is_refused_and_kept(tmp_path, intrusion):
+    out = tmp_path / "o"
+    assert run_cli(*KIT, "--out", str(out)).returncode == 0
+    mine = out / intrusion
+    if mine.parent.is_file():  # a listed file replaced by the user's folder
+        mine.parent.unlink()
+    mine.parent.mkdir(parents=True, exist_ok=True)
+    mine.write_text("keep me")
+    before = tree(out)
+    one_line(run_cli(*KIT, "--out", str(out)), 2, "holds files this program did not write")
+    assert tree(out) == before and hidden(tmp_path) == []
+
+
+def test_nothing_is_created_before_every_argument_is_checked(tmp_path):
+    for limit in ("-1", "0", "nan"):
+        one_line(run_cli("--preset", "P-thesis-draft", "--out", "deep/a/b/o", "--time-limit", limit, cwd=tmp_path),
+                 2, "--time-limit must be a number of seconds")
+    assert list(tmp_path.iterdir()) == []
+
+
+# a run that dies (as SIGKILL would: no clean-up) at the k-th rename of a folder beside --out, just before
+# or just after it
+DIE_AT_RENAME = """import os, sys
+parent, k, after = os.path.realpath(sys.argv[1]), int(sys.argv[2]), sys.argv[3] == "after"
+real, count = os.rename, [0]
+def rename(src, dst, **kw):
+    if parent in (os.path.dirname(os.path.realpath(src)), os.path.dirname(os.path.realpath(dst))):
+        count[0] += 1
+        if count[0] == k and not after:
+            os._exit(9)
+        try:
+            return real(src, dst, **kw)
+        finally:
+            if count[0] == k:
+                os._exit(9)
+    return real(src, dst, **kw)
+os.rename = rename
+from tpms_grower.cli import main
+sys.exit(main(sys.argv[4:]))
+"""
+
+
+@pytest.mark.parametrize("when", ["before", "after"])
+def test_a_kill_at_any_rename_of_the_publish_step_loses_no_output(tmp_path, when):
+    out = tmp_path / "o"
+    for k in range(1, 20):
+        for folder in (out, tmp_path / "other"):
+            shutil.rmtree(folder, ignore_errors=True)
+        assert run_cli("--preset", "P-thesis-draft", "--seed", "1", "--out", str(out)).returncode == 0
+        earlier = tree(out)
+        result = subprocess.run([sys.executable, "-c", DIE_AT_RENAME, str(tmp_path), str(k), when, "grow", "--preset",
+                                 "P-thesis-draft", "--seed", "2", "--out", str(out)], capture_output=True, text=True)
+        if result.returncode == 0:  # k is past the last rename
+            assert json.loads((out / "report.json").read_text())["settings"]["seed"] == 2
+            break
+        assert result.returncode == 9, result.stderr
+        # the earlier output is at --out, or the new one is, or the earlier one waits in a hidden folder
+        kept = [tree(p) for p in [out, *tmp_path.glob(".tpms-*/*")] if p.is_dir() and (p / "report.json").exists()]
+        assert earlier in kept
+        # the next run (into another folder beside it) puts one of them back at --out and leaves nothing hidden
+        assert run_cli("--preset", "P-thesis-draft", "--out", str(tmp_path / "other")).returncode == 0
+        seed = json.loads((out / "report.json").read_text())["settings"]["seed"]
+        assert seed in (1, 2) and (seed == 2 or tree(out) == earlier)
+        assert hidden(tmp_path) == []
+    else:
+        raise AssertionError("the run never finished")
+    assert k > 2  # publishing over an earlier output took more than one rename: each was a place to die
+
+
+HOLD_LOCK = """import fcntl, sys
+lock = open(sys.argv[1], "r+")
+fcntl.flock(lock, fcntl.LOCK_EX)
+print("locked", flush=True)
+sys.stdin.read()
+"""
+
+
+def temporary_folder(parent: Path, name: str) -> Path:
+    """A writer's temporary folder as a run leaves it: its lock file and an output being written."""
+    folder = parent / name
+    (folder / "output").mkdir(parents=True)
+    (folder / "output" / "growth.csv").write_text("being written\n")
+    (folder / "lock").write_text(json.dumps({"target": "o", "manifest": "report.json"}))  # where it goes back
+    return folder
+
+
+@pytest.mark.parametrize("name", [".tpms-partial-999999999-abc", f".tpms-partial-{os.getpid()}-abc",
+                                  ".tpms-old-999999999-abc"])
+def test_a_temporary_folder_is_swept_exactly_when_its_lock_is_free(tmp_path, name):
+    folder = temporary_folder(tmp_path, name)
+    holder = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, str(folder / "lock")], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline() == "locked\n"
+        # a live writer's folder, whatever its name says of a pid, is left alone (and not put in place)
+        assert run_cli("--preset", "P-thesis-draft", "--out", str(tmp_path / "p")).returncode == 0
+        assert (folder / "output" / "growth.csv").read_text() == "being written\n"
+        assert not (tmp_path / "o").exists()
+    finally:
+        holder.communicate("")
+    # its writer gone, the next run sweeps it (an earlier output: it goes back to the folder it came from)
+    assert run_cli("--preset", "P-thesis-draft", "--out", str(tmp_path / "p")).returncode == 0
+    assert hidden(tmp_path) == []
+    if name.startswith(".tpms-old-"):
+        assert (tmp_path / "o" / "growth.csv").read_text() == "being written\n"
 
 
 # --- 6, 9: signals, killed runs and failing writes ---------------------------------------------------------
