@@ -1,5 +1,5 @@
 """Parts in Blender: ``tpms.rationalize`` (standard strut lengths on the surface), ``tpms.export_parts``
-(the cut list's files into a folder) and ``tpms.bake_parts`` (the struts as tubes, one material per
+(the cut list's files as a folder of their own, written whole as the CLI's output is) and ``tpms.bake_parts`` (the struts as tubes, one material per
 class).
 
 The kit is made by ``core.product.fabrication.make_kit`` from the surface's exact stored state, held
@@ -11,9 +11,6 @@ tubes.
 
 from __future__ import annotations
 
-import json
-import shutil
-import tempfile
 from pathlib import Path
 
 import bpy
@@ -22,7 +19,8 @@ from bpy.props import FloatProperty, IntProperty, StringProperty
 
 from ..core.model.errors import GROWTH_ERRORS, SettingsError
 from ..core.product.fabrication import FabricationSettings, make_kit
-from ..core.product.fabrication.export import SPECIAL, class_names, strut_table, write_parts
+from ..core.product.fabrication.export import SPECIAL, class_names, export_kit, strut_table
+from ..core.product.folders import FolderError
 from ..core.product.reference import fine_reference
 from ..core.product.structure import triangle_mesh
 from . import cache, registry
@@ -30,7 +28,6 @@ from .bake import face_cap, plain_mesh
 from .props_settings import settings_from_props
 from .surface import SurfaceOperator, active_surface
 
-MANIFEST = "tpms_parts.json"  # lists the files an export wrote: only those are ever replaced
 TUBE_SIDES = 6
 CLASS_COLOURS = [(0.85, 0.2, 0.2), (0.2, 0.4, 0.85), (0.2, 0.7, 0.25), (0.8, 0.4, 0.8), (0.95, 0.6, 0.1),
                  (0.1, 0.7, 0.7), (0.6, 0.4, 0.2), (0.5, 0.5, 0.5)]
@@ -109,7 +106,7 @@ class TPMS_OT_rationalize(SurfaceOperator, bpy.types.Operator):
 
 
 class TPMS_OT_export_parts(SurfaceOperator, bpy.types.Operator):
-    """Write the rationalized module and its cut list (module.obj, cutlist.csv, cutlist_summary.csv, joints.csv, cutlist.svg) into a folder"""
+    """Write the rationalized module and its cut list (module.obj, cutlist.csv, cutlist_summary.csv, joints.csv, cutlist.svg) as a folder of its own: an empty one, or an earlier export's, which it replaces whole"""
 
     bl_idname = "tpms.export_parts"
     bl_label = "Export Parts"
@@ -139,47 +136,16 @@ class TPMS_OT_export_parts(SurfaceOperator, bpy.types.Operator):
                 ring_set = make_rings(kit)
             if not 0 <= self.hub_diameter <= kit.size:
                 raise SettingsError(f"the hubs' strut diameter must be in [0, {kit.size:g}] (0: no hubs), got {self.hub_diameter!r}")
-            written = export_into(kit, folder, f"TPMS Grower, surface {obj.name}, cube edge {kit.size:g}; Z up",
-                                  ring_set, self.hub_diameter or None)
-        except GROWTH_ERRORS as exc:
+            written = export_kit(kit, folder, f"TPMS Grower, surface {obj.name}, cube edge {kit.size:g}; Z up",
+                                 ring_set, self.hub_diameter or None)
+        except OSError as exc:  # a write that failed: the earlier kit is as it was
+            return self.refuse(FolderError(f"cannot write to {folder}: {exc.strerror or exc}"), obj)
+        except (FolderError, *GROWTH_ERRORS) as exc:
             return self.refuse(exc, obj)
         if message:
             self.report({'WARNING'}, message)
         self.report({'INFO'}, f"wrote {', '.join(written)} into {folder}")
         return {'FINISHED'}
-
-
-def export_into(kit, folder: Path, header: str, rings=None, hub_diameter=None) -> list[str]:
-    """The kit's files into ``folder``: written beside it first, then moved in; a file of the same
-    name that an earlier export did not write (it is not in the folder's manifest) is never
-    replaced: then nothing is written."""
-    manifest = folder / MANIFEST
-    ours = set()
-    if manifest.is_file():
-        try:
-            ours = set(json.loads(manifest.read_text()).get("files", []))
-        except (OSError, ValueError):
-            ours = set()
-    try:
-        tmp = Path(tempfile.mkdtemp(prefix=".tpms_parts.", dir=folder))
-    except OSError as exc:
-        raise SettingsError(f"cannot write to {folder}: {exc.strerror or exc}") from None
-    try:
-        written = write_parts(kit, tmp, header, rings, hub_diameter)
-        clash = [name for name in written if (folder / name).exists() and name not in ours]
-        if clash:
-            raise SettingsError(f"{folder / clash[0]} exists and was not written by an export of parts: "
-                                f"choose another folder")
-        (tmp / MANIFEST).write_text(json.dumps({"files": sorted(set(written) | ours)}) + "\n")
-        for name in written + [MANIFEST]:
-            if (folder / name).is_dir() and not (folder / name).is_symlink():  # an earlier export's hubs/
-                shutil.rmtree(folder / name)
-            (tmp / name).replace(folder / name)
-    except OSError as exc:
-        raise SettingsError(f"cannot write to {folder}: {exc.strerror or exc}") from None
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return written
 
 
 def strut_tubes(vertices: np.ndarray, edges: np.ndarray, radius: float, sides: int = TUBE_SIDES):

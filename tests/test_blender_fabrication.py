@@ -1,6 +1,9 @@
 """Parts in Blender: tpms.rationalize, tpms.export_parts, tpms.bake_parts and the Fabrication panel."""
 
 import csv
+import errno
+import json
+import os
 
 import bpy  # noqa: I001 -- bpy first: it puts Blender's own modules on the path
 import numpy as np
@@ -18,6 +21,11 @@ def built_surface():
     assert bpy.ops.tpms.grow(steps=400) == {'FINISHED'}
     assert ext("operators.registry").cached(obj).finished
     return obj
+
+
+def tree(folder):
+    """Every file under ``folder`` by its relative path, with its bytes."""
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 def labels(folder):
@@ -94,12 +102,63 @@ def test_export_never_replaces_a_file_it_did_not_write(scene, tmp_path):
     (tmp_path / "cutlist.csv").write_text("someone else's\n")
     with pytest.raises(RuntimeError) as info:
         bpy.ops.tpms.export_parts(directory=str(tmp_path))
-    assert "exists and was not written by an export of parts" in str(info.value)
+    assert "holds files this program did not write" in str(info.value)
     assert (tmp_path / "cutlist.csv").read_text() == "someone else's\n"
     assert [p.name for p in tmp_path.iterdir()] == ["cutlist.csv"]
     with pytest.raises(RuntimeError) as info:
         bpy.ops.tpms.export_parts(directory=str(tmp_path / "missing"))
     assert "does not exist" in str(info.value)
+
+
+def test_an_export_replaces_the_earlier_kit_whole(scene, tmp_path):
+    built_surface()
+    kit = tmp_path / "kit"
+    kit.mkdir()
+    assert bpy.ops.tpms.export_parts(directory=str(kit), rings=True, hub_diameter=0.01) == {'FINISHED'}
+    assert {"rings.csv", "ring_pairs.csv", "hubs/J001.stl"} <= set(tree(kit))
+    assert bpy.ops.tpms.export_parts(directory=str(kit)) == {'FINISHED'}
+    assert {p.name for p in kit.iterdir()} == FILES  # none of the first kit's rings or hubs
+    manifest = json.loads((kit / "tpms_parts.json").read_text())
+    assert manifest["written_by"] == "tpms_grower" and manifest["files"] == sorted(tree(kit))
+    assert [p.name for p in tmp_path.iterdir()] == ["kit"]
+
+
+def test_export_never_removes_a_users_file_in_the_kit(scene, tmp_path):
+    built_surface()
+    assert bpy.ops.tpms.export_parts(directory=str(tmp_path), hub_diameter=0.01) == {'FINISHED'}
+    (tmp_path / "hubs" / "my_notes.txt").write_text("mine")
+    before = tree(tmp_path)
+    with pytest.raises(RuntimeError) as info:
+        bpy.ops.tpms.export_parts(directory=str(tmp_path))
+    assert "holds files this program did not write" in str(info.value)
+    assert tree(tmp_path) == before
+
+
+def test_a_move_into_the_kit_that_fails_leaves_the_earlier_kit_whole(scene, tmp_path, monkeypatch):
+    obj = built_surface()
+    kit = tmp_path / "kit"
+    kit.mkdir()
+    assert bpy.ops.tpms.export_parts(directory=str(kit), rings=True, hub_diameter=0.01) == {'FINISHED'}
+    before = tree(kit)
+    moves = []
+
+    def failing(real):
+        def move(src, dst, **kw):  # the second move of a folder or file into the kit fails
+            if os.path.realpath(dst) == str(kit) or os.path.realpath(dst).startswith(f"{kit}/"):
+                moves.append(dst)
+                if len(moves) == 2:
+                    raise OSError(errno.EIO, "Input/output error", str(dst))
+            return real(src, dst, **kw)
+        return move
+
+    obj.name = "TPMS renamed"  # every file's header names the surface: each file of the new kit differs
+    monkeypatch.setattr(os, "rename", failing(os.rename))
+    monkeypatch.setattr(os, "replace", failing(os.replace))
+    with pytest.raises(RuntimeError) as info:
+        bpy.ops.tpms.export_parts(directory=str(kit), hub_diameter=0.02)
+    monkeypatch.undo()
+    assert "Input/output error" in str(info.value) and len(str(info.value).strip().splitlines()) == 1
+    assert tree(kit) == before and [p.name for p in tmp_path.iterdir()] == ["kit"]
 
 
 def test_bake_makes_tubes_with_one_material_per_class(scene):

@@ -1,5 +1,7 @@
 """The kit's files: module.obj (as rationalized; its edges are the struts), cutlist.csv,
-cutlist_summary.csv, joints.csv, cutlist.svg (an assembly sheet) and, when asked, rings.csv.
+cutlist_summary.csv, joints.csv, cutlist.svg (an assembly sheet) and, when asked, rings.csv,
+ring_pairs.csv and hubs/.  ``write_parts`` writes them into a folder being written (the CLI's
+output); ``export_kit`` makes them a folder of their own, written whole like the CLI's output.
 
 Lengths are written with 12 significant digits, computed from the module's vertices as module.obj
 writes them (%.17g), so the cut list's actual lengths are the OBJ's edge lengths.
@@ -11,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import io
+from .. import folders, io
 from .rings import RingSet, pair_states
 
 # a label s<spring>.g<copy>.m<module> names the patch spring, the symmetry copy and the lattice module
@@ -19,6 +21,7 @@ CUTLIST_COLUMNS = ("label", "class", "nominal_length", "actual_length", "deviati
 SUMMARY_COLUMNS = ("class", "count", "nominal_length", "total_length", "worst_deviation", "shortest", "longest")
 JOINT_COLUMNS = ("label", "type", "valence", "position", "directions")
 SPECIAL = "special"
+MANIFEST = "tpms_parts.json"  # a kit's own folder: lists every file in it (core/product/folders.py)
 
 
 def class_names(k: int) -> list[str]:
@@ -69,6 +72,23 @@ def write_parts(kit, folder: Path, header: str, rings=None, hub_diameter: float 
         write_hubs(kit, folder / "hubs", hub_diameter)
         written.append("hubs")
     return written
+
+
+def export_kit(kit, folder: Path, header: str, rings=None, hub_diameter: float | None = None) -> list[str]:
+    """The kit as a folder of its own: ``folder`` must be absent, empty or an earlier kit (its
+    tpms_parts.json lists every file in it), else FolderError before anything is written.  The kit is
+    written beside it and renamed into place whole (folders.publish), so the folder holds the earlier
+    kit or the new one, never a mix, and a failure leaves the earlier one as it was.  Returns the names
+    written at the top of the folder."""
+    folder = folders.check_target(Path(folder), MANIFEST)
+    written = folders.staging(folder, MANIFEST)
+    try:
+        names = write_parts(kit, written.output, header, rings, hub_diameter)
+        io.write_json(written.output / MANIFEST, folders.manifest_record(folders.listing(written.output) + [MANIFEST]))
+        folders.publish(written, folder)
+    finally:
+        written.remove()
+    return names + [MANIFEST]
 
 
 def write_hubs(kit, folder: Path, diameter: float) -> None:
