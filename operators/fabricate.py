@@ -1,6 +1,6 @@
 """Parts in Blender: ``tpms.rationalize`` (standard strut lengths on the surface), ``tpms.export_parts``
-(the cut list's files as a folder of their own, written whole as the CLI's output is) and ``tpms.bake_parts`` (the struts as tubes, one material per
-class).
+(the cut list's files as a folder of their own, written whole as the CLI's output is) and
+``tpms.bake_parts`` (the struts as tubes, one material per class).
 
 The kit is made by ``core.product.fabrication.make_kit`` from the surface's exact stored state, held
 on the cell's fine reference surface (``core.product.reference.fine_reference``), so it is the
