@@ -11,6 +11,7 @@ tubes.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import bpy
@@ -125,7 +126,7 @@ class TPMS_OT_export_parts(SurfaceOperator, bpy.types.Operator):
     def execute(self, context):
         obj = active_surface(context)
         try:
-            folder = Path(bpy.path.abspath(self.directory)) if self.directory else None
+            folder = Path(os.path.abspath(bpy.path.abspath(self.directory))) if self.directory else None
             if folder is None or not folder.is_dir():
                 raise SettingsError(f"the folder {self.directory!r} does not exist")
             kit, message = surface_kit(obj)

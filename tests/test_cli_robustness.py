@@ -119,11 +119,14 @@ def tree(folder: Path) -> dict:
     return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
-def test_the_report_lists_the_files_of_sub_folders(tmp_path):
+def test_the_report_lists_the_files_of_sub_folders_and_a_new_kit_replaces_the_old_whole(tmp_path):
     out = tmp_path / "o"
-    assert run_cli(*KIT, "--out", str(out)).returncode == 0
+    assert run_cli(*KIT, "--rings", "--out", str(out)).returncode == 0
     listed = json.loads((out / "report.json").read_text())["files"]
     assert sorted(listed) == sorted(tree(out)) and "hubs/J001.stl" in listed and "hubs" not in listed
+    assert run_cli(*KIT[:-2], "--out", str(out)).returncode == 0  # no rings, no hubs
+    listed = json.loads((out / "report.json").read_text())["files"]
+    assert sorted(listed) == sorted(tree(out)) and not {"rings.csv", "ring_pairs.csv", "hubs"} & set(os.listdir(out))
 
 
 @pytest.mark.parametrize("intrusion", ["hubs/my_notes.txt", "growth.csv/precious.txt", "hubs/mine/deeper.txt"])
@@ -266,6 +269,19 @@ def test_the_folder_of_a_killed_run_is_removed_by_the_next_run(tmp_path):
     assert hidden(tmp_path), "the killed run left its partial folder"
     assert run_cli("--preset", "P-thesis-draft", "--out", str(tmp_path / "o")).returncode == 0
     assert hidden(tmp_path) == [] and (tmp_path / "o" / "report.json").exists()
+
+
+def test_a_failing_write_leaves_the_earlier_output_whole(tmp_path):
+    out = tmp_path / "o"
+    assert run_cli(*KIT, "--out", str(out)).returncode == 0
+    before = tree(out)
+    script = "import resource; resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000))"
+    result = subprocess.run(
+        [sys.executable, "-c", f"{script}; import sys; from tpms_grower.cli import main; "
+                               f"sys.exit(main(['grow', *{list(KIT)!r}, '--seed', '2', '--out', {str(out)!r}]))"],
+        capture_output=True, text=True)
+    one_line(result, 1, "cannot write the output")
+    assert tree(out) == before and hidden(tmp_path) == []
 
 
 def test_a_failing_write_is_one_line_and_leaves_nothing(tmp_path):

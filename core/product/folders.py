@@ -22,6 +22,7 @@ import fcntl
 import json
 import os
 import shutil
+import stat
 import tempfile
 from pathlib import Path
 
@@ -58,16 +59,13 @@ def is_product_folder(folder: Path, manifest: str) -> bool:
     folder as the start of one): a folder holding anything else, a link, or a folder where a listed
     file was, is not the product's."""
     try:
-        path = folder / manifest
-        if path.stat().st_size > MANIFEST_LIMIT:
-            return False
-        data = json.loads(path.read_text())
+        data = json.loads(_read_regular(folder / manifest, MANIFEST_LIMIT))
         if data.get("written_by") != PRODUCT or not all(isinstance(name, str) for name in data["files"]):
             return False
         files = set(data["files"])
     except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError):
         return False
-    folders = {parent.as_posix() for name in files for parent in Path(name).parents} - {"."}
+    sub_folders = {parent.as_posix() for name in files for parent in Path(name).parents} - {"."}
     pending = [(folder, "")]
     while pending:
         here, prefix = pending.pop()
@@ -77,11 +75,26 @@ def is_product_folder(folder: Path, manifest: str) -> bool:
             return False
         for entry in entries:
             name = prefix + entry.name
-            if entry.is_dir(follow_symlinks=False) and name in folders:
+            if entry.is_dir(follow_symlinks=False) and name in sub_folders:
                 pending.append((Path(entry.path), name + "/"))
             elif not (entry.is_file(follow_symlinks=False) and name in files):
                 return False
     return True
+
+
+def _read_regular(path: Path, limit: int) -> bytes:
+    """A regular file's bytes (not through a link; a FIFO or a device is refused, never waited on),
+    when at most ``limit`` of them; ValueError otherwise."""
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise ValueError(f"{path} is not a regular file")
+        data = os.read(fd, limit + 1)
+    finally:
+        os.close(fd)
+    if len(data) > limit:
+        raise ValueError(f"{path} is larger than {limit} bytes")
+    return data
 
 
 def check_target(target: Path, manifest: str) -> Path:
@@ -177,37 +190,56 @@ def _put_back(output: Path, target: Path, manifest: str) -> bool:
 
 def sweep(parent: Path) -> None:
     """Deal with the temporary folders in ``parent`` whose writers are gone (whose lock this process can
-    take): an earlier output goes back to its place (``Staging.settle``), anything else is removed.  A
-    folder without a lock file is removed only when empty (its writer was killed before making one)."""
+    take): an earlier output goes back to its place (as ``Staging.settle``), anything else is removed.
+    A folder without a lock file is removed only when empty (its writer was killed before making one)."""
     for entry in os.scandir(parent):
         if not entry.name.startswith((PARTIAL, OLD)) or not entry.is_dir(follow_symlinks=False):
             continue
         path = Path(entry.path)
-        try:
-            fd = os.open(path / LOCK, os.O_RDWR | os.O_NOFOLLOW)
-        except FileNotFoundError:
-            try:
-                os.rmdir(path)
-            except OSError:
-                pass
-            continue
-        except OSError:  # not ours to open: not ours to judge
+        fd = _abandoned_lock(path)
+        if fd is None:
             continue
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:  # its writer lives
+            if not entry.name.startswith(OLD) or _put_back_recorded(fd, path / OUTPUT, parent):
+                _remove(path)
+        finally:
             os.close(fd)
-            continue
-        gone = True
-        if entry.name.startswith(OLD):
-            try:
-                record = json.loads(os.read(fd, LOCK_LIMIT) or b"{}")
-                gone = _put_back(path / OUTPUT, parent / record["target"], record["manifest"])
-            except (OSError, ValueError, KeyError, TypeError):
-                gone = not (path / OUTPUT).exists()  # an earlier output that names no place is kept
-        if gone:
-            _remove(path)
-        os.close(fd)
+
+
+def _abandoned_lock(path: Path) -> int | None:
+    """The lock file of the temporary folder ``path``, locked by us, when its writer is gone; None while
+    its writer lives, or when the lock cannot be judged (then the folder stays)."""
+    try:
+        fd = os.open(path / LOCK, os.O_RDWR | os.O_NOFOLLOW | os.O_NONBLOCK)
+    except FileNotFoundError:
+        try:
+            os.rmdir(path)  # only when empty
+        except OSError:
+            pass
+        return None
+    except OSError:  # not ours to open: not ours to judge
+        return None
+    try:
+        if stat.S_ISREG(os.fstat(fd).st_mode):
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return fd
+    except OSError:  # its writer holds the lock
+        pass
+    os.close(fd)
+    return None
+
+
+def _put_back_recorded(fd: int, output: Path, parent: Path) -> bool:
+    """``_put_back`` of an earlier output to the place its lock file names; an output that names none
+    is kept (False)."""
+    try:
+        record = json.loads(os.read(fd, LOCK_LIMIT) or b"{}")
+        target = record["target"]
+        if not isinstance(target, str) or "/" in target or target in ("", ".", ".."):
+            raise ValueError(f"no folder's name: {target!r}")
+        return _put_back(output, parent / target, record["manifest"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return not output.exists()
 
 
 def staging(target: Path, manifest: str) -> Staging:
