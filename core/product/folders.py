@@ -192,7 +192,7 @@ def sweep(parent: Path) -> None:
     """Deal with the temporary folders in ``parent`` whose writers are gone (whose lock this process can
     take): an earlier output goes back to its place (as ``Staging.settle``), anything else is removed.
     A folder without a lock file is removed only when empty (its writer was killed before making one)."""
-    for entry in os.scandir(parent):
+    for entry in list(os.scandir(parent)):
         if not entry.name.startswith((PARTIAL, OLD)) or not entry.is_dir(follow_symlinks=False):
             continue
         path = Path(entry.path)
