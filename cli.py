@@ -261,7 +261,7 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
     (core.fabrication.FabricationSettings) the patch and the module are written as rationalized,
     with the parts' files beside them.  Returns the report and the Simulation (for a render)."""
     from .core.product import io
-    from .core.product.folders import listing
+    from .core.product.folders import listing, manifest_record
     from .core.product.simulation import HISTORY_COLUMNS, Simulation
     from .core.model.errors import LimitExceeded, SolverDiverged, TopologyError
     from .core.product.symmetry import welded_topology
@@ -329,8 +329,7 @@ def run_growth(preset_name: str, settings, folder: Path, time_limit: float | Non
     if stopped:
         report["converged"] = False
     report.update(
-        written_by="tpms_grower",
-        files=listing(folder) + ["report.json"],
+        **manifest_record(listing(folder) + ["report.json"]),  # what makes the folder the product's (folders.py)
         stopped=stopped,
         module_triangles=module_figures[3],
         seconds=seconds,
