@@ -18,13 +18,18 @@ the product is in its place.
 from __future__ import annotations
 
 import errno
-import fcntl
 import json
 import os
 import shutil
 import stat
 import tempfile
 from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:  # Windows: a lock on the file's first byte instead
+    fcntl = None
+    import msvcrt
 
 PRODUCT = "tpms_grower"
 PARTIAL = ".tpms-partial-"  # folders being written
@@ -34,6 +39,7 @@ OUTPUT = "output"  # in a temporary folder: the folder being written, or the ear
 DISCARDED = "discarded"  # in a temporary folder: an output being removed (never put back)
 MANIFEST_LIMIT = 10_000_000  # bytes: a larger manifest is not one of ours
 LOCK_LIMIT = 4096  # bytes: a lock file's record of its target
+NO_WAIT = getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)  # opening: no link, no FIFO waited on
 
 
 class FolderError(Exception):
@@ -85,7 +91,7 @@ def is_product_folder(folder: Path, manifest: str) -> bool:
 def _read_regular(path: Path, limit: int) -> bytes:
     """A regular file's bytes (not through a link; a FIFO or a device is refused, never waited on),
     when at most ``limit`` of them; ValueError otherwise."""
-    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    fd = os.open(path, os.O_RDONLY | NO_WAIT)
     try:
         if not stat.S_ISREG(os.fstat(fd).st_mode):
             raise ValueError(f"{path} is not a regular file")
@@ -127,12 +133,8 @@ class Staging:
                 self.fd = os.open(self.path / LOCK, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o600)
             except FileNotFoundError:  # swept while still empty
                 continue
-            try:
-                fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:  # a sweeper took it between the open and the lock: it removes the folder
-                os.close(self.fd)
-                continue
-            if os.fstat(self.fd).st_nlink == 0:  # a sweeper took it and removed the folder before our lock
+            # a sweeper that took the lock between the open and ours removes the folder (or has removed it)
+            if not _locked(self.fd) or os.fstat(self.fd).st_nlink == 0:
                 os.close(self.fd)
                 continue
             os.write(self.fd, json.dumps({"target": target.name, "manifest": manifest}).encode())
@@ -146,9 +148,11 @@ class Staging:
         return self.path / OUTPUT
 
     def remove(self) -> None:
-        """Delete the folder and whatever is in it, then unlock."""
-        _remove(self.path)
+        """Delete the folder and whatever is in it, unlocking before the lock file goes (an open file
+        cannot be deleted on Windows)."""
+        _remove_output(self.path)
         self.release()
+        shutil.rmtree(self.path, ignore_errors=True)
 
     def release(self) -> None:
         """Unlock, keeping the folder (for the next run's sweep)."""
@@ -165,15 +169,14 @@ class Staging:
             self.release()
 
 
-def _remove(path: Path) -> None:
-    """Remove a temporary folder, its output first (renamed, so that a removal cut short is never put
-    back) and its lock last (so that one cut short is still swept)."""
+def _remove_output(path: Path) -> None:
+    """Remove a temporary folder's output (renamed first, so that a removal cut short is never put
+    back), keeping its lock file (so that a folder whose removal was cut short is still swept)."""
     try:
         os.rename(path / OUTPUT, path / DISCARDED)
     except OSError:
         pass
     shutil.rmtree(path / DISCARDED, ignore_errors=True)
-    shutil.rmtree(path, ignore_errors=True)
 
 
 def _put_back(output: Path, target: Path, manifest: str) -> bool:
@@ -199,18 +202,19 @@ def sweep(parent: Path) -> None:
         fd = _abandoned_lock(path)
         if fd is None:
             continue
-        try:
-            if not entry.name.startswith(OLD) or _put_back_recorded(fd, path / OUTPUT, parent):
-                _remove(path)
-        finally:
-            os.close(fd)
+        gone = not entry.name.startswith(OLD) or _put_back_recorded(fd, path / OUTPUT, parent)
+        if gone:
+            _remove_output(path)
+        os.close(fd)
+        if gone:
+            shutil.rmtree(path, ignore_errors=True)
 
 
 def _abandoned_lock(path: Path) -> int | None:
     """The lock file of the temporary folder ``path``, locked by us, when its writer is gone; None while
     its writer lives, or when the lock cannot be judged (then the folder stays)."""
     try:
-        fd = os.open(path / LOCK, os.O_RDWR | os.O_NOFOLLOW | os.O_NONBLOCK)
+        fd = os.open(path / LOCK, os.O_RDWR | NO_WAIT)
     except FileNotFoundError:
         try:
             os.rmdir(path)  # only when empty
@@ -219,14 +223,22 @@ def _abandoned_lock(path: Path) -> int | None:
         return None
     except OSError:  # not ours to open: not ours to judge
         return None
-    try:
-        if stat.S_ISREG(os.fstat(fd).st_mode):
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            return fd
-    except OSError:  # its writer holds the lock
-        pass
+    if stat.S_ISREG(os.fstat(fd).st_mode) and _locked(fd):
+        return fd
     os.close(fd)
     return None
+
+
+def _locked(fd: int) -> bool:
+    """Take the exclusive lock of the file ``fd`` without waiting; False when another holds it."""
+    try:
+        if fcntl is not None:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        else:
+            msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+        return True
+    except OSError:
+        return False
 
 
 def _put_back_recorded(fd: int, output: Path, parent: Path) -> bool:
@@ -261,6 +273,12 @@ def publish(written: Staging, target: Path) -> None:
     for _ in range(100):
         if _renamed(written.output, target):
             return
+        if target.is_dir() and not any(target.iterdir()):  # Windows renames onto no folder, even an empty one
+            try:
+                os.rmdir(target)
+            except OSError:
+                pass
+            continue
         if not is_product_folder(target, written.manifest):
             raise FolderError(f"the folder {target} was given files this program did not write meanwhile: "
                               f"nothing written")
