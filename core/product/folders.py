@@ -8,7 +8,7 @@ names (``is_product_folder``), so nothing else is ever deleted, at any depth.
 A new folder is written into a temporary folder beside it (``Staging``: ``.tpms-partial-<pid>-…``,
 holding ``lock`` and ``output``) and renamed into place (``publish``); an earlier one is first
 moved aside into ``.tpms-old-<pid>-…/output``.  Each temporary folder's writer holds an exclusive
-``flock`` on its ``lock`` while it lives, so a run sweeping the folders beside it (``sweep``) knows a
+lock (``flock``; ``msvcrt.locking`` on Windows) on its ``lock`` file while it lives, so a run sweeping the folders beside it (``sweep``) knows a
 folder is abandoned exactly when it can take that lock itself: a pid would say nothing across
 containers or machines sharing a file system.  An abandoned earlier output goes back where it came
 from (the lock file names it) when that place is empty; it is removed only when another folder of
