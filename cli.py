@@ -9,7 +9,6 @@ of a log file holding its traceback.  The output folder is the product's alone (
 from __future__ import annotations
 
 import argparse
-import shutil
 import signal
 import sys
 import tempfile
@@ -253,6 +252,7 @@ def grow(args) -> int:
     from . import outputs
     from .core.model.deadline import Deadline
     from .core.model.errors import CellError, SettingsError
+    from .core.product.folders import FolderError, publish
 
     # --time-limit covers the whole command (checked below); the phases after the growth are said as they start
     deadline = Deadline(args.time_limit, announce=lambda doing: print(f"parts: {doing}", file=sys.stderr))
@@ -260,23 +260,22 @@ def grow(args) -> int:
         name, settings = resolve_settings(args)
         fabrication = resolve_fabrication(args, settings)
         mesh_format, meshes = output_options(args, settings, fabrication)
-        render = render_options(args, settings.size)  # before any folder is made
-        out = outputs.target_folder(args.out if args.out is not None else outputs.default_folder(name))
-        check_budget(settings, fabrication, mesh_format, meshes, (args.lattice,) * 3, render, out)
-        partial = outputs.partial_folder(out)
-    except (SettingsError, CellError, outputs.OutputError) as exc:
-        raise InputError(str(exc)) from None
-    try:
+        render = render_options(args, settings.size)
         if args.time_limit is not None and not 0 < args.time_limit <= 1e6:  # also NaN
             raise InputError(f"--time-limit must be a number of seconds in (0, 1e6], got {args.time_limit!r}")
-        report, sim = run_growth(name, settings, partial, deadline, fabrication, args.rings, args.hubs,
+        out = outputs.target_folder(args.out if args.out is not None else outputs.default_folder(name))
+        check_budget(settings, fabrication, mesh_format, meshes, (args.lattice,) * 3, render, out)
+        partial = outputs.partial_folder(out)  # the first thing made: every argument is checked
+    except (SettingsError, CellError, FolderError) as exc:
+        raise InputError(str(exc)) from None
+    try:
+        report, sim = run_growth(name, settings, partial.output, deadline, fabrication, args.rings, args.hubs,
                                  mesh_format, meshes, (args.lattice,) * 3)
-        outputs.publish(partial, out)
-    except (outputs.OutputError, SettingsError, CellError) as exc:  # a coverage no K reaches, a seed no disk
+        publish(partial, out)
+    except (FolderError, SettingsError, CellError) as exc:  # a coverage no K reaches, a seed no disk
         raise InputError(str(exc)) from None
     finally:
-        if partial.exists():
-            shutil.rmtree(partial, ignore_errors=True)
+        partial.remove()
     if report["stopped"]:
         print(f"tpms_grower: stopped: {report['stopped']}; written to {out}/ (converged: {str(report['converged']).lower()})",
               file=sys.stderr)
@@ -311,6 +310,7 @@ def run_growth(preset_name: str, settings, folder: Path, deadline=None, fabricat
     and the Simulation (for a render)."""
     from .core.model.deadline import UNLIMITED
     from .core.product import io
+    from .core.product.folders import listing, manifest_record
     from .core.product.simulation import HISTORY_COLUMNS, Simulation
     from .core.model.errors import LimitExceeded, SolverDiverged, TopologyError
     from .core.product.symmetry import welded_topology
@@ -384,8 +384,7 @@ def run_growth(preset_name: str, settings, folder: Path, deadline=None, fabricat
     if stopped:
         report["converged"] = False
     report.update(
-        written_by="tpms_grower",
-        files=sorted(p.name for p in folder.iterdir()) + ["report.json"],
+        **manifest_record(listing(folder) + ["report.json"]),  # what makes the folder the product's (folders.py)
         stopped=stopped or unmade,
         module_triangles=module_figures[3],
         seconds=seconds,
