@@ -1,13 +1,16 @@
 import subprocess
 import sys
+import time
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from tpms_grower.core.model.settings import load_preset
-from tpms_grower.core.model.errors import SolverDiverged
-from tpms_grower.core.product.simulation import Simulation
+from tpms_grower.core.model.cells import FACE, FREE, SEGMENT
+from tpms_grower.core.model.errors import SnapshotError, SolverDiverged
+from tpms_grower.core.product.simulation import (HISTORY_COLUMNS, MAX_HISTORY_ROWS, Simulation, check_snapshot,
+                                                 check_snapshot_sizes)
 
 
 def test_snapshot_resumes_bit_identically(thesis_settings):
@@ -106,3 +109,92 @@ def test_a_snapshot_saved_at_the_cells_size_resumes_in_units_of_a(thesis_setting
     bad["units_of_a"] = np.array([650.0])
     with pytest.raises(Exception, match="units_of_a"):
         Simulation.from_snapshot(settings, bad)
+
+
+# --- a damaged snapshot is refused in one line before any of it is applied ---------------------------------
+def level_four_of_six(thesis_settings) -> Simulation:
+    sim = Simulation(thesis_settings)
+    sim.step(437)
+    assert (sim.level, len(sim.lengths)) == (3, 6)
+    return sim
+
+
+def bit_beyond_the_cell(arrays, sim):
+    face = int(np.flatnonzero(arrays["kind"] == FACE)[0])
+    arrays["on_faces"][face] = 1 << 30  # the cell has no face 30
+
+
+def another_face_bit(arrays, sim):
+    face = int(np.flatnonzero(arrays["kind"] == FACE)[0])
+    arrays["on_faces"][face] = 1 << ((int(arrays["constraint"][face]) + 1) % sim.cell.face_count)
+
+
+def segment_bit_beyond_the_cell(arrays, sim):
+    arrays["on_segments"][int(np.flatnonzero(arrays["kind"] == SEGMENT)[0])] |= 1 << len(sim.cell.segment_names)
+
+
+def free_particle_on_a_face(arrays, sim):
+    arrays["on_faces"][int(np.flatnonzero(arrays["kind"] == FREE)[0])] = 1
+
+
+def last_level_counters(arrays, sim):
+    arrays["counters"] = np.array([437, 5, 10, 0], np.int64)  # level 6 of 6, the net of level 4
+
+
+def finished_counters(arrays, sim):
+    arrays["counters"] = np.array([437, 6, 0, 1], np.int64)
+
+
+def finished_before_the_end(arrays, sim):
+    arrays["counters"] = np.array([437, 3, 197, 1], np.int64)
+
+
+def more_rows_than_iterations(arrays, sim):
+    arrays["history"] = np.repeat(arrays["history"][-1:], 439, axis=0)
+
+
+def integer_column_not_a_number(arrays, sim):
+    arrays["history"][-1, 0] = np.nan
+
+
+@pytest.mark.parametrize("damage, message", [
+    (bit_beyond_the_cell, "saved particle .* face or segment bits \\(0x40000000, 0x0\\)"),
+    (another_face_bit, "face or segment bits .* are not those of the cell's elements it lies on"),
+    (segment_bit_beyond_the_cell, "face or segment bits"),
+    (free_particle_on_a_face, "face or segment bits \\(0x1, 0x0\\)"),
+    (last_level_counters, "rest lengths are not the ideal length of the saved level 6 of 6"),
+    (finished_counters, "rest lengths are not the ideal length of the saved level 6 of 6"),
+    (finished_before_the_end, "are not a point of the 6-level schedule"),
+    (more_rows_than_iterations, "history has 439 rows, not 1 to iterations \\+ 1 \\(438\\)"),
+    (integer_column_not_a_number, "history's counts are not all numbers"),
+])
+def test_a_damaged_snapshot_is_refused_in_one_line(thesis_settings, damage, message):
+    sim = level_four_of_six(thesis_settings)
+    arrays = {k: np.array(v) for k, v in sim.snapshot().items()}
+    damage(arrays, sim)
+    with pytest.raises(SnapshotError, match=message) as refused:
+        Simulation.from_snapshot(thesis_settings, arrays)
+    assert len(str(refused.value).splitlines()) == 1
+
+
+def test_a_huge_history_is_refused_by_its_size_before_it_is_read(thesis_settings):
+    sim = level_four_of_six(thesis_settings)
+    arrays = sim.snapshot()
+    rows = 2_000_000  # no schedule makes them: refused from the shape, its rows never parsed
+    arrays["history"] = np.broadcast_to(arrays["history"][-1], (rows, len(HISTORY_COLUMNS)))
+    arrays["counters"] = np.array([3 * rows, 3, 197, 0], np.int64)  # as many iterations: only the size refuses
+    started = time.perf_counter()
+    with pytest.raises(SnapshotError, match=f"the saved history has 2,000,000 rows, more than .* \\({MAX_HISTORY_ROWS:,}\\)"):
+        Simulation.from_snapshot(thesis_settings, arrays)
+    assert time.perf_counter() - started < 5.0
+    with pytest.raises(SnapshotError, match="the saved springs has 3,000,000 rows"):
+        check_snapshot_sizes({"positions": (1000, 3), "springs": (3_000_000, 2)})
+    check_snapshot_sizes({k: np.shape(v) for k, v in sim.snapshot().items()})  # a real state's sizes pass
+
+
+def test_new_settings_keep_a_snapshot_that_passes_the_checks(thesis_settings):
+    sim = level_four_of_six(thesis_settings)
+    finer = sim.with_settings(thesis_settings.with_target(0.02))  # the springs take the new level's length
+    for rest in (finer.net.rest_lengths, finer._good["rest_lengths"]):  # _good: what a divergence goes back to
+        assert np.array_equal(rest, np.full(finer.net.spring_count, finer.level_length))
+    check_snapshot(finer, finer._good)

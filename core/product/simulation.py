@@ -24,7 +24,7 @@ from ..model.disk import check_disk
 from ..model.engine import UNIT, Engine, Event
 from ..model.errors import LimitExceeded, SnapshotError, SolverDiverged
 from ..model.mesh import edge_lengths, edges_of
-from ..model.settings import Settings
+from ..model.settings import BOUNDS, MAX_ITERATIONS, MAX_LEVELS, Settings
 from ..model.state import LENGTH_ARRAYS, STATE_ARRAYS, NetState, element_masks
 from .metrics import history_metrics, patch_metrics, shape_metrics
 
@@ -62,6 +62,7 @@ class Counters:
 
 
 COUNTER_FIELDS = tuple(f.name for f in fields(Counters))
+MAX_PARTICLES = BOUNDS["max_particles"][1]  # the most particles any settings let a patch hold
 
 
 def make_engine(sim: "Simulation") -> Engine:
@@ -261,10 +262,10 @@ class Simulation:
         elif counters.finished:  # finished, and levels were added: they run next
             counters = replace(counters, level_iteration=0, finished=False)
         arrays["counters"] = counters.to_array()
-        new = Simulation.from_snapshot(settings, arrays)
-        if not new.finished and not settings.ring_radii:
-            new.net = replace(new.net, rest_lengths=np.full(new.net.spring_count, new.level_length))
-        return new
+        if not settings.ring_radii:  # before the snapshot is checked: it holds the new level's length
+            level_length = settings.levels()[min(counters.level, levels - 1)]
+            arrays["rest_lengths"] = np.full(len(arrays["springs"]), level_length)
+        return Simulation.from_snapshot(settings, arrays)
 
     def half_turn_unfold(self):
         """The half-turn unfold that makes :attr:`net` from the engine's solved half
@@ -306,39 +307,78 @@ class Simulation:
         self.history = [tuple(_history_value(c, v) for c, v in zip(HISTORY_COLUMNS, row)) for row in arrays["history"]]
 
 
+SNAPSHOT_KEYS = STATE_ARRAYS + ("units_of_a", "counters", "rng_state", "engine", "history")
+# The most rows a snapshot's history holds: a row per LOG_EVERY iterations and one per level end, for the
+# longest schedule settings allow, HISTORY_RERUNS times over (a schedule changed while it runs runs
+# levels again); a longer one is refused from its shape, before a row is read.
+HISTORY_RERUNS = 4
+MAX_HISTORY_ROWS = HISTORY_RERUNS * (MAX_ITERATIONS // LOG_EVERY + MAX_LEVELS + 1)
+ENGINE_VALUES_BEYOND_PARTICLES = 2048  # the soap run state: its header and area window (<= 1001), then
+# at most four values a particle
+
+
+def check_snapshot_sizes(shapes: dict) -> None:
+    """SnapshotError (one line) unless every array's shape (of ``shapes``: name -> tuple) is one a growth
+    makes: its columns, and rows within what the settings' bounds let a growth hold (a disk's
+    triangulation has at most 2n triangles and 3n springs for n particles).  From the shapes alone, so
+    a stored state is checked before any of it is read."""
+    n = shapes["positions"][0] if len(shapes.get("positions", ())) == 2 else 0
+    if n > MAX_PARTICLES:
+        raise SnapshotError(f"the saved state has {n:,} particles, more than any growth holds ({MAX_PARTICLES:,})")
+    columns = {"positions": 3, "velocities": 3, "triangles": 3, "springs": 2, "history": len(HISTORY_COLUMNS)}
+    rows = {"positions": n, "velocities": n, "kind": n, "constraint": n, "on_faces": n, "on_segments": n,
+            "triangles": 2 * n, "springs": 3 * n, "rest_lengths": 3 * n, "units_of_a": 1,
+            "counters": len(COUNTER_FIELDS), "rng_state": 6, "engine": 4 * n + ENGINE_VALUES_BEYOND_PARTICLES,
+            "history": MAX_HISTORY_ROWS}
+    for name, shape in shapes.items():
+        if name not in rows:
+            continue
+        shape = tuple(shape)
+        wanted = 2 if name in columns else 1
+        if len(shape) != wanted or (name in columns and shape[1] != columns[name]):
+            raise SnapshotError(f"the saved {name} has shape {shape}, not {wanted}-dimensional"
+                                + (f" with {columns[name]} columns" if name in columns else ""))
+        if shape[0] > rows[name]:
+            raise SnapshotError(f"the saved {name} has {shape[0]:,} rows, more than a state of {n:,} particles "
+                                f"holds ({rows[name]:,})")
+
+
 def check_snapshot(sim: Simulation, arrays: dict) -> None:
-    """SnapshotError (one line) unless ``arrays`` hold a state of ``sim``'s cell: every array there, of
-    its shape, finite, constraint ids and triangle indices in range, counters within the schedule."""
-    missing = [k for k in STATE_ARRAYS + ("counters", "rng_state", "engine", "history") if k not in arrays]
+    """SnapshotError (one line) unless ``arrays`` hold a state of ``sim``'s cell and schedule: every array
+    there, of its shape and within its size (:func:`check_snapshot_sizes`, before anything is read),
+    finite; kinds, constraint ids, triangle and spring indices in range; each particle's face and
+    segment bits those of the cell's elements its constraint puts it on; the counters within the
+    schedule and agreeing with the net (the springs' rest lengths are the level's ideal length when
+    the settings have one length) and with the history."""
+    missing = [k for k in SNAPSHOT_KEYS if k not in arrays and k != "units_of_a"]
     if missing:
         raise SnapshotError(f"the saved state lacks {', '.join(missing)}")
-    a = {k: np.asarray(v) for k, v in arrays.items()}
+    a = {k: np.asarray(arrays[k]) for k in SNAPSHOT_KEYS if k in arrays}
+    check_snapshot_sizes({k: v.shape for k, v in a.items()})
     n, e = len(a["positions"]), len(a["springs"])
     shapes = {"positions": (n, 3), "velocities": (n, 3), "kind": (n,), "constraint": (n,), "on_faces": (n,),
               "on_segments": (n,), "springs": (e, 2), "rest_lengths": (e,), "counters": (4,), "rng_state": (6,)}
     for key, shape in shapes.items():
         if a[key].shape != shape:
             raise SnapshotError(f"the saved {key} has shape {a[key].shape}, not {shape}")
-    if a["triangles"].ndim != 2 or a["triangles"].shape[1] != 3 or a["history"].ndim != 2 \
-            or a["history"].shape[1] != len(HISTORY_COLUMNS):
-        raise SnapshotError("the saved triangles or history have the wrong shape")
     for key in ("positions", "velocities", "rest_lengths"):
         if not np.issubdtype(a[key].dtype, np.floating) or not np.isfinite(a[key]).all():
             raise SnapshotError(f"the saved {key} are not all finite numbers")
+    for key in ("kind", "constraint", "on_faces", "on_segments", "triangles", "springs", "rng_state"):
+        if a[key].dtype.kind not in "iu":
+            raise SnapshotError(f"the saved {key} are not integers")
     # the engine's run state may hold an infinite "no move yet"; history rows NaN for figures a net has none of
     if not np.issubdtype(a["engine"].dtype, np.floating) or np.isnan(a["engine"]).any():
         raise SnapshotError("the saved engine state is not all numbers")
     try:
         sim.engine.run_state_type.from_array(a["engine"])
-    except (IndexError, ValueError):
+    except (IndexError, ValueError, OverflowError):
         raise SnapshotError("the saved engine state does not fit the engine of the mode") from None
-    kind, cid = a["kind"], a["constraint"]
-    counts = {FACE: sim.cell.face_count, SEGMENT: len(sim.cell.segment_names)}
-    if not np.isin(kind, (FREE, FIXED, FACE, SEGMENT)).all():
-        raise SnapshotError("a saved particle has an unknown kind")
-    for k, limit in counts.items():
-        if ((cid[kind == k] < 0) | (cid[kind == k] >= limit)).any():
-            raise SnapshotError(f"a saved particle's constraint id is out of range (the cell has {limit})")
+    try:
+        _rng_from_array(a["rng_state"])
+    except (ValueError, TypeError, OverflowError):
+        raise SnapshotError("the saved random state is not one of a PCG64 generator") from None
+    _check_elements(sim.cell, a["kind"], a["constraint"], a["on_faces"], a["on_segments"])
     for key in ("triangles", "springs"):
         if a[key].size and (a[key].min() < 0 or a[key].max() >= n):
             raise SnapshotError(f"the saved {key} name particles that do not exist")
@@ -348,8 +388,51 @@ def check_snapshot(sim: Simulation, arrays: dict) -> None:
         c = Counters.from_array(a["counters"])
     except ValueError as exc:
         raise SnapshotError(f"the saved {exc}") from None
-    if min(c.iteration, c.level, c.level_iteration) < 0 or c.level > len(sim.lengths):
-        raise SnapshotError("the saved counters are outside the schedule")
+    levels = len(sim.lengths)
+    if min(c.iteration, c.level, c.level_iteration) < 0 or c.level > levels or c.level_iteration > c.iteration \
+            or c.finished != (c.level == levels):
+        raise SnapshotError(f"the saved counters (iteration {c.iteration}, level {c.level}, its iteration "
+                            f"{c.level_iteration}, finished {c.finished}) are not a point of the {levels}-level schedule")
+    history = a["history"]
+    if not 1 <= len(history) <= c.iteration + 1:  # a row at the start, then at most one an iteration
+        raise SnapshotError(f"the saved history has {len(history):,} rows, not 1 to iterations + 1 "
+                            f"({c.iteration + 1:,})")
+    whole = [HISTORY_COLUMNS.index(name) for name in HISTORY_COLUMNS if name in _INTEGER_COLUMNS]
+    if not np.isfinite(history[:, whole]).all():
+        raise SnapshotError("the saved history's counts are not all numbers")
+    if not sim.settings.ring_radii and e:  # one length: every spring's is the level's
+        rest = a["rest_lengths"] / (1.0 if "units_of_a" in a else sim.size)
+        level_length = float(sim.levels[min(c.level, levels - 1)])
+        if np.abs(rest / level_length - 1.0).max() > 1e-9:
+            raise SnapshotError(f"the saved springs' rest lengths are not the ideal length of the saved level "
+                                f"{min(c.level + 1, levels)} of {levels} (L/a {level_length:g})")
+
+
+def _check_elements(cell, kind, constraint, on_faces, on_segments) -> None:
+    """SnapshotError unless kinds and constraint ids are the cell's and every particle's face and segment
+    bits are those its constraint gives it (state.element_masks: a face particle its face, a segment
+    particle its segment and the mirrors that contain it, a fixed one some mirrors and segments, a free
+    one none)."""
+    counts = {FACE: cell.face_count, SEGMENT: len(cell.segment_names)}
+    if not np.isin(kind, (FREE, FIXED, FACE, SEGMENT)).all():
+        raise SnapshotError("a saved particle has an unknown kind")
+    for k, limit in counts.items():
+        if ((constraint[kind == k] < 0) | (constraint[kind == k] >= limit)).any():
+            raise SnapshotError(f"a saved particle's constraint id is out of range (the cell has {limit})")
+    faces, segments = on_faces.astype(np.int64), on_segments.astype(np.int64)
+    all_segments = (1 << counts[SEGMENT]) - 1
+    face, seg, fixed = kind == FACE, kind == SEGMENT, kind == FIXED
+    wanted_faces = np.zeros(len(kind), np.int64)
+    wanted_faces[face] = np.left_shift(1, constraint[face].astype(np.int64))
+    wanted_faces[seg] = cell.segment_mirror_mask[constraint[seg]]
+    wanted_segments = np.zeros(len(kind), np.int64)
+    wanted_segments[seg] = np.left_shift(1, constraint[seg].astype(np.int64))
+    wrong = ~fixed & ((faces != wanted_faces) | (segments != wanted_segments))
+    wrong |= fixed & (((faces & ~cell.mirror_bits) != 0) | ((segments & ~all_segments) != 0))
+    if wrong.any():
+        i = int(np.argmax(wrong))
+        raise SnapshotError(f"saved particle {i}'s face or segment bits ({int(faces[i]):#x}, {int(segments[i]):#x}) "
+                            f"are not those of the cell's elements it lies on")
 
 
 def _history_value(column: str, value):
