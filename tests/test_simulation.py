@@ -194,7 +194,8 @@ def test_a_huge_history_is_refused_by_its_size_before_it_is_read(thesis_settings
 
 def test_new_settings_keep_a_snapshot_that_passes_the_checks(thesis_settings):
     sim = level_four_of_six(thesis_settings)
-    finer = sim.with_settings(thesis_settings.with_target(0.02))  # the springs take the new level's length
+    levels = thesis_settings.levels()
+    finer = sim.with_settings(replace(thesis_settings, length_levels=levels[:3] + (0.07,) + levels[4:]))  # level 4 changed
     for rest in (finer.net.rest_lengths, finer._good["rest_lengths"]):  # _good: what a divergence goes back to
         assert np.array_equal(rest, np.full(finer.net.spring_count, finer.level_length))
     check_snapshot(finer, finer._good)
