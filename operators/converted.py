@@ -19,6 +19,7 @@ from . import registry, stack
 from .bake import bake_objects, plain_mesh
 from .props_settings import settings_from_props
 from .stored_state import StoredStateError, stored_snapshot
+from .surface import library_problem
 
 _repairing: list = []  # non-empty while a repair runs: the depsgraph handler does not re-enter
 
@@ -35,7 +36,8 @@ def repair_converted() -> list[str]:
 
 
 def _lost_its_stack(obj) -> bool:
-    return obj.type == 'MESH' and obj.tpms.is_surface and stack.MODIFIER_NAME not in obj.modifiers
+    return obj.type == 'MESH' and obj.tpms.is_surface and stack.MODIFIER_NAME not in obj.modifiers \
+        and not library_problem(obj)  # library data: read-only here, nothing to repair
 
 
 def _repair(obj) -> list[str]:

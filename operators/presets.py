@@ -28,7 +28,7 @@ from ..core.model.settings import (MIN_LENGTH_BY_MODE, PRESET_SCHEMA_VERSION, pa
                                    settings_from_dict)
 from . import registry
 from .props_settings import apply_settings, applying, check_fits, exact_float, remember_exact, settings_from_props
-from .surface import active_surface, refresh
+from .surface import active_surface, poll_editable, refresh
 
 MIN_LENGTH = MIN_LENGTH_BY_MODE  # L/a per mode; the core's bounds (NEOVIUS-fine goes to 0.0014 in the soap mode)
 MAX_LATTICE = 10  # cells per axis
@@ -167,7 +167,8 @@ class TPMS_OT_preset_apply(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return active_surface(context) is not None
+        obj = active_surface(context)
+        return obj is not None and poll_editable(cls, obj)
 
     def execute(self, context):
         obj = active_surface(context)

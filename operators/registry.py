@@ -14,7 +14,7 @@ import bpy
 import numpy as np
 
 from ..core.model.errors import SettingsError
-from ..core.model.settings import Settings
+from ..core.model.settings import PRESET_SCHEMA_VERSION, Settings, settings_from_dict
 from ..core.product.simulation import Simulation
 from ..core.model.state import STATE_ARRAYS
 from . import cache
@@ -95,8 +95,11 @@ def load_simulation(obj, settings: Settings) -> tuple[Simulation, str]:
         if not same:
             arrays, message = None, "cell, mode or size changed: started again from the seed"
         else:
-            try:
-                sim = Simulation.from_snapshot(settings, arrays)
+            try:  # a state of the settings it was saved with, then under the surface's settings now
+                sim = Simulation.from_snapshot(settings_from_dict(
+                    {"schema_version": PRESET_SCHEMA_VERSION, **saved}, "of the stored state"), arrays)
+                if sim.settings != settings:
+                    sim = sim.with_settings(settings)
             except Exception as exc:  # written by another version, or damaged
                 arrays, message = None, f"the stored state could not be read ({exc})"
             else:

@@ -11,13 +11,20 @@ import json
 
 import numpy as np
 
+from ..core.model.errors import SnapshotError
+from ..core.product.simulation import SNAPSHOT_KEYS, check_snapshot_sizes
+
 STATE_KEY = "tpms_state"
 META_KEY = "tpms_state_meta"
 
 
 def store_state(obj, sim) -> None:
     """The simulation's snapshot into the object's ID properties (exact float64 and rng state)."""
-    snap = sim.snapshot()
+    store_arrays(obj, sim.snapshot(), sim.settings.to_json_dict())
+
+
+def store_arrays(obj, snap: dict, settings: dict) -> None:
+    """Snapshot arrays and the settings (a JSON object) into the object's ID properties."""
     meta = {}
     store = {}
     for name, arr in snap.items():
@@ -29,7 +36,6 @@ def store_state(obj, sim) -> None:
             raw = arr.tobytes()
             raw += b"\0" * (-len(raw) % 4)
             store[name] = np.frombuffer(raw, np.int32)
-    settings = sim.settings.to_json_dict()
     obj[STATE_KEY] = {k: (v.tolist() if v.size == 0 else v) for k, v in store.items()}
     obj[META_KEY] = json.dumps({"arrays": meta, "settings": settings})
 
@@ -43,30 +49,34 @@ ALLOWED_DTYPES = {"<f8", "<i8", "<i4", "|i1", "<u8"}
 
 def stored_snapshot(obj):
     """(arrays, settings dict) stored with the object, or None when there is none; StoredStateError
-    (one line) when it is there but cannot be read -- every array's bytes must fill its stated shape."""
+    (one line) when it is there but cannot be read -- every array's stated shape within what a growth
+    holds (checked before any array is read) and its bytes filling that shape."""
     if STATE_KEY not in obj and META_KEY not in obj:
         return None
     try:
         meta = json.loads(obj[META_KEY])
         group = obj[STATE_KEY]
-        arrays = {}
-        for name, (dtype, shape) in meta["arrays"].items():
+        described = {name: entry for name, entry in meta["arrays"].items() if name in SNAPSHOT_KEYS}
+        for name, (dtype, shape) in described.items():
             if dtype not in ALLOWED_DTYPES or not isinstance(shape, list) or len(shape) > 2 \
                     or not all(type(n) is int and 0 <= n < 2**31 for n in shape):
                 raise StoredStateError(f"array {name!r} has an unknown type or shape")
+        check_snapshot_sizes({name: tuple(shape) for name, (_, shape) in described.items()})  # before reading
+        arrays = {}
+        for name, (dtype, shape) in described.items():
             dtype = np.dtype(dtype)
             count = int(np.prod(shape))
             if count == 0:
-                arr = np.zeros(shape, dtype)
-            elif dtype == np.float64:
-                arr = np.frombuffer(group[name], np.float64).copy()
+                arrays[name] = np.zeros(shape, dtype)
+                continue
+            stored = group[name]
+            words = count if dtype == np.float64 else -(-count * dtype.itemsize // 4)  # int32 words
+            if len(stored) != words:  # counted before it is read
+                raise StoredStateError(f"array {name!r} has {len(stored)} stored values for its shape {shape}")
+            if dtype == np.float64:
+                arr = np.frombuffer(stored, np.float64).copy()
             else:
-                raw = np.frombuffer(group[name], np.int32).tobytes()
-                if len(raw) < count * dtype.itemsize:
-                    raise StoredStateError(f"array {name!r} is shorter than its shape")
-                arr = np.frombuffer(raw[: count * dtype.itemsize], dtype).copy()
-            if arr.size != count:
-                raise StoredStateError(f"array {name!r} has {arr.size} values for its shape {shape}")
+                arr = np.frombuffer(np.frombuffer(stored, np.int32).tobytes()[: count * dtype.itemsize], dtype).copy()
             arrays[name] = arr.reshape(shape)
         settings = meta["settings"]
         if not isinstance(settings, dict):
@@ -74,6 +84,8 @@ def stored_snapshot(obj):
         return arrays, settings
     except StoredStateError:
         raise
+    except SnapshotError as exc:
+        raise StoredStateError(str(exc)) from None
     except (KeyError, TypeError, ValueError, AttributeError, RecursionError) as exc:
         raise StoredStateError(f"{type(exc).__name__}: {str(exc)[:120]}") from None
 

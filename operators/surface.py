@@ -14,13 +14,38 @@ def active_surface(context):
     return None
 
 
+def library_problem(obj) -> str:
+    """Why the surface's object or mesh cannot be changed here ("" when both can): linked from another
+    .blend, or a library override whose mesh is not its own (an override keeps no geometry edits)."""
+    if obj.library is not None:
+        return f"{obj.name!r} is linked from {obj.library.filepath}: make it local (Object > Relations > Make Local) to change it"
+    if not obj.is_editable:
+        return f"{obj.name!r} is a library override that cannot be edited: make it local to change it"
+    mesh = obj.data
+    if mesh.library is not None or mesh.override_library is not None:
+        source = mesh.library or (mesh.override_library.reference and mesh.override_library.reference.library)
+        where = f" from {source.filepath}" if source is not None else ""
+        return f"the mesh of {obj.name!r} is library data{where}: make it local (Object > Relations > Make Local) to change it"
+    return ""
+
+
+def poll_editable(cls, obj) -> bool:
+    """A poll's answer for a surface the operator changes: refused, with the reason as the poll message,
+    when it is library data."""
+    problem = library_problem(obj)
+    if problem:
+        cls.poll_message_set(problem)
+    return not problem
+
+
 class SurfaceOperator:
-    """A mixin for operators on the active surface: available in Object Mode only."""
+    """A mixin for operators on the active surface: available in Object Mode only, on a surface that is
+    not library data."""
 
     @classmethod
     def poll(cls, context):
         obj = active_surface(context)
-        return obj is not None and obj.mode == 'OBJECT'
+        return obj is not None and obj.mode == 'OBJECT' and poll_editable(cls, obj)
 
     def refuse(self, exc: Exception, obj=None) -> set:
         """Report why the operator cannot run (and show it as the surface's status); it is cancelled."""

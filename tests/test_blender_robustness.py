@@ -92,14 +92,47 @@ def damage_constraint(obj):
     obj["tpms_state"]["constraint"] = np.full(n, 99, np.int32)
 
 
-@pytest.mark.parametrize("damage", [damage_meta, damage_length, damage_engine, damage_missing, damage_constraint])
+def restored(obj, change):
+    """The stored state's arrays changed by ``change(arrays)`` and stored again."""
+    stored_state = ext("operators.stored_state")
+    arrays, settings = stored_state.stored_snapshot(obj)
+    change(arrays)
+    stored_state.store_arrays(obj, arrays, settings)
+
+
+def damage_face_bits(obj):
+    def change(arrays):
+        arrays["on_faces"][int(np.flatnonzero(arrays["kind"] == ext("core.model.cells").FACE)[0])] = 1 << 30
+    restored(obj, change)
+
+
+def damage_counters(obj):
+    def change(arrays):
+        arrays["counters"][1:] = [5, 0, 0]  # level 6 of 6 with the net of level 4
+    restored(obj, change)
+
+
+def damage_history(obj):
+    def change(arrays):  # 2,000,000 rows (224 MB), as many iterations: refused from its shape, never parsed
+        arrays["history"] = np.broadcast_to(arrays["history"][-1], (2_000_000, arrays["history"].shape[1]))
+        arrays["counters"][0] = 3_000_000
+    restored(obj, change)
+
+
+@pytest.mark.parametrize("damage", [damage_meta, damage_length, damage_engine, damage_missing, damage_constraint,
+                                    damage_face_bits, damage_counters, damage_history])
 def test_an_unreadable_stored_state_is_reported_and_the_mesh_is_kept(scene, damage):
+    import time
+
     obj = grown()
     vertices = len(obj.data.vertices)
     ext("operators.cache").clear()  # as after reopening the file
     damage(obj)
+    started = time.perf_counter()
     assert bpy.ops.tpms.grow(steps=5) == {'FINISHED'}
+    assert time.perf_counter() - started < 20.0
     assert obj.tpms.status.startswith("the stored state could not be read")
+    assert len(obj.tpms.status.splitlines()) == 1
     sim = ext("operators.registry").cached(obj)
     assert sim.level == 3, "went on at the level the mesh's spacing matches (the run was at level 4 of 6)"
     assert len(obj.data.vertices) >= vertices - 5, "continued from the mesh, not from the five-particle seed"
@@ -166,3 +199,70 @@ def test_preset_names_saving_and_deleting_follow_one_rule(scene):
     assert bpy.ops.tpms.preset_apply(name="MINE") == {'FINISHED'} and obj.tpms.k == 32.0
     assert bpy.ops.tpms.preset_delete(name="MINE") == {'FINISHED'}
     assert presets.user_paths() == []
+
+
+# --- library data: every operator refuses it in one line, in a process of its own (a crash fails) ----------
+LINKED_SCRIPT = """  # after blender_with_extension's opening
+import json
+library, out = Path(sys.argv[1]), Path(sys.argv[2])
+bpy.ops.tpms.add_surface(cell="P", mode="THESIS")
+source = bpy.context.active_object.name
+assert bpy.ops.tpms.grow(steps=50) == {"FINISHED"}
+bpy.ops.wm.save_as_mainfile(filepath=str(library))
+bpy.ops.wm.read_homefile(use_empty=True)
+with bpy.data.libraries.load(str(library), link=True) as (data_from, data_to):
+    data_to.objects = [source]
+linked = data_to.objects[0]
+bpy.context.scene.collection.objects.link(linked)
+override = linked.override_create(remap_local_usages=False)  # a library override of its object, not its mesh
+bpy.context.scene.collection.objects.link(override)
+calls = {
+    "grow": lambda: bpy.ops.tpms.grow(steps=200),
+    "reset": lambda: bpy.ops.tpms.reset(),
+    "preset_apply": lambda: bpy.ops.tpms.preset_apply(name="P-thesis"),
+    "bake": lambda: bpy.ops.tpms.bake(),
+    "rationalize": lambda: bpy.ops.tpms.rationalize(standard_lengths=3),
+    "export_parts": lambda: bpy.ops.tpms.export_parts(directory=str(out)),
+    "bake_parts": lambda: bpy.ops.tpms.bake_parts(),
+    "render_presentation": lambda: bpy.ops.tpms.render_presentation(filepath=str(out / "p.png"), engine="WORKBENCH",
+                                                                    resolution=(32, 24)),
+}
+answers = {}
+for which, obj in (("linked", linked), ("override", override)):
+    bpy.context.view_layer.objects.active = obj
+    for name, call in calls.items():
+        try:
+            answers[f"{which} {name}"] = f"ran: {call()}"
+        except RuntimeError as exc:
+            answers[f"{which} {name}"] = str(exc)
+answers["vertices"] = len(linked.data.vertices)
+answers["written"] = sorted(p.name for p in out.iterdir())
+print("ANSWERS " + json.dumps(answers))
+"""
+
+
+def test_library_data_is_refused_by_every_operator_in_one_line(tmp_path):
+    import subprocess
+    import sys
+
+    from run_helpers import blender_with_extension
+
+    out = tmp_path / "out"
+    out.mkdir()
+    script = tmp_path / "linked.py"
+    script.write_text(blender_with_extension(ROOT, "lk") + LINKED_SCRIPT)
+    result = subprocess.run([sys.executable, str(script), str(tmp_path / "library.blend"), str(out)],
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]  # a crash (SIGSEGV) fails here
+    answers = json.loads(result.stdout.split("ANSWERS ", 1)[1])
+    library, local = tmp_path / "library.blend", ": make it local (Object > Relations > Make Local) to change it"
+    for key, answer in answers.items():
+        if key.startswith("linked "):
+            assert answer.endswith(f"poll() 'TPMS P' is linked from {library}{local}"), (key, answer)
+        elif key.startswith("override "):
+            assert answer.endswith(f"poll() the mesh of 'TPMS P' is library data from {library}{local}"), (key, answer)
+        else:
+            continue
+        assert len(answer.splitlines()) == 1 and "Traceback" not in answer, (key, answer)
+    assert answers["written"] == [] and answers["vertices"] > 5  # nothing exported, the linked mesh untouched
+    assert "Traceback" not in result.stderr, result.stderr[-3000:]
