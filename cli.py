@@ -113,7 +113,7 @@ def render_options(args, size: float) -> dict | None:
     """The checked render options (None without --render); InputError for any that cannot be used."""
     if args.render is None:
         return None
-    from .headless import bpy_available
+    from .headless import bpy_problem
 
     path = args.render.resolve()
     if path.suffix.lower() != ".png":
@@ -132,8 +132,9 @@ def render_options(args, size: float) -> dict | None:
         raise InputError(f"--lattice {args.lattice}: must be 1 to 10")
     if not (0.0 <= args.thickness < size):  # NaN fails too
         raise InputError(f"--thickness {args.thickness}: must be at least 0 and less than the cell size {size:g}")
-    if not bpy_available():
-        raise InputError("--render needs Blender as a Python module (bpy) in this environment: ./tpms test sets it up")
+    problem = bpy_problem()  # before the growth: a render that cannot start fails now, not after it
+    if problem:
+        raise InputError(f"--render needs Blender as a Python module (bpy): {problem}; ./tpms test sets it up")
     return {"path": path, "engine": args.engine, "resolution": (width, height), "samples": args.samples,
             "display": args.display, "counts": (args.lattice,) * 3, "thickness": args.thickness,
             "struts": args.struts}

@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib.util
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -18,8 +19,25 @@ REPO = "tpms_cli"
 MODULE = f"bl_ext.{REPO}.tpms_grower"
 
 
-def bpy_available() -> bool:
-    return importlib.util.find_spec("bpy") is not None
+BPY_IMPORT_SECONDS = 120  # bpy's import takes about 1.5 s
+
+
+def bpy_problem() -> str:
+    """Why Blender as a Python module cannot render here ("" when it can): no ``bpy``, or one that fails
+    to import -- tried in a process of its own (with a temporary user folder), so that the growth
+    before the render runs without Blender loaded."""
+    if importlib.util.find_spec("bpy") is None:
+        return "there is no bpy module in this environment"
+    with tempfile.TemporaryDirectory(prefix="tpms-blender-user-") as user:
+        try:
+            tried = subprocess.run([sys.executable, "-c", "import bpy"], capture_output=True, text=True,
+                                   env=dict(os.environ, BLENDER_USER_RESOURCES=user), timeout=BPY_IMPORT_SECONDS)
+        except subprocess.TimeoutExpired:
+            return f"importing bpy took more than {BPY_IMPORT_SECONDS} s"
+    if tried.returncode != 0:
+        lines = [line.strip() for line in tried.stderr.splitlines() if line.strip()]
+        return f"importing bpy failed: {lines[-1][:200] if lines else f'exit status {tried.returncode}'}"
+    return ""
 
 
 def render_grown(sim, path: Path, engine: str, resolution: tuple[int, int], samples: int, display: str,

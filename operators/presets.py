@@ -27,7 +27,7 @@ from ..core.model.errors import GROWTH_ERRORS, SettingsError
 from ..core.model.settings import (MIN_LENGTH_BY_MODE, PRESET_SCHEMA_VERSION, parse_preset_text, preset_files,
                                    settings_from_dict)
 from . import registry
-from .props_settings import apply_settings, applying, check_fits, exact_float, remember_exact, settings_from_props
+from .props_settings import apply_settings, applying, check_fits, kept_size, remember_exact, settings_from_props
 from .surface import active_surface, poll_editable, refresh
 
 MIN_LENGTH = MIN_LENGTH_BY_MODE  # L/a per mode; the core's bounds (NEOVIUS-fine goes to 0.0014 in the soap mode)
@@ -121,7 +121,7 @@ def apply_preset(obj, path: Path) -> str:
 
 def _apply(obj, settings, options: dict) -> None:
     props = obj.tpms
-    size = exact_float(props, "size")
+    size = kept_size(props)
     apply_settings(props, settings)
     props.size = size  # the cell size is the scene's, not the preset's
     remember_exact(props, {"size": size})

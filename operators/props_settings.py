@@ -40,10 +40,19 @@ def _plain_fields(props) -> list:
 
 
 def _exact(props) -> dict:
-    try:
-        return json.loads(props.exact_values) if props.exact_values else {}
-    except json.JSONDecodeError:
+    """The exact values (a hidden property: JSON, setting name -> number); SettingsError (one line) when
+    it is not that, bounded like a preset."""
+    if not props.exact_values:
         return {}
+    try:
+        exact = parse_preset_text(props.exact_values, "text")
+    except SettingsError as exc:
+        raise SettingsError(f"the exact values (a hidden property) are not JSON ({str(exc)[:120]}); "
+                            f"apply a preset to write them again") from None
+    if not isinstance(exact, dict):
+        raise SettingsError("the exact values (a hidden property) are not a JSON object; apply a preset to "
+                            "write them again")
+    return exact
 
 
 def exact_float(props, name: str, exact: dict | None = None) -> float:
@@ -59,8 +68,20 @@ def exact_float(props, name: str, exact: dict | None = None) -> float:
     return float(value)
 
 
+def kept_size(props) -> float:
+    """The cell size that stays when the settings are written anew: its exact value, or the one shown
+    when the exact values are damaged (the writing replaces them)."""
+    try:
+        return exact_float(props, "size")
+    except SettingsError:
+        return float(props.size)
+
+
 def remember_exact(props, values: dict) -> None:
-    exact = _exact(props)
+    try:
+        exact = _exact(props)
+    except SettingsError:  # damaged: these values start it again
+        exact = {}
     exact.update({k: float(v) for k, v in values.items()})
     props.exact_values = json.dumps(exact)
 
@@ -91,7 +112,7 @@ def mode_changed(obj) -> None:
     except SettingsError as exc:
         props.status = f"mode {props.mode}: {exc}; the other settings are kept"
         return
-    size = exact_float(props, "size")
+    size = kept_size(props)
     with applying():
         apply_settings(props, settings)
         props.size = size

@@ -14,7 +14,7 @@ import bpy
 import numpy as np
 
 from ..core.model.errors import SettingsError
-from ..core.model.settings import PRESET_SCHEMA_VERSION, Settings, settings_from_dict
+from ..core.model.settings import Settings
 from ..core.product.simulation import Simulation
 from ..core.model.state import STATE_ARRAYS
 from . import cache
@@ -90,14 +90,12 @@ def load_simulation(obj, settings: Settings) -> tuple[Simulation, str]:
         stored, message = None, f"the stored state could not be read ({exc})"
     if stored is not None:
         arrays, saved = stored
-        same = saved.get("cell", "").upper() == settings.cell.upper() and saved.get("mode") == settings.mode \
-            and float(saved.get("size", -1)) == settings.size
+        same = (saved.cell.upper(), saved.mode, saved.size) == (settings.cell.upper(), settings.mode, settings.size)
         if not same:
             arrays, message = None, "cell, mode or size changed: started again from the seed"
         else:
             try:  # a state of the settings it was saved with, then under the surface's settings now
-                sim = Simulation.from_snapshot(settings_from_dict(
-                    {"schema_version": PRESET_SCHEMA_VERSION, **saved}, "of the stored state"), arrays)
+                sim = Simulation.from_snapshot(saved, arrays)
                 if sim.settings != settings:
                     sim = sim.with_settings(settings)
             except Exception as exc:  # written by another version, or damaged
@@ -115,7 +113,7 @@ def load_simulation(obj, settings: Settings) -> tuple[Simulation, str]:
                 sim = Simulation.from_net(settings, *read_net(obj.data))
             else:  # the saved run goes on with the edited mesh
                 state = sim.state_from_net(*read_net(obj.data))
-                arrays = dict(arrays)
+                arrays = sim.snapshot()  # its counters under the surface's settings
                 for name in STATE_ARRAYS:
                     arrays[name] = getattr(state, name)
                 sim = Simulation.from_snapshot(settings, arrays)

@@ -11,11 +11,13 @@ import json
 
 import numpy as np
 
-from ..core.model.errors import SnapshotError
+from ..core.model.errors import SettingsError, SnapshotError
+from ..core.model.settings import PRESET_SCHEMA_VERSION, settings_from_dict
 from ..core.product.simulation import SNAPSHOT_KEYS, check_snapshot_sizes
 
 STATE_KEY = "tpms_state"
 META_KEY = "tpms_state_meta"
+SETTINGS_SOURCE = "of the stored state"  # settings_from_dict's name for them, left out of its messages
 
 
 def store_state(obj, sim) -> None:
@@ -48,9 +50,9 @@ ALLOWED_DTYPES = {"<f8", "<i8", "<i4", "|i1", "<u8"}
 
 
 def stored_snapshot(obj):
-    """(arrays, settings dict) stored with the object, or None when there is none; StoredStateError
-    (one line) when it is there but cannot be read -- every array's stated shape within what a growth
-    holds (checked before any array is read) and its bytes filling that shape."""
+    """(arrays, Settings) stored with the object, or None when there is none; StoredStateError (one line)
+    when it is there but cannot be read -- every array's stated shape within what a growth holds
+    (checked before any array is read), its bytes filling that shape, the settings valid."""
     if STATE_KEY not in obj and META_KEY not in obj:
         return None
     try:
@@ -81,7 +83,10 @@ def stored_snapshot(obj):
         settings = meta["settings"]
         if not isinstance(settings, dict):
             raise StoredStateError("its settings are not an object")
-        return arrays, settings
+        try:
+            return arrays, settings_from_dict({**settings, "schema_version": PRESET_SCHEMA_VERSION}, SETTINGS_SOURCE)
+        except SettingsError as exc:
+            raise StoredStateError(f"its settings: {str(exc).removeprefix(f'preset {SETTINGS_SOURCE}: ')}") from None
     except StoredStateError:
         raise
     except SnapshotError as exc:

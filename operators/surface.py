@@ -82,7 +82,7 @@ def stored_status(obj) -> str:
         counters = Counters.from_array(arrays["counters"])
         iteration, level, finished = counters.iteration, counters.level, counters.finished
         particles, springs = len(arrays["positions"]), len(arrays["springs"])
-        levels = Settings(**{k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()}).level_count()
+        levels = settings.level_count()
     except (KeyError, IndexError, TypeError, ValueError, ZeroDivisionError):  # damaged, or another version's
         return "the stored state could not be read; Grow continues from the mesh"
     return (f"TPMS: {particles} particles, {springs} springs, area error {100 * row['area_error']:+.2f} %, "

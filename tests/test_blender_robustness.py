@@ -97,12 +97,12 @@ def restored(obj, change):
     stored_state = ext("operators.stored_state")
     arrays, settings = stored_state.stored_snapshot(obj)
     change(arrays)
-    stored_state.store_arrays(obj, arrays, settings)
+    stored_state.store_arrays(obj, arrays, settings.to_json_dict())
 
 
 def damage_face_bits(obj):
     def change(arrays):
-        arrays["on_faces"][int(np.flatnonzero(arrays["kind"] == ext("core.model.cells").FACE)[0])] = 1 << 30
+        arrays["on_faces"][arrays["kind"] == ext("core.model.cells").FACE] |= 1 << 30  # the cell has no face 30
     restored(obj, change)
 
 
@@ -266,3 +266,41 @@ def test_library_data_is_refused_by_every_operator_in_one_line(tmp_path):
         assert len(answer.splitlines()) == 1 and "Traceback" not in answer, (key, answer)
     assert answers["written"] == [] and answers["vertices"] > 5  # nothing exported, the linked mesh untouched
     assert "Traceback" not in result.stderr, result.stderr[-3000:]
+
+
+# --- tampered hidden properties: one line from every operator, the grown state kept ------------------------
+def tamper_settings(obj, **values):
+    meta = json.loads(obj["tpms_state_meta"])
+    meta["settings"].update(values)
+    obj["tpms_state_meta"] = json.dumps(meta)
+
+
+@pytest.mark.parametrize("tamper, refused", [
+    (lambda obj: setattr(obj.tpms, "exact_values", "[1, 2]"), "the exact values (a hidden property) are not a JSON object"),
+    (lambda obj: setattr(obj.tpms, "exact_values", "[" * 100_000 + "]" * 100_000),
+     "the exact values (a hidden property) are not JSON (preset text: nested 100000 deep"),
+    (lambda obj: tamper_settings(obj, cell=5), ""),
+    (lambda obj: tamper_settings(obj, size="abc"), ""),
+])
+def test_tampered_hidden_properties_are_one_line_and_keep_the_state(scene, tamper, refused):
+    obj = grown()
+    vertices = len(obj.data.vertices)
+    ext("operators.cache").clear()  # as after reopening the file
+    tamper(obj)
+    for call in (lambda: bpy.ops.tpms.grow(steps=5), lambda: bpy.ops.tpms.bake(), lambda: bpy.ops.tpms.reset()):
+        if refused:
+            with pytest.raises(RuntimeError) as error:
+                call()
+            message = str(error.value)
+            assert refused in message and len(message.strip().splitlines()) == 1 and "Traceback" not in message
+            assert len(obj.data.vertices) == vertices
+        else:  # the stored state is refused: the growth goes on from the mesh
+            assert call() == {'FINISHED'}
+            assert len(obj.tpms.status.splitlines()) == 1
+            break
+    if refused:  # a preset writes the exact values again
+        assert bpy.ops.tpms.preset_apply(name="P-thesis") == {'FINISHED'}
+        assert bpy.ops.tpms.grow(steps=5) == {'FINISHED'}
+    else:
+        assert obj.tpms.status.startswith("the stored state could not be read (its settings: ")
+        assert len(obj.data.vertices) >= vertices - 5, "continued from the mesh, not from the five-particle seed"

@@ -247,3 +247,15 @@ def test_report_json_is_strict_json(tmp_path):
 
     report = json.loads((tmp_path / "d" / "report.json").read_text(), parse_constant=refuse)
     assert report["thesis_radius_deviation"] is None  # D has no neck to measure
+
+
+def test_a_bpy_that_fails_to_import_is_refused_before_the_growth(tmp_path):
+    fake = tmp_path / "fake" / "bpy"
+    fake.mkdir(parents=True)
+    (fake / "__init__.py").write_text('raise ImportError("this bpy is broken")\n')
+    path = os.pathsep.join(p for p in (str(fake.parent), os.environ.get("PYTHONPATH", "")) if p)
+    result = run_cli("--preset", "P-thesis-draft", "--render", str(tmp_path / "p.png"), "--out", str(tmp_path / "o"),
+                     env=dict(os.environ, PYTHONPATH=path))
+    one_line(result, 2, "--render needs Blender as a Python module (bpy): importing bpy failed: "
+                        "ImportError: this bpy is broken; ./tpms test sets it up")
+    assert "level " not in result.stderr and not (tmp_path / "o").exists()  # refused before the growth

@@ -120,8 +120,7 @@ def level_four_of_six(thesis_settings) -> Simulation:
 
 
 def bit_beyond_the_cell(arrays, sim):
-    face = int(np.flatnonzero(arrays["kind"] == FACE)[0])
-    arrays["on_faces"][face] = 1 << 30  # the cell has no face 30
+    arrays["on_faces"][arrays["kind"] == FACE] |= 1 << 30  # the cell has no face 30
 
 
 def another_face_bit(arrays, sim):
@@ -158,7 +157,7 @@ def integer_column_not_a_number(arrays, sim):
 
 
 @pytest.mark.parametrize("damage, message", [
-    (bit_beyond_the_cell, "saved particle .* face or segment bits \\(0x40000000, 0x0\\)"),
+    (bit_beyond_the_cell, "saved particle .* face or segment bits \\(0x4000000[0-9a-f], 0x0\\)"),
     (another_face_bit, "face or segment bits .* are not those of the cell's elements it lies on"),
     (segment_bit_beyond_the_cell, "face or segment bits"),
     (free_particle_on_a_face, "face or segment bits \\(0x1, 0x0\\)"),
