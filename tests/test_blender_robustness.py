@@ -281,7 +281,7 @@ def tamper_settings(obj, **values):
      "the exact values (a hidden property) are not JSON (preset text: nested 100000 deep"),
     (lambda obj: tamper_settings(obj, cell=5), ""),
     (lambda obj: tamper_settings(obj, size="abc"), ""),
-])
+], ids=["exact_values_a_list", "exact_values_deep", "stored_cell_a_number", "stored_size_text"])
 def test_tampered_hidden_properties_are_one_line_and_keep_the_state(scene, tamper, refused):
     obj = grown()
     vertices = len(obj.data.vertices)
