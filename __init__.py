@@ -35,7 +35,7 @@ def _make_handlers():
     def tpms_load_post(*_args):
         """A file was loaded: each surface's status line from its stored state."""
         for obj in bpy.data.objects:
-            if obj.tpms.is_surface and not surface.library_problem(obj):  # library data is read-only
+            if obj.tpms.is_surface:
                 obj.tpms.status = surface.stored_status(obj) or obj.tpms.status
 
     @bpy.app.handlers.persistent

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import bpy
+
 from ..core.model.settings import Settings
 from ..core.product.simulation import Simulation
 from . import plots, stack
@@ -18,15 +20,20 @@ def library_problem(obj) -> str:
     """Why the surface's object or mesh cannot be changed here ("" when both can): linked from another
     .blend, or a library override whose mesh is not its own (an override keeps no geometry edits)."""
     if obj.library is not None:
-        return f"{obj.name!r} is linked from {obj.library.filepath}: make it local (Object > Relations > Make Local) to change it"
+        return f"{obj.name!r} is linked from {_path(obj.library)}: make it local (Object > Relations > Make Local) to change it"
     if not obj.is_editable:
         return f"{obj.name!r} is a library override that cannot be edited: make it local to change it"
     mesh = obj.data
     if mesh.library is not None or mesh.override_library is not None:
         source = mesh.library or (mesh.override_library.reference and mesh.override_library.reference.library)
-        where = f" from {source.filepath}" if source is not None else ""
+        where = f" from {_path(source)}" if source is not None else ""
         return f"the mesh of {obj.name!r} is library data{where}: make it local (Object > Relations > Make Local) to change it"
     return ""
+
+
+def _path(library) -> str:
+    """A library's file as an absolute path (a saved file stores it relative to itself, as //)."""
+    return bpy.path.abspath(library.filepath, library=library.library)
 
 
 def poll_editable(cls, obj) -> bool:

@@ -237,6 +237,13 @@ for which, obj in (("linked", linked), ("override", override)):
             answers[f"{which} {name}"] = str(exc)
 answers["vertices"] = len(linked.data.vertices)
 answers["written"] = sorted(p.name for p in out.iterdir())
+bpy.ops.wm.save_as_mainfile(filepath=str(library.with_name("main.blend")))
+bpy.ops.wm.open_mainfile(filepath=str(library.with_name("main.blend")))  # the load handler meets library data
+bpy.context.view_layer.objects.active = next(o for o in bpy.data.objects if o.library is not None and o.tpms.is_surface)
+try:
+    answers["linked grow after reopening"] = f"ran: {bpy.ops.tpms.grow(steps=200)}"
+except RuntimeError as exc:
+    answers["linked grow after reopening"] = str(exc)
 print("ANSWERS " + json.dumps(answers))
 """
 
