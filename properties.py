@@ -40,11 +40,22 @@ def bounded(name: str) -> dict:
     return {"min": low, "max": high}
 
 
+def _editable(obj) -> bool:
+    """Whether an update may change the surface: not for library data (its stack is the library's);
+    the status line says why instead."""
+    from .operators.surface import library_problem
+
+    problem = library_problem(obj)
+    if problem:
+        obj.tpms.status = problem
+    return not problem
+
+
 def _stack_update(self, context):
     from .operators import stack
 
     obj = self.id_data
-    if isinstance(obj, bpy.types.Object) and self.is_surface:
+    if isinstance(obj, bpy.types.Object) and self.is_surface and _editable(obj):
         try:
             stack.update_stack(obj)
         except ReferenceError:
@@ -54,8 +65,9 @@ def _stack_update(self, context):
 def _mode_update(self, context):
     from .operators.props_settings import mode_changed
 
-    if isinstance(self.id_data, bpy.types.Object):
-        mode_changed(self.id_data)
+    obj = self.id_data
+    if isinstance(obj, bpy.types.Object) and (not self.is_surface or _editable(obj)):
+        mode_changed(obj)
 
 
 class TPMS_ObjectSettings(bpy.types.PropertyGroup):

@@ -235,6 +235,11 @@ for which, obj in (("linked", linked), ("override", override)):
             answers[f"{which} {name}"] = f"ran: {call()}"
         except RuntimeError as exc:
             answers[f"{which} {name}"] = str(exc)
+for obj in (linked, override):  # the display's and thickness's settings: the stack is the library's
+    for name, value in (("display", "LATTICE"), ("weld", True), ("use_solidify", True), ("thickness", 0.05),
+                        ("lattice_x", 3), ("mode", "SOAP")):
+        setattr(obj.tpms, name, value)
+    answers[f"{'linked' if obj == linked else 'override'} status"] = obj.tpms.status
 answers["vertices"] = len(linked.data.vertices)
 answers["written"] = sorted(p.name for p in out.iterdir())
 bpy.ops.wm.save_as_mainfile(filepath=str(library.with_name("main.blend")))
@@ -265,9 +270,9 @@ def test_library_data_is_refused_by_every_operator_in_one_line(tmp_path):
     library, local = tmp_path / "library.blend", ": make it local (Object > Relations > Make Local) to change it"
     for key, answer in answers.items():
         if key.startswith("linked "):
-            assert answer.endswith(f"poll() 'TPMS P' is linked from {library}{local}"), (key, answer)
+            assert answer.endswith(f"'TPMS P' is linked from {library}{local}"), (key, answer)
         elif key.startswith("override "):
-            assert answer.endswith(f"poll() the mesh of 'TPMS P' is library data from {library}{local}"), (key, answer)
+            assert answer.endswith(f"the mesh of 'TPMS P' is library data from {library}{local}"), (key, answer)
         else:
             continue
         assert len(answer.splitlines()) == 1 and "Traceback" not in answer, (key, answer)
