@@ -17,7 +17,6 @@ from ..core.product.simulation import Simulation
 from ..core.product.structure import patch_mesh
 from . import registry, stack
 from .bake import bake_objects, plain_mesh
-from .props_settings import settings_from_props
 from .stored_state import StoredStateError, stored_snapshot
 from .surface import library_problem
 
@@ -45,7 +44,7 @@ def _repair(obj) -> list[str]:
         stored = stored_snapshot(obj)
         if stored is None:
             return []
-        sim = Simulation.from_snapshot(settings_from_props(obj.tpms), stored[0])
+        sim = Simulation.from_snapshot(stored[1], stored[0])  # what it showed: the run as it was saved
     except (StoredStateError, *GROWTH_ERRORS):  # nothing to repair from: the surface is what it is
         return []
     shown = obj.tpms.display_effective or obj.tpms.display
