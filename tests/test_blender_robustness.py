@@ -316,3 +316,17 @@ def test_tampered_hidden_properties_are_one_line_and_keep_the_state(scene, tampe
     else:
         assert obj.tpms.status.startswith("the stored state could not be read (its settings: ")
         assert len(obj.data.vertices) >= vertices - 5, "continued from the mesh, not from the five-particle seed"
+
+
+def test_a_stored_run_resumes_under_settings_changed_since_it_was_saved(scene):
+    obj = grown()
+    sim = ext("operators.registry").cached(obj)
+    iteration, level = sim.iteration, sim.level
+    ext("operators.cache").clear()  # as after reopening a file saved after the schedule was changed
+    levels = [float(v) for v in obj.tpms.length_levels.split(",")]
+    levels[level] *= 0.9  # the running level's length changes: the springs take the new one
+    obj.tpms.length_levels = ", ".join(repr(v) for v in levels)
+    assert bpy.ops.tpms.grow(steps=5) == {'FINISHED'}
+    sim = ext("operators.registry").cached(obj)
+    assert not obj.tpms.status.startswith("the stored state could not be read"), obj.tpms.status
+    assert (sim.iteration, sim.settings.levels()[level]) == (iteration + 5, levels[level])
