@@ -16,18 +16,21 @@ def active_surface(context):
     return None
 
 
+MAKE_LOCAL = ": make it local (Object > Relations > Make Local) to change it"
+
+
 def library_problem(obj) -> str:
     """Why the surface's object or mesh cannot be changed here ("" when both can): linked from another
     .blend, or a library override whose mesh is not its own (an override keeps no geometry edits)."""
     if obj.library is not None:
-        return f"{obj.name!r} is linked from {_path(obj.library)}: make it local (Object > Relations > Make Local) to change it"
+        return f"{obj.name!r} is linked from {_path(obj.library)}{MAKE_LOCAL}"
     if not obj.is_editable:
-        return f"{obj.name!r} is a library override that cannot be edited: make it local to change it"
+        return f"{obj.name!r} is a library override that cannot be edited{MAKE_LOCAL}"
     mesh = obj.data
     if mesh.library is not None or mesh.override_library is not None:
         source = mesh.library or (mesh.override_library.reference and mesh.override_library.reference.library)
         where = f" from {_path(source)}" if source is not None else ""
-        return f"the mesh of {obj.name!r} is library data{where}: make it local (Object > Relations > Make Local) to change it"
+        return f"the mesh of {obj.name!r} is library data{where}{MAKE_LOCAL}"
     return ""
 
 

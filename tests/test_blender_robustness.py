@@ -288,7 +288,8 @@ def tamper_settings(obj, **values):
 
 
 @pytest.mark.parametrize("tamper, refused", [
-    (lambda obj: setattr(obj.tpms, "exact_values", "[1, 2]"), "the exact values (a hidden property) are not a JSON object"),
+    (lambda obj: setattr(obj.tpms, "exact_values", "[1, 2]"),
+     "the exact values (a hidden property) are not a JSON object"),
     (lambda obj: setattr(obj.tpms, "exact_values", "[" * 100_000 + "]" * 100_000),
      "the exact values (a hidden property) are not JSON (preset text: nested 100000 deep"),
     (lambda obj: tamper_settings(obj, cell=5), ""),

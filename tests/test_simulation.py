@@ -136,6 +136,10 @@ def free_particle_on_a_face(arrays, sim):
     arrays["on_faces"][int(np.flatnonzero(arrays["kind"] == FREE)[0])] = 1
 
 
+def free_particle_with_a_constraint(arrays, sim):
+    arrays["constraint"][int(np.flatnonzero(arrays["kind"] == FREE)[0])] = 0
+
+
 def last_level_counters(arrays, sim):
     arrays["counters"] = np.array([437, 5, 10, 0], np.int64)  # level 6 of 6, the net of level 4
 
@@ -161,6 +165,7 @@ def integer_column_not_a_number(arrays, sim):
     (another_face_bit, "face or segment bits .* are not those of the cell's elements it lies on"),
     (segment_bit_beyond_the_cell, "face or segment bits"),
     (free_particle_on_a_face, "face or segment bits \\(0x1, 0x0\\)"),
+    (free_particle_with_a_constraint, "a saved free or fixed particle has a constraint id"),
     (last_level_counters, "rest lengths are not the ideal length of the saved level 6 of 6"),
     (finished_counters, "rest lengths are not the ideal length of the saved level 6 of 6"),
     (finished_before_the_end, "are not a point of the 6-level schedule"),
@@ -183,10 +188,12 @@ def test_a_huge_history_is_refused_by_its_size_before_it_is_read(thesis_settings
     arrays["history"] = np.broadcast_to(arrays["history"][-1], (rows, len(HISTORY_COLUMNS)))
     arrays["counters"] = np.array([3 * rows, 3, 197, 0], np.int64)  # as many iterations: only the size refuses
     started = time.perf_counter()
-    with pytest.raises(SnapshotError, match=f"the saved history has 2,000,000 rows, more than .* \\({MAX_HISTORY_ROWS:,}\\)"):
+    refused = f"^the saved history has 2,000,000 rows, more than any growth logs \\({MAX_HISTORY_ROWS:,}\\)$"
+    with pytest.raises(SnapshotError, match=refused):
         Simulation.from_snapshot(thesis_settings, arrays)
     assert time.perf_counter() - started < 5.0
-    with pytest.raises(SnapshotError, match="the saved springs has 3,000,000 rows"):
+    with pytest.raises(SnapshotError, match="^the saved springs has 3,000,000 rows, more than a state of 1,000 "
+                                            "particles holds \\(3,000\\)$"):
         check_snapshot_sizes({"positions": (1000, 3), "springs": (3_000_000, 2)})
     check_snapshot_sizes({k: np.shape(v) for k, v in sim.snapshot().items()})  # a real state's sizes pass
 
@@ -194,7 +201,7 @@ def test_a_huge_history_is_refused_by_its_size_before_it_is_read(thesis_settings
 def test_new_settings_keep_a_snapshot_that_passes_the_checks(thesis_settings):
     sim = level_four_of_six(thesis_settings)
     levels = thesis_settings.levels()
-    finer = sim.with_settings(replace(thesis_settings, length_levels=levels[:3] + (0.07,) + levels[4:]))  # level 4 changed
+    finer = sim.with_settings(replace(thesis_settings, length_levels=levels[:3] + (0.07,) + levels[4:]))  # level 4
     for rest in (finer.net.rest_lengths, finer._good["rest_lengths"]):  # _good: what a divergence goes back to
         assert np.array_equal(rest, np.full(finer.net.spring_count, finer.level_length))
     check_snapshot(finer, finer._good)

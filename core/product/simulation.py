@@ -339,8 +339,8 @@ def check_snapshot_sizes(shapes: dict) -> None:
             raise SnapshotError(f"the saved {name} has shape {shape}, not {wanted}-dimensional"
                                 + (f" with {columns[name]} columns" if name in columns else ""))
         if shape[0] > rows[name]:
-            raise SnapshotError(f"the saved {name} has {shape[0]:,} rows, more than a state of {n:,} particles "
-                                f"holds ({rows[name]:,})")
+            holder = "any growth logs" if name == "history" else f"a state of {n:,} particles holds"
+            raise SnapshotError(f"the saved {name} has {shape[0]:,} rows, more than {holder} ({rows[name]:,})")
 
 
 def check_snapshot(sim: Simulation, arrays: dict) -> None:
@@ -392,7 +392,8 @@ def check_snapshot(sim: Simulation, arrays: dict) -> None:
     if min(c.iteration, c.level, c.level_iteration) < 0 or c.level > levels or c.level_iteration > c.iteration \
             or c.finished != (c.level == levels):
         raise SnapshotError(f"the saved counters (iteration {c.iteration}, level {c.level}, its iteration "
-                            f"{c.level_iteration}, finished {c.finished}) are not a point of the {levels}-level schedule")
+                            f"{c.level_iteration}, finished {c.finished}) are not a point of the {levels}-level "
+                            f"schedule")
     history = a["history"]
     if not 1 <= len(history) <= c.iteration + 1:  # a row at the start, then at most one an iteration
         raise SnapshotError(f"the saved history has {len(history):,} rows, not 1 to iterations + 1 "
@@ -419,6 +420,8 @@ def _check_elements(cell, kind, constraint, on_faces, on_segments) -> None:
     for k, limit in counts.items():
         if ((constraint[kind == k] < 0) | (constraint[kind == k] >= limit)).any():
             raise SnapshotError(f"a saved particle's constraint id is out of range (the cell has {limit})")
+    if (constraint[(kind == FREE) | (kind == FIXED)] != -1).any():
+        raise SnapshotError("a saved free or fixed particle has a constraint id (they have -1)")
     faces, segments = on_faces.astype(np.int64), on_segments.astype(np.int64)
     all_segments = (1 << counts[SEGMENT]) - 1
     face, seg, fixed = kind == FACE, kind == SEGMENT, kind == FIXED
