@@ -219,6 +219,7 @@ bpy.context.scene.collection.objects.link(override)
 calls = {
     "grow": lambda: bpy.ops.tpms.grow(steps=200),
     "reset": lambda: bpy.ops.tpms.reset(),
+    "revert_run": lambda: bpy.ops.tpms.revert_run(),
     "preset_apply": lambda: bpy.ops.tpms.preset_apply(name="P-thesis"),
     "bake": lambda: bpy.ops.tpms.bake(),
     "rationalize": lambda: bpy.ops.tpms.rationalize(standard_lengths=3),
