@@ -17,8 +17,8 @@ from ..core.product.simulation import Simulation
 from ..core.product.structure import patch_mesh
 from . import registry, stack
 from .bake import bake_objects, plain_mesh
-from .props_settings import settings_from_props
 from .stored_state import StoredStateError, stored_snapshot
+from .surface import library_problem
 
 _repairing: list = []  # non-empty while a repair runs: the depsgraph handler does not re-enter
 
@@ -35,7 +35,8 @@ def repair_converted() -> list[str]:
 
 
 def _lost_its_stack(obj) -> bool:
-    return obj.type == 'MESH' and obj.tpms.is_surface and stack.MODIFIER_NAME not in obj.modifiers
+    return obj.type == 'MESH' and obj.tpms.is_surface and stack.MODIFIER_NAME not in obj.modifiers \
+        and not library_problem(obj)  # library data: read-only here, nothing to repair
 
 
 def _repair(obj) -> list[str]:
@@ -43,7 +44,7 @@ def _repair(obj) -> list[str]:
         stored = stored_snapshot(obj)
         if stored is None:
             return []
-        sim = Simulation.from_snapshot(settings_from_props(obj.tpms), stored[0])
+        sim = Simulation.from_snapshot(stored[1], stored[0])  # what it showed: the run as it was saved
     except (StoredStateError, *GROWTH_ERRORS):  # nothing to repair from: the surface is what it is
         return []
     shown = obj.tpms.display_effective or obj.tpms.display

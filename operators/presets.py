@@ -28,8 +28,8 @@ from ..core.model.files import json_files, printable, shadowed, write_text
 from ..core.model.settings import (MIN_LENGTH_BY_MODE, PRESET_SCHEMA_VERSION, parse_preset_text, preset_files,
                                    read_preset_text, settings_from_dict)
 from . import registry
-from .props_settings import apply_settings, applying, check_fits, exact_float, remember_exact, settings_from_props
-from .surface import active_surface, refresh
+from .props_settings import apply_settings, applying, check_fits, kept_size, remember_exact, settings_from_props
+from .surface import active_surface, poll_editable, refresh
 
 MIN_LENGTH = MIN_LENGTH_BY_MODE  # L/a per mode; the core's bounds (NEOVIUS-fine goes to 0.0014 in the soap mode)
 MAX_LATTICE = 10  # cells per axis
@@ -146,7 +146,7 @@ def apply_preset(obj, path: Path) -> str:
 
 def _apply(obj, settings, options: dict) -> None:
     props = obj.tpms
-    size = exact_float(props, "size")
+    size = kept_size(props)
     apply_settings(props, settings)
     props.size = size  # the cell size is the scene's, not the preset's
     remember_exact(props, {"size": size})
@@ -192,7 +192,8 @@ class TPMS_OT_preset_apply(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return active_surface(context) is not None
+        obj = active_surface(context)
+        return obj is not None and poll_editable(cls, obj)
 
     def execute(self, context):
         obj = active_surface(context)

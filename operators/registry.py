@@ -90,13 +90,14 @@ def load_simulation(obj, settings: Settings) -> tuple[Simulation, str]:
         stored, message = None, f"the stored state could not be read ({exc})"
     if stored is not None:
         arrays, saved = stored
-        same = saved.get("cell", "").upper() == settings.cell.upper() and saved.get("mode") == settings.mode \
-            and float(saved.get("size", -1)) == settings.size
+        same = (saved.cell.upper(), saved.mode, saved.size) == (settings.cell.upper(), settings.mode, settings.size)
         if not same:
             arrays, message = None, "cell, mode or size changed: started again from the seed"
         else:
-            try:
-                sim = Simulation.from_snapshot(settings, arrays)
+            try:  # a state of the settings it was saved with, then under the surface's settings now
+                sim = Simulation.from_snapshot(saved, arrays)
+                if sim.settings != settings:
+                    sim = sim.with_settings(settings)
             except Exception as exc:  # written by another version, or damaged
                 arrays, message = None, f"the stored state could not be read ({exc})"
             else:
@@ -112,7 +113,7 @@ def load_simulation(obj, settings: Settings) -> tuple[Simulation, str]:
                 sim = Simulation.from_net(settings, *read_net(obj.data))
             else:  # the saved run goes on with the edited mesh
                 state = sim.state_from_net(*read_net(obj.data))
-                arrays = dict(arrays)
+                arrays = sim.snapshot()  # its counters under the surface's settings
                 for name in STATE_ARRAYS:
                     arrays[name] = getattr(state, name)
                 sim = Simulation.from_snapshot(settings, arrays)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import bpy
+
 from ..core.model.settings import Settings
 from ..core.product.simulation import Simulation
 from . import plots, stack
@@ -14,13 +16,46 @@ def active_surface(context):
     return None
 
 
+MAKE_LOCAL = ": make it local (Object > Relations > Make Local) to change it"
+
+
+def library_problem(obj) -> str:
+    """Why the surface's object or mesh cannot be changed here ("" when both can): linked from another
+    .blend, or a library override whose mesh is not its own (an override keeps no geometry edits)."""
+    if obj.library is not None:
+        return f"{obj.name!r} is linked from {_path(obj.library)}{MAKE_LOCAL}"
+    if not obj.is_editable:
+        return f"{obj.name!r} is a library override that cannot be edited{MAKE_LOCAL}"
+    mesh = obj.data
+    if mesh.library is not None or mesh.override_library is not None:
+        source = mesh.library or (mesh.override_library.reference and mesh.override_library.reference.library)
+        where = f" from {_path(source)}" if source is not None else ""
+        return f"the mesh of {obj.name!r} is library data{where}{MAKE_LOCAL}"
+    return ""
+
+
+def _path(library) -> str:
+    """A library's file as an absolute path (a saved file stores it relative to itself, as //)."""
+    return bpy.path.abspath(library.filepath, library=library.library)
+
+
+def poll_editable(cls, obj) -> bool:
+    """A poll's answer for a surface the operator changes: refused, with the reason as the poll message,
+    when it is library data."""
+    problem = library_problem(obj)
+    if problem:
+        cls.poll_message_set(problem)
+    return not problem
+
+
 class SurfaceOperator:
-    """A mixin for operators on the active surface: available in Object Mode only."""
+    """A mixin for operators on the active surface: available in Object Mode only, on a surface that is
+    not library data."""
 
     @classmethod
     def poll(cls, context):
         obj = active_surface(context)
-        return obj is not None and obj.mode == 'OBJECT'
+        return obj is not None and obj.mode == 'OBJECT' and poll_editable(cls, obj)
 
     def refuse(self, exc: Exception, obj=None) -> set:
         """Report why the operator cannot run (and show it as the surface's status); it is cancelled."""
@@ -57,7 +92,7 @@ def stored_status(obj) -> str:
         counters = Counters.from_array(arrays["counters"])
         iteration, level, finished = counters.iteration, counters.level, counters.finished
         particles, springs = len(arrays["positions"]), len(arrays["springs"])
-        levels = Settings(**{k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()}).level_count()
+        levels = settings.level_count()
     except (KeyError, IndexError, TypeError, ValueError, ZeroDivisionError):  # damaged, or another version's
         return "the stored state could not be read; Grow continues from the mesh"
     return (f"TPMS: {particles} particles, {springs} springs, area error {100 * row['area_error']:+.2f} %, "

@@ -441,3 +441,15 @@ def test_file_names_with_escape_sequences_are_shown_printable(tmp_path):
     result = run_cli("--cell", "q", env=dict(os.environ, TPMS_DATA=str(tmp_path)), cwd=tmp_path)
     one_line(result, 2, "unknown cell 'q'; available: \\x1b]0;owned\\x07X, BATWING, D, NEOVIUS, P")
     assert "\x1b" not in result.stderr and "\x07" not in result.stderr
+
+
+def test_a_bpy_that_fails_to_import_is_refused_before_the_growth(tmp_path):
+    fake = tmp_path / "fake" / "bpy"
+    fake.mkdir(parents=True)
+    (fake / "__init__.py").write_text('raise ImportError("this bpy is broken")\n')
+    path = os.pathsep.join(p for p in (str(fake.parent), os.environ.get("PYTHONPATH", "")) if p)
+    result = run_cli("--preset", "P-thesis-draft", "--render", str(tmp_path / "p.png"), "--out", str(tmp_path / "o"),
+                     env=dict(os.environ, PYTHONPATH=path))
+    one_line(result, 2, "--render needs Blender as a Python module (bpy): importing bpy failed: "
+                        "ImportError: this bpy is broken; ./tpms test sets it up")
+    assert "level " not in result.stderr and not (tmp_path / "o").exists()  # refused before the growth
