@@ -6,19 +6,17 @@ Blender settings is read or written), makes a surface holding the grown state an
 ``tpms.render_presentation`` on it.  Blender renders in C and sees no Python signal until it is done,
 so the render runs in a child the command kills at once when it is interrupted; the child dies with
 the command (Linux: PR_SET_PDEATHSIG).  The state, the Blender folders and the child's answer live in
-one work folder (``tpms-render-…`` in the temporary folder), locked while its command runs: the
-command removes it, and a later render removes one whose command was killed.
+one work folder (a ``folders.Staging`` in the temporary folder), locked while its command runs: the
+command removes it, and a later render sweeps one whose command was killed.
 """
 
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import importlib.util
 import io
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -50,8 +48,7 @@ def bpy_problem() -> str:
     return ""
 
 
-WORK_PREFIX = "tpms-render-"
-LOCK = "lock"  # the file a running command holds locked in its work folder
+RENDER_TARGET = "tpms-render"  # the name its work folders are staged for, in the temporary folder
 
 
 def render_grown(sim, path: Path, engine: str, resolution: tuple[int, int], samples: int, display: str,
@@ -63,58 +60,45 @@ def render_grown(sim, path: Path, engine: str, resolution: tuple[int, int], samp
 
     from .core.model.errors import SettingsError
     from .core.model.settings import PRESET_SCHEMA_VERSION
+    from .core.product.folders import Staging, sweep
 
-    remove_abandoned(Path(tempfile.gettempdir()))
-    work = Path(tempfile.mkdtemp(prefix=WORK_PREFIX))
+    temporary = Path(tempfile.gettempdir())
+    sweep(temporary)  # the work folders of renders whose command was killed
+    staged = Staging(temporary / RENDER_TARGET, "answer.json")  # locked until removed
+    work = staged.output
     try:
-        with open(work / LOCK, "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)  # held until the work folder goes
-            np.savez(work / "state.npz", **sim.snapshot())
-            (work / "job.json").write_text(json.dumps({
-                "settings": dict(sim.settings.to_json_dict(), schema_version=PRESET_SCHEMA_VERSION),
-                "path": str(path), "engine": engine,
-                "resolution": list(resolution), "samples": samples, "display": display, "counts": list(counts),
-                "thickness": thickness, "struts": struts}))
-            # the child imports this package as this process did: by its name, from the folder above it
-            above = str(Path(__file__).parent.parent)
-            (work / "tmp").mkdir()  # Blender's own temporary folder too: a killed child leaves it here
-            env = dict(os.environ, TMPDIR=str(work / "tmp"), PYTHONPATH=os.pathsep.join(
-                [above] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
-            with open(work / "stderr.txt", "wb") as errors:
-                child = subprocess.Popen([sys.executable, "-m", f"{__package__}.headless", str(work)], env=env,
-                                         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=errors,
-                                         preexec_fn=_die_with_parent)
-                try:
-                    code = child.wait()
-                finally:
-                    if child.poll() is None:  # interrupted: the render stops now, not when Blender is done
-                        child.kill()
-                        child.wait()
-            answer = work / "answer.json"
-            if not answer.is_file():  # it crashed: its last words, if any
-                reason = f"signal {signal.Signals(-code).name}" if code < 0 else f"exit {code}"
-                said = (work / "stderr.txt").read_bytes()[-2000:].decode(errors="replace").strip().splitlines()
-                raise SettingsError(f"Blender stopped while rendering ({reason}){': ' + said[-1] if said else ''}")
-            answer = json.loads(answer.read_text())
-            if "error" in answer:
-                raise SettingsError(answer["error"])
-            return Path(answer["written"])
+        np.savez(work / "state.npz", **sim.snapshot())
+        (work / "job.json").write_text(json.dumps({
+            "settings": dict(sim.settings.to_json_dict(), schema_version=PRESET_SCHEMA_VERSION),
+            "path": str(path), "engine": engine,
+            "resolution": list(resolution), "samples": samples, "display": display, "counts": list(counts),
+            "thickness": thickness, "struts": struts}))
+        # the child imports this package as this process did: by its name, from the folder above it
+        above = str(Path(__file__).parent.parent)
+        (work / "tmp").mkdir()  # Blender's own temporary folder too: a killed child leaves it here
+        env = dict(os.environ, TMPDIR=str(work / "tmp"), PYTHONPATH=os.pathsep.join(
+            [above] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+        with open(work / "stderr.txt", "wb") as errors:
+            child = subprocess.Popen([sys.executable, "-m", f"{__package__}.headless", str(work)], env=env,
+                                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=errors,
+                                     preexec_fn=_die_with_parent if os.name == "posix" else None)
+            try:
+                code = child.wait()
+            finally:
+                if child.poll() is None:  # interrupted: the render stops now, not when Blender is done
+                    child.kill()
+                    child.wait()
+        answer = work / "answer.json"
+        if not answer.is_file():  # it crashed: its last words, if any
+            reason = f"signal {signal.Signals(-code).name}" if code < 0 else f"exit {code}"
+            said = (work / "stderr.txt").read_bytes()[-2000:].decode(errors="replace").strip().splitlines()
+            raise SettingsError(f"Blender stopped while rendering ({reason}){': ' + said[-1] if said else ''}")
+        answer = json.loads(answer.read_text())
+        if "error" in answer:
+            raise SettingsError(answer["error"])
+        return Path(answer["written"])
     finally:
-        shutil.rmtree(work, ignore_errors=True)
-
-
-def remove_abandoned(folder: Path) -> None:
-    """Remove the work folders in ``folder`` whose command no longer holds their lock (it was killed)."""
-    for entry in folder.glob(f"{WORK_PREFIX}*"):
-        lock_path = entry / LOCK
-        if entry.is_symlink() or not entry.is_dir() or not lock_path.is_file():
-            continue  # not one of ours
-        try:
-            with open(lock_path) as lock:
-                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:  # held: its command is running
-            continue
-        shutil.rmtree(entry, ignore_errors=True)
+        staged.remove()
 
 
 def _die_with_parent() -> None:

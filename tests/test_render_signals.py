@@ -63,7 +63,7 @@ def test_a_signal_stops_the_render_within_a_second_with_one_line(tmp_path, signu
 
 
 def test_a_killed_command_takes_its_render_with_it_and_the_next_render_removes_its_folder(tmp_path):
-    from tpms_grower.headless import remove_abandoned
+    from tpms_grower.core.product.folders import sweep
 
     command, temporary = start_long_render(tmp_path)
     command.kill()
@@ -73,7 +73,8 @@ def test_a_killed_command_takes_its_render_with_it_and_the_next_render_removes_i
         time.sleep(0.1)
     assert processes_naming(str(temporary)) == []  # the child died with it
     left = list(temporary.iterdir())
-    assert len(left) == 1 and left[0].name.startswith("tpms-render-")
-    (temporary / "tpms-render-not-ours").mkdir()  # a folder the product did not write stays
-    remove_abandoned(temporary)
-    assert [p.name for p in temporary.iterdir()] == ["tpms-render-not-ours"]
+    assert len(left) == 1 and left[0].name.startswith(".tpms-partial-")
+    (temporary / ".tpms-partial-not-ours").mkdir()  # a folder the product did not write stays
+    (temporary / ".tpms-partial-not-ours/notes.txt").write_text("mine")
+    sweep(temporary)  # as the next render does first
+    assert [p.name for p in temporary.iterdir()] == [".tpms-partial-not-ours"]
