@@ -9,6 +9,7 @@ of a log file holding its traceback.  The output folder is the product's alone (
 from __future__ import annotations
 
 import argparse
+import shutil
 import signal
 import sys
 import tempfile
@@ -198,8 +199,6 @@ def check_budget(settings, fabrication, mesh_format: str, meshes: tuple[str, ...
     """Before the growth: the files' bytes, estimated from the particles the settings give, against the
     free disk where --out goes, and a render's memory against the memory available; InputError when
     either does not fit (a lattice of ten modules a side can need terabytes)."""
-    import shutil
-
     from .core.model.estimate import RENDER_BYTES_PER_FACE, available_memory, patch_particles, lattice_particles
     from .core.product.io import mesh_bytes
 
@@ -350,12 +349,17 @@ def run_growth(preset_name: str, settings, folder: Path, deadline=None, fabricat
                 deadline.phase("making the rings")
                 ring_set = make_rings(kit)
             deadline.phase("writing the parts")
+            started_export = time.perf_counter()
+            write_parts(kit, folder, header, ring_set, hub_diameter, deadline)
+            kit.seconds["export"] = time.perf_counter() - started_export
         except LimitExceeded as exc:  # the grown surface is written as without parts
             kit, unmade = None, f"{exc}: no parts made"
+            for entry in folder.iterdir():  # the kit's files written so far (the folder is this run's own)
+                if entry.is_dir():
+                    shutil.rmtree(entry)
+                else:
+                    entry.unlink()
     if kit is not None:
-        started_export = time.perf_counter()
-        write_parts(kit, folder, header, ring_set, hub_diameter)
-        kit.seconds["export"] = time.perf_counter() - started_export
         io.write_obj(folder / "patch.obj", kit.state.positions, st.triangles, header + "\nfundamental patch, rationalized")
         topology = kit.topology
         module_figures = (topology.euler_characteristic, len(topology.boundary_loops), topology.manifold,

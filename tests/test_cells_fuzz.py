@@ -106,7 +106,7 @@ def test_random_cells_are_refused_in_one_line_or_grow_within_the_caps(tmp_path):
                or "internal error" in run["stderr"]]
     assert not defects, "\n".join(f"{r['i']}: {r['code']} {r['stderr'][-300:]}" for r in defects)
     for run in runs:
-        lines = [l for l in run["stderr"].strip().splitlines() if not l.startswith("level ")]
+        lines = [l for l in run["stderr"].strip().splitlines() if not l.startswith(("level ", "parts: "))]
         assert len(lines) == 1, run
         out = tmp_path / "out" / f"F{run['i']}"
         if run["code"] == 2:

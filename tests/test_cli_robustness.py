@@ -26,7 +26,7 @@ def run_cli(*args, cwd=None, **kw):
 
 def one_line(result, code, text):
     """Exit ``code`` and, besides the progress lines of a growth that ran, one line saying ``text``."""
-    lines = [line for line in result.stderr.strip().splitlines() if not line.startswith("level ")]
+    lines = [line for line in result.stderr.strip().splitlines() if not line.startswith(("level ", "parts: "))]
     assert result.returncode == code, result.stderr
     assert len(lines) == 1 and text in lines[0], result.stderr
     assert "Traceback" not in result.stderr

@@ -81,7 +81,7 @@ def test_random_presets_are_refused_in_one_line_or_grow_within_the_caps(tmp_path
     assert len(runs) == RUNS
     grown = refused = 0
     for run in runs:
-        lines = [l for l in run["stderr"].strip().splitlines() if not l.startswith("level ")]
+        lines = [l for l in run["stderr"].strip().splitlines() if not l.startswith(("level ", "parts: "))]
         assert run["code"] in (0, 1, 2), run
         assert "Traceback" not in run["stderr"] and "internal error" not in run["stderr"], run
         assert len(lines) == 1, run

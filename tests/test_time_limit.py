@@ -68,3 +68,28 @@ def test_each_phase_of_the_parts_stops_at_the_deadline(monkeypatch, phase):
         deadline.end = time.perf_counter() - 1
     with pytest.raises(LimitExceeded, match=f"the time limit of 60 s passed while {phase}"):
         make_kit(sim, FabricationSettings(classes=2), net_reference(sim.state), deadline)
+
+
+def test_a_kit_half_written_when_the_limit_passes_is_dropped_for_the_grown_surface(tmp_path, monkeypatch, capsys):
+    from tpms_grower import cli
+    from tpms_grower.core.product import reference
+    from tpms_grower.core.product.fabrication import export
+
+    limit = 3.0
+    monkeypatch.setattr(reference, "fine_reference", lambda sim, deadline: net_reference(sim.state))
+    real_joints = export.write_joints
+
+    def slow_joints(*args):  # the limit passes while the joints are written
+        time.sleep(limit)
+        return real_joints(*args)
+
+    monkeypatch.setattr(export, "write_joints", slow_joints)
+    code = cli.main(["grow", "--preset", "P-thesis-draft", "--standard-lengths", "2", "--time-limit", str(limit),
+                     "--out", str(tmp_path / "o")])
+    lines = [line for line in capsys.readouterr().err.splitlines() if not line.startswith(("level ", "parts: "))]
+    assert code == 1 and lines == [
+        f"tpms_grower: stopped: the time limit of {limit:g} s passed while writing the parts (cutlist.svg): no parts "
+        f"made; written to {tmp_path / 'o'}/ (converged: true)"], lines
+    report = json.loads((tmp_path / "o/report.json").read_text())
+    assert sorted(report["files"]) == ["growth.csv", "module.obj", "patch.obj", "report.json"]
+    assert "rationalized" not in (tmp_path / "o/module.obj").read_text().splitlines()[1]

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...model.deadline import UNLIMITED, Deadline
 from .. import folders, io
 from .rings import RingSet, pair_states
 
@@ -55,20 +56,29 @@ def type_names(counts: np.ndarray) -> tuple[np.ndarray, list[str]]:
     return rank, [f"J{i + 1:03d}" for i in range(len(counts))]
 
 
-def write_parts(kit, folder: Path, header: str, rings=None, hub_diameter: float | None = None) -> list[str]:
+def write_parts(kit, folder: Path, header: str, rings=None, hub_diameter: float | None = None,
+                deadline: Deadline = UNLIMITED) -> list[str]:
     """Every file of the kit into ``folder`` (which exists); returns the names written (``hubs/``
-    with one STL per joint type when a strut diameter is given)."""
+    with one STL per joint type when a strut diameter is given).  LimitExceeded when ``deadline``
+    passes before a file (the files before it stay: the folder is the caller's to drop)."""
     folder = Path(folder)
     mesh = kit.struts.mesh
+    due = lambda name: deadline.check(f"writing the parts ({name})")  # noqa: E731
+    due("module.obj")
     io.write_obj(folder / "module.obj", mesh.vertices, mesh.faces, header + "\nrationalized module: its edges are the struts")
+    due("cutlist.csv")
     write_cutlist(kit, folder / "cutlist.csv", folder / "cutlist_summary.csv")
+    due("joints.csv")
     write_joints(kit, folder / "joints.csv")
+    due("cutlist.svg")
     write_svg(kit, folder / "cutlist.svg")
     written = ["module.obj", "cutlist.csv", "cutlist_summary.csv", "joints.csv", "cutlist.svg"]
     if rings is not None:
+        due("rings.csv")
         write_rings(kit, rings, folder / "rings.csv", folder / "ring_pairs.csv")
         written += ["rings.csv", "ring_pairs.csv"]
     if hub_diameter:
+        due("hubs")
         write_hubs(kit, folder / "hubs", hub_diameter)
         written.append("hubs")
     return written
