@@ -1,5 +1,6 @@
 """Presets: JSON only, shipped ones load and grow, malformed and out-of-bounds ones change nothing."""
 
+import errno
 import json
 import os
 import resource
@@ -7,6 +8,7 @@ import shutil
 import signal
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from run_helpers import blender_with_extension
@@ -204,24 +206,38 @@ def test_a_presets_path_that_is_a_file_refuses_the_save_and_nothing_is_written_e
         presets.user_dir()
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a read-only folder")
-def test_a_read_only_presets_folder_refuses_the_save_and_the_delete_in_one_line(scene):
+def test_a_read_only_presets_folder_refuses_the_save_and_the_delete_in_one_line(scene, monkeypatch):
+    """A folder the user may not write (here: what the system says for one, since root writes anywhere)."""
     presets = ext("operators.presets")
     add_surface()
     assert bpy.ops.tpms.preset_save(name="mine") == {'FINISHED'}
     folder = presets.user_dir()
-    folder.chmod(0o555)
-    try:
-        for op, message in ((lambda: bpy.ops.tpms.preset_save(name="other"), "cannot save preset other in"),
-                            (lambda: bpy.ops.tpms.preset_delete(name="mine"), "cannot delete preset mine")):
-            with pytest.raises(RuntimeError) as err:
-                op()
-            assert message in str(err.value) and "Permission denied" in str(err.value)
-            assert "Traceback" not in str(err.value)
-        assert user_files(folder) == ["mine.json"]
-    finally:
-        folder.chmod(0o755)
-        (folder / "mine.json").unlink()
+    real_open, real_unlink = os.open, Path.unlink
+
+    def refused_in_folder(path):
+        if Path(path).parent == folder:
+            raise PermissionError(errno.EACCES, "Permission denied", str(path))
+
+    def read_only_open(path, *args, **kwargs):
+        if len(args) > 0 and args[0] & os.O_CREAT:
+            refused_in_folder(path)
+        return real_open(path, *args, **kwargs)
+
+    def read_only_unlink(path, *args, **kwargs):
+        refused_in_folder(path)
+        return real_unlink(path, *args, **kwargs)
+
+    monkeypatch.setattr(os, "open", read_only_open)
+    monkeypatch.setattr(Path, "unlink", read_only_unlink)
+    for op, message in ((lambda: bpy.ops.tpms.preset_save(name="other"), "cannot save preset other in"),
+                        (lambda: bpy.ops.tpms.preset_delete(name="mine"), "cannot delete preset mine")):
+        with pytest.raises(RuntimeError) as err:
+            op()
+        assert message in str(err.value) and "Permission denied" in str(err.value)
+        assert "Traceback" not in str(err.value)
+    monkeypatch.undo()
+    assert user_files(folder) == ["mine.json"]
+    (folder / "mine.json").unlink()
 
 
 UNREADABLE_SCRIPT = """  # after blender_with_extension's opening
