@@ -52,6 +52,9 @@ SLOW_TESTS = {  # module -> test functions (every parameter of each), or one par
                             "test_schwarz_d_six_standard_lengths", "test_joint_types_counted_in_the_report",
                             "test_cutlist_lengths_are_the_module_obj_edges", "test_svg_and_rings_csv_parse",
                             "test_a_printable_hub_per_joint_type"},
+    "test_clp.py": {"test_cli_grows_the_default_preset_with_six_standard_lengths", "test_area_error_falls_like_h_squared",
+                    "test_area_per_unit_cell_within_the_preset_tolerance[fine-1e-05]",
+                    "test_corners_exact_and_the_lines_held[fine]", "test_hessian_index_is_zero[fine]"},
     "test_io.py": {"test_the_obj_writer_is_byte_identical_to_the_plain_one[1]"},  # chunks of one row: a Python loop
     "test_k_cells.py": {"test_module_is_embedded", "test_cli_grows_the_default_preset"},
     "test_shell.py": {"test_the_thick_structure_is_one_closed_outward_wound_solid_of_volume_area_times_t",

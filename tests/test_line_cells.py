@@ -1,11 +1,10 @@
 """A cell's straight lines may lie on any number of bounding faces: Schwarz CLP grown either way.
 
 The CLP patch is the minimal disk spanning the skew hexagon (0,0,0)-(0,0,1/2)-(1/2,0,1/2)-(1/2,0,0)-
-(1/2,1/2,0)-(0,1/2,0) (units of a; ../shared/docs/catalogue.md): six fixed corners, six straight lines,
-no mirror; the half-turns about the lines give 4 copies per cube of edge a.  The same cell is written
-twice, differing only in the polyhedron that bounds its free particles: the cube [0, a/2]^3, on whose
-faces each line lies on two, and the cube [-a/4, 3a/4]^3, on whose faces no line lies.  A test cell (a
-TPMS_DATA folder built here), not the catalogue's CLP.
+(1/2,1/2,0)-(0,1/2,0) (units of a; core/model/cells/CLP.json): six fixed corners, six straight lines,
+no mirror; the half-turns about the lines give 4 copies per cube of edge a.  The shipped cell is bounded
+by the cube [0, a/2]^3, on whose faces each line lies on two; a test variant of it (a TPMS_DATA folder
+built here from the shipped file) by the cube [-a/4, 3a/4]^3, on whose faces no line lies.
 """
 
 import json
@@ -14,7 +13,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from tpms_grower.core.model.cells import FIXED, FREE, SEGMENT, load_cell
+from tpms_grower.core.model.cells import CELL_DIR, FIXED, FREE, SEGMENT, load_cell
 from tpms_grower.core.model.disk import check_disk
 from tpms_grower.core.model.engine import UNIT
 from tpms_grower.core.model.errors import TopologyError
@@ -27,8 +26,8 @@ from tpms_grower.core.product.symmetry import reflect
 CLP_AREA = 1.7816507  # per cubic cell of edge 1 (catalogue.md: Surface Evolver, Richardson)
 HEXAGON = {"H0": [0, 0, 0], "H1": [0, 0, 0.5], "H2": [0.5, 0, 0.5], "H3": [0.5, 0, 0], "H4": [0.5, 0.5, 0],
            "H5": [0, 0.5, 0]}
-# the bounding cube [lo, hi]^3 of each variant: each line on two of its faces, or on none
-VARIANTS = {"CLP_LINES_ON_TWO_FACES": (0.0, 0.5), "CLP_LINES_ON_NO_FACE": (-0.25, 0.75)}
+NO_FACE = "CLP_LINES_ON_NO_FACE"
+VARIANTS = ["CLP", NO_FACE]  # the shipped cell (each line on two faces) and the test variant (on none)
 # D's schedule, cut after four levels (a few seconds): about 960 particles at L/a = 0.024
 SCHEDULE = dict(length_levels=(0.192, 0.096, 0.048, 0.024), split_threshold=4 / 3, collapse_threshold=0.65,
                 level_step_cap=200, newton_per_level=1, refactor_every=3, relax_iterations=8, area_window=2,
@@ -37,43 +36,26 @@ AREA_TOLERANCE = 5e-4  # relative to CLP_AREA at L/a = 0.024 (measured: +3.79e-4
 LINE_TOLERANCE = 1e-9  # units of a
 
 
-def clp_cell(name: str, lo: float, hi: float) -> dict:
-    """The CLP cell bounded by the cube [lo, hi]^3 (no face a mirror)."""
+def clp_bounded_by(name: str, lo: float, hi: float) -> dict:
+    """The shipped CLP cell with the cube [lo, hi]^3 (no face a mirror) bounding its free particles."""
+    data = json.loads((CELL_DIR / "CLP.json").read_text())
     corner = lambda i, j, k: f"B{i}{j}{k}"
     points = {corner(i, j, k): [(lo, hi)[i], (lo, hi)[j], (lo, hi)[k]] for i in (0, 1) for j in (0, 1) for k in (0, 1)}
-    points.update(HEXAGON)
     faces = {f"{axis}{side}": [corner(*v) for v in square] for axis, side, square in (
         ("x", 0, [(0, 0, 0), (0, 1, 0), (0, 1, 1), (0, 0, 1)]), ("x", 1, [(1, 0, 0), (1, 1, 0), (1, 1, 1), (1, 0, 1)]),
         ("y", 0, [(0, 0, 0), (1, 0, 0), (1, 0, 1), (0, 0, 1)]), ("y", 1, [(0, 1, 0), (1, 1, 0), (1, 1, 1), (0, 1, 1)]),
         ("z", 0, [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)]), ("z", 1, [(0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1)]))}
-    corners = list(HEXAGON)
-    lines = {f"L{i}{(i + 1) % 6}": [corners[i], corners[(i + 1) % 6]] for i in range(6)}
-    s = 0.5 ** 0.5
-    return {
-        "schema_version": 1, "name": name, "title": f"Schwarz CLP, a test cell ({name})",
-        "reference_area_per_unit_cell": CLP_AREA, "copies_per_unit_cell": 4,
-        "points": points,
-        "faces": {face: {"points": square, "mirror": False} for face, square in faces.items()},
-        "segments": lines, "surface_lines": list(lines),
-        "seed": [{"name": c, "at": HEXAGON[c], "constraint": "fixed"} for c in corners]
-        + [{"name": "m", "at": [0.25, 0.25, 0.25], "constraint": "free"}],
-        "seed_triangles": [["m", corners[i], corners[(i + 1) % 6]] for i in range(6)],
-        # the hexagon's vector area is (0, 1, 1)/4: counter-clockwise seen along (0, 1, 1)
-        "base_plane": {"normal": [0, s, s], "u": [1, 0, 0], "v": [0, s, -s]},
-        "thesis_unavailable": "a test cell, grown in the soap mode only",
-        "generators": [{"half_turn": line} for line in lines],
-        "group_order": 4, "placement_point": [0.25, 0.25, 0.25],
-        "module_box": [[-0.5, -0.5, -0.5], [0.5, 0.5, 0.5]], "lattice_period": 1.0,
-    }
+    data.update(name=name, title=f"Schwarz CLP, a test cell ({name})", points=points | HEXAGON,
+                faces={face: {"points": square, "mirror": False} for face, square in faces.items()})
+    return data
 
 
 @pytest.fixture(scope="module")
 def clp_data(tmp_path_factory):
-    """TPMS_DATA set to a folder holding the two variants, for this module's tests."""
+    """TPMS_DATA set to a folder holding the test variant, for this module's tests."""
     folder = tmp_path_factory.mktemp("clp_data")
     (folder / "cells").mkdir()
-    for name, (lo, hi) in VARIANTS.items():
-        (folder / "cells" / f"{name}.json").write_text(json.dumps(clp_cell(name, lo, hi)))
+    (folder / "cells" / f"{NO_FACE}.json").write_text(json.dumps(clp_bounded_by(NO_FACE, -0.25, 0.75)))
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("TPMS_DATA", str(folder))
         yield folder
@@ -99,8 +81,8 @@ def lines_per_face(cell) -> list[int]:
 
 
 def test_the_variants_put_each_line_on_two_faces_and_on_none(clp_data):
-    assert lines_per_face(load_cell("CLP_LINES_ON_TWO_FACES")) == [2] * 6
-    assert lines_per_face(load_cell("CLP_LINES_ON_NO_FACE")) == [0] * 6
+    assert lines_per_face(load_cell("CLP")) == [2] * 6
+    assert lines_per_face(load_cell(NO_FACE)) == [0] * 6
     for name in VARIANTS:
         assert group_closure(load_cell(name)).order == 4
 
@@ -109,7 +91,7 @@ def test_a_line_particle_knows_its_lines_and_no_bounding_face(clp_data):
     """The masks the remeshing and the welding read are the same whichever faces carry the lines."""
     seeds = [Simulation(Settings(cell=name, mode="soap", size=1.0, **SCHEDULE)).net for name in VARIANTS]
     for net in seeds:
-        check_disk(load_cell("CLP_LINES_ON_NO_FACE"), net, UNIT, chart=False)
+        check_disk(load_cell(NO_FACE), net, UNIT, chart=False)
         assert list(net.kind) == [FIXED] * 6 + [FREE]
         assert (net.on_faces == 0).all()
         # each corner on its two lines: H0 on L50 and L01, ...
@@ -118,12 +100,12 @@ def test_a_line_particle_knows_its_lines_and_no_bounding_face(clp_data):
 
 
 def test_a_boundary_spring_on_no_mirror_and_no_line_is_refused(clp_data):
-    net = Simulation(Settings(cell="CLP_LINES_ON_TWO_FACES", mode="soap", size=1.0, **SCHEDULE)).net
+    net = Simulation(Settings(cell="CLP", mode="soap", size=1.0, **SCHEDULE)).net
     on_segments = net.on_segments.copy()
     on_segments[1] = 0  # H1 off its lines: the springs H0-H1 and H1-H2 lie on nothing
     net = replace(net, on_segments=on_segments)
     with pytest.raises(TopologyError, match="2 boundary springs lie on no mirror and no straight line"):
-        check_disk(load_cell("CLP_LINES_ON_TWO_FACES"), net, UNIT, chart=False)
+        check_disk(load_cell("CLP"), net, UNIT, chart=False)
 
 
 @pytest.mark.parametrize("name", VARIANTS)
