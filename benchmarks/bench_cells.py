@@ -1,6 +1,6 @@
-"""Neovius and the batwing against Surface Evolver, in one run.
+"""Neovius, the batwing and Schwarz CLP against Surface Evolver, in one run.
 
-    .venv/bin/python benchmarks/bench_cells.py [CELL ...] [--in-process]      (default: NEOVIUS BATWING)
+    .venv/bin/python benchmarks/bench_cells.py [CELL ...] [--in-process]      (cells: NEOVIUS BATWING CLP; default: NEOVIUS BATWING)
 
 For each preset of the cell (default and fine): our converged area error, and the first Evolver level
 whose error is at most ours.  Times: our ``seconds`` (Simulation.run, best of 3, the CLI's figure)
@@ -9,7 +9,9 @@ patch only, and the full CLI writing every output) against a whole Evolver proce
 level (its command file cut after that level's report).  Evolver's models: ``neo96.fe`` with
 ``run_neo.cmd`` (shared/docs/evolver, from its 7-vertex start), ``batwing96.fe`` (shared/docs/batwing, a
 converged 1024-facet start built from the adjoint patch) with ``evolver/run_batwing_levels.cmd`` (the
-refinement and Newton steps of its ``run_batwing.cmd``, without the diagnostics).
+refinement and Newton steps of its ``run_batwing.cmd``, without the diagnostics), ``clp_hex.fe``
+(shared/docs/evolver/catalogue, the hexagon's 6-facet fan) with ``evolver/run_clp_levels.cmd`` (the steps
+of its ``clp.cmd``, without the eigenprobe).
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ MODELS = {  # cell: (folder, datafile, commands, reference area per unit cell)
     "NEOVIUS": (EVOLVER_DOCS, "neo96.fe", "run_neo.cmd", 3.5104781),
     "BATWING": (EVOLVER_DOCS.parent / "batwing", "batwing96.fe",
                 str(Path(__file__).resolve().parent / "evolver" / "run_batwing_levels.cmd"), 5.0055061),
+    "CLP": (EVOLVER_DOCS / "catalogue", "clp_hex.fe",
+            str(Path(__file__).resolve().parent / "evolver" / "run_clp_levels.cmd"), 1.7816507),
 }
 
 
@@ -57,7 +61,7 @@ def cell_table(cell: str) -> None:
     if evolver is None:
         print("Surface Evolver (evolver-nox-d) is not installed: skipped.\n")
         return
-    print("| Evolver level | facets (1/96) | its error | clock s |\n|---|---|---|---|")
+    print("| Evolver level | facets (its model) | its error | clock s |\n|---|---|---|---|")
     for level, ev in sorted(evolver["levels"].items()):
         print(f"| {level} | {ev['facets']} | {ev['error']:+.3e} | {ev['clock']:.3f} |")
     print()

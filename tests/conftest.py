@@ -38,7 +38,7 @@ def grown_thesis(thesis_settings):
 # that grow large nets, many presets or a parts kit through the command line.
 SLOW_MODULES = {
     "test_blender.py", "test_blender_extension.py", "test_blender_fabrication.py",
-    "test_blender_k_cells.py", "test_blender_modal.py", "test_blender_presets.py", "test_blender_render.py",
+    "test_blender_k_cells.py", "test_blender_clp.py", "test_blender_modal.py", "test_blender_presets.py", "test_blender_render.py",
     "test_blender_robustness.py", "test_blender_stack.py", "test_blender_steering.py",
     "test_blender_thickness.py", "test_blender_data_cells.py", "test_render_signals.py", "test_install.py", "test_build_extension.py", "test_presets_fuzz.py",
 }
