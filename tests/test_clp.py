@@ -61,7 +61,7 @@ def test_area_error_falls_like_h_squared(runs):
     lengths = [runs[n].metrics()["ideal_length"] for n in names]
     assert all(coarse == pytest.approx(2 * fine) for coarse, fine in zip(lengths, lengths[1:]))
     errors = [runs[n].metrics()["area_error"] for n in names]
-    for coarse, fine in zip(errors, errors[1:]):  # measured: 4.08, 4.02, 4.00
+    for coarse, fine in zip(errors, errors[1:]):  # measured: 4.13, 4.02, 4.00
         assert 3.6 <= coarse / fine <= 4.4, errors
 
 
@@ -132,9 +132,9 @@ def test_cli_grows_the_default_preset_with_six_standard_lengths(tmp_path):
     assert abs(report["particles"] - expected) <= 0.05 * expected
     f = report["fabrication"]
     assert f["reference_surface"].startswith("preset CLP-fine grown")
-    assert f["share_within_3pct"] >= 0.95 and f["surface_distance_max_a"] <= 1e-5, f
-    # measured 0.879: the acceptance's 0.90 is not reached yet (the net's spacing CV is 0.125, D's 0.068)
-    assert f["share_within_1pct"] >= 0.87, f
+    # measured 0.914 and 0.981: the preset's tighter spacing (CV 0.091; 0.879 with D's spacing settings)
+    assert f["share_within_1pct"] >= 0.90 and f["share_within_3pct"] >= 0.95, f
+    assert f["surface_distance_max_a"] <= 1e-5 and abs(f["area_change"]) <= 1e-5, f
 
 
 def test_the_thesis_grows_it_too(tmp_path):

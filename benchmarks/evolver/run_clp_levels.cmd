@@ -13,4 +13,5 @@ r; u; V; hessian; hessian; level(4);
 r; hessian; hessian; level(5);
 r; hessian; hessian; level(6);
 r; hessian; hessian; level(7);
+r; hessian; hessian; level(8);
 q
