@@ -1,4 +1,4 @@
-"""Neovius and the batwing against Surface Evolver, in one run.
+"""Neovius, the batwing, I-WP and F-RD against Surface Evolver, in one run.
 
     .venv/bin/python benchmarks/bench_cells.py [CELL ...] [--in-process]      (default: NEOVIUS BATWING)
 
@@ -9,7 +9,10 @@ patch only, and the full CLI writing every output) against a whole Evolver proce
 level (its command file cut after that level's report).  Evolver's models: ``neo96.fe`` with
 ``run_neo.cmd`` (shared/docs/evolver, from its 7-vertex start), ``batwing96.fe`` (shared/docs/batwing, a
 converged 1024-facet start built from the adjoint patch) with ``evolver/run_batwing_levels.cmd`` (the
-refinement and Newton steps of its ``run_batwing.cmd``, without the diagnostics).
+refinement and Newton steps of its ``run_batwing.cmd``, without the diagnostics), ``iwp_run.fe`` and
+``frd_run.fe`` (shared/docs/evolver/catalogue) with ``evolver/run_iwp_levels.cmd`` and
+``evolver/run_frd_levels.cmd`` (each datafile's own start, I-WP's volume constraint dropped, then refinement
+and Newton steps per level).
 """
 
 from __future__ import annotations
@@ -31,6 +34,10 @@ MODELS = {  # cell: (folder, datafile, commands, reference area per unit cell)
     "NEOVIUS": (EVOLVER_DOCS, "neo96.fe", "run_neo.cmd", 3.5104781),
     "BATWING": (EVOLVER_DOCS.parent / "batwing", "batwing96.fe",
                 str(Path(__file__).resolve().parent / "evolver" / "run_batwing_levels.cmd"), 5.0055061),
+    "IWP": (EVOLVER_DOCS / "catalogue", "iwp_run.fe",
+            str(Path(__file__).resolve().parent / "evolver" / "run_iwp_levels.cmd"), 3.4641016),
+    "FRD": (EVOLVER_DOCS / "catalogue", "frd_run.fe",
+            str(Path(__file__).resolve().parent / "evolver" / "run_frd_levels.cmd"), 4.769965),
 }
 
 
@@ -57,7 +64,7 @@ def cell_table(cell: str) -> None:
     if evolver is None:
         print("Surface Evolver (evolver-nox-d) is not installed: skipped.\n")
         return
-    print("| Evolver level | facets (1/96) | its error | clock s |\n|---|---|---|---|")
+    print("| Evolver level | facets (its patch) | its error | clock s |\n|---|---|---|---|")
     for level, ev in sorted(evolver["levels"].items()):
         print(f"| {level} | {ev['facets']} | {ev['error']:+.3e} | {ev['clock']:.3f} |")
     print()

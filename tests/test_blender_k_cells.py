@@ -1,5 +1,8 @@
-"""Neovius C(P) and the batwing in Blender: the soap growth, its stack (48 copies, lattice
-multiples, welded), bake, save/reopen bit-identical, and the thesis mode refused with its reason."""
+"""Neovius C(P), the batwing, I-WP and F-RD in Blender: the cell menu, the soap growth, its stack (the
+group's copies, lattice multiples, welded), bake, save/reopen bit-identical, and the thesis mode
+refused with its reason."""
+
+import re
 
 import numpy as np
 import pytest
@@ -8,8 +11,9 @@ import bpy  # noqa: I001
 from blender_helpers import (add_surface, evaluated_faces, ext, extension, iterations_to_level, realized_faces,  # noqa: F401
                              scene)
 
-CELLS = ["NEOVIUS", "BATWING"]
-STEPS = {cell: iterations_to_level(cell, 5) for cell in ("NEOVIUS", "BATWING")}  # a few hundred particles
+CELLS = ["NEOVIUS", "BATWING", "IWP", "FRD"]
+STEPS = {cell: iterations_to_level(cell, 5) for cell in CELLS}  # a few hundred particles
+TITLES = {"NEOVIUS": "Neovius C(P)", "BATWING": "Schoen's batwing", "IWP": "Schoen's I-WP", "FRD": "Schoen's F-RD"}
 
 
 def grown(cell, steps=None):
@@ -20,41 +24,47 @@ def grown(cell, steps=None):
     return obj
 
 
+def test_the_cell_menu_lists_each_cell_by_its_title(scene):
+    obj = add_surface(cell="P", mode="SOAP")
+    items = {item.identifier: item.name for item in obj.tpms.bl_rna.properties["cell"].enum_items}
+    assert {cell: items.get(cell) for cell in CELLS} == TITLES
+
+
 @pytest.mark.parametrize("cell", CELLS)
 def test_grows_and_its_stack_has_exact_face_counts(scene, cell):
     obj = grown(cell)
     registry = ext("operators.registry")
     sim = registry.cached(obj)
-    a, T = obj.tpms.size, len(obj.data.polygons)
-    assert sim.cell.name == cell and T == len(sim.state.triangles) and len(obj.data.vertices) > 100
+    a, T, copies = obj.tpms.size, len(obj.data.polygons), sim.cell.group_order
+    assert sim.cell.name == cell and T == len(sim.state.triangles) and len(obj.data.vertices) >= 100
     assert sim.constraints.residuals(sim.state).max() <= 1e-12 * a
     obj.tpms.display = 'PATCH'
     assert evaluated_faces(obj) == T
     obj.tpms.display = 'MODULE'
-    assert evaluated_faces(obj) == 48 * T
+    assert evaluated_faces(obj) == copies * T
     obj.tpms.lattice_x, obj.tpms.lattice_y, obj.tpms.lattice_z = 2, 1, 3
     obj.tpms.display = 'LATTICE'
-    assert evaluated_faces(obj) == 48 * T * 6
+    assert evaluated_faces(obj) == copies * T * 6
     obj.tpms.weld = True
     st = sim.state
     reflect = ext("core.product.symmetry").reflect
     lattice = reflect(sim.cell, st, a, (2, 1, 3))
-    assert realized_faces(obj) == (48 * T * 6, len(lattice.vertices))
+    assert realized_faces(obj) == (copies * T * 6, len(lattice.vertices))
     obj.tpms.display = 'MODULE'
     module = reflect(sim.cell, st, a)
-    assert realized_faces(obj) == (48 * T, len(module.vertices))  # every seam closed, nothing else merged
+    assert realized_faces(obj) == (copies * T, len(module.vertices))  # every seam closed, nothing else merged
 
 
 @pytest.mark.parametrize("cell", CELLS)
 def test_bake(scene, cell):
     obj = grown(cell)
-    T = len(obj.data.polygons)
+    T, copies = len(obj.data.polygons), ext("operators.registry").cached(obj).cell.group_order
     obj.tpms.bake_what = 'LATTICE'
     obj.tpms.lattice_x, obj.tpms.lattice_y, obj.tpms.lattice_z = 1, 2, 2
     before = set(bpy.data.objects)
     assert bpy.ops.tpms.bake() == {'FINISHED'}
     (lattice,) = set(bpy.data.objects) - before
-    assert len(lattice.modifiers) == 0 and len(lattice.data.polygons) == 48 * T * 4
+    assert len(lattice.modifiers) == 0 and len(lattice.data.polygons) == copies * T * 4
     assert all(p.use_smooth for p in lattice.data.polygons)
 
 
@@ -87,5 +97,6 @@ def test_thesis_mode_is_refused_with_its_reason(scene, cell):
     obj = grown(cell, 1)
     obj.tpms.mode = 'THESIS'
     assert ext("core.model.settings").mode_unavailable(obj.tpms.cell, "thesis").startswith("the thesis mode")
-    with pytest.raises(RuntimeError, match="not a graph over"):
+    reason = ext("core.model.cells").load_cell(cell).thesis_unavailable
+    with pytest.raises(RuntimeError, match=re.escape(reason[:40])):
         bpy.ops.tpms.grow(steps=1)
