@@ -51,7 +51,8 @@ SLOW_TESTS = {  # module -> test functions (every parameter of each), or one par
     "test_fabrication.py": {"test_coverage_search_finds_the_fewest_lengths", "test_p_build_six_lengths_within_one_percent",
                             "test_schwarz_d_six_standard_lengths", "test_joint_types_counted_in_the_report",
                             "test_cutlist_lengths_are_the_module_obj_edges", "test_svg_and_rings_csv_parse",
-                            "test_a_printable_hub_per_joint_type"},
+                            "test_a_printable_hub_per_joint_type",
+                            "test_the_catalogue_cells_six_standard_lengths_within_one_percent"},
     "test_io.py": {"test_the_obj_writer_is_byte_identical_to_the_plain_one[1]"},  # chunks of one row: a Python loop
     "test_k_cells.py": {"test_module_is_embedded", "test_cli_grows_the_default_preset"},
     "test_shell.py": {"test_the_thick_structure_is_one_closed_outward_wound_solid_of_volume_area_times_t",

@@ -195,6 +195,19 @@ def test_p_build_six_lengths_within_one_percent():
     assert f["module_manifold"] and f["module_euler_characteristic"] == -4
 
 
+@pytest.mark.parametrize("preset", ["IWP", "FRD"])
+def test_the_catalogue_cells_six_standard_lengths_within_one_percent(preset):
+    # as `grow --preset IWP --standard-lengths 6`: the default preset's even spacing (CV about 0.07) lets six
+    # lengths hold nine struts in ten within 1 % on the fine preset's surface
+    sim = Simulation(load_preset(preset)[1])
+    sim.run()
+    kit = make_kit(sim, FabricationSettings(classes=6), fine_reference(sim))
+    f = kit.figures()
+    assert f["classes"] == 6 and f["share_within_1pct"] >= 0.90 and f["share_within_3pct"] >= 0.97, f
+    assert f["surface_distance_max_a"] <= 1e-5 and abs(f["area_change"]) <= 1e-5
+    assert f["module_manifold"] and sim.constraints.residuals(kit.state).max() <= 1e-12 * sim.size
+
+
 def test_bad_fabrication_settings_are_one_line_errors():
     from tpms_grower.core.model.errors import SettingsError
 

@@ -28,7 +28,7 @@ def module_valence(mesh) -> tuple[np.ndarray, np.ndarray]:
     return np.bincount(edges.ravel(), minlength=n), interior
 
 
-@pytest.mark.parametrize("preset", ["P", "D", "NEOVIUS", "BATWING"])
+@pytest.mark.parametrize("preset", ["P", "D", "NEOVIUS", "BATWING", "IWP", "FRD"])
 def test_every_interior_joint_has_its_welded_module_valence(preset):
     # joints.csv writes len(stars[v]) for each module.obj vertex (source (m, g, v)); the rationalized
     # patch has the grown one's springs, so the grown patch's stars and module decide it
