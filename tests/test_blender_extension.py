@@ -383,7 +383,7 @@ def test_every_property_has_a_tooltip_with_what_it_does():
 
 
 def test_add_menu_adds_every_cell_of_the_engine(scene):
-    assert ext("core.model.cells").available_cells() == ["BATWING", "D", "NEOVIUS", "P"]
+    assert ext("core.model.cells").available_cells() == ["BATWING", "D", "FRD", "IWP", "NEOVIUS", "P"]
     obj = add_surface(cell="D")
     assert bpy.ops.tpms.grow(steps=200) == {'FINISHED'}
     assert len(obj.data.vertices) > 5

@@ -195,7 +195,7 @@ def test_the_viewport_instances_are_drawn_wound_with_their_normals_and_across_th
 def test_the_operations_carry_the_winding_of_each_copy(scene):
     stack = ext("operators.stack")
     symmetry, load_cell = ext("core.product.symmetry"), ext("core.model.cells").load_cell
-    for cell in ("P", "D", "NEOVIUS", "BATWING"):
+    for cell in ("P", "D", "NEOVIUS", "BATWING", "IWP", "FRD"):
         group = symmetry.symmetry_group(load_cell(cell))
         turn, mirror, axes = symmetry.copy_orientation(load_cell(cell))
         assert np.array_equal(mirror, np.linalg.det(group.matrices[:, :3, :3]) < 0)

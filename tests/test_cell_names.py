@@ -145,7 +145,7 @@ IMPOSTOR_SCRIPT = """  # after blender_with_extension's opening
 presets = sys.modules["bl_ext.i.tpms_grower.operators.presets"]
 items = {item.identifier: item.name for item in
          bpy.types.Object.bl_rna.properties["tpms"].fixed_type.properties["cell"].enum_items}
-assert sorted(items) == ["BATWING", "D", "NEOVIUS", "P"] and items["P"] != "Impostor p", items
+assert sorted(items) == ["BATWING", "D", "FRD", "IWP", "NEOVIUS", "P"] and items["P"] != "Impostor p", items
 stems = [path.stem for path in presets.builtin_paths()]
 assert len({stem.lower() for stem in stems}) == len(stems) and "P-thesis-draft" in stems, stems
 assert bpy.ops.tpms.add_surface(cell="P", mode="THESIS") == {"FINISHED"}

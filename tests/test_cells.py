@@ -64,7 +64,7 @@ def test_p_group_is_the_48_signed_permutations():
 
 
 def test_unknown_cell_is_rejected_with_its_name():
-    with pytest.raises(CellError, match="unknown cell 'Q'; available: BATWING, D, NEOVIUS, P"):
+    with pytest.raises(CellError, match="unknown cell 'Q'; available: BATWING, D, FRD, IWP, NEOVIUS, P"):
         load_cell("Q")
 
 
@@ -148,6 +148,6 @@ def test_a_cell_is_checked_whole_when_it_loads_and_refused_in_one_line(tmp_path,
 
 
 def test_the_shipped_cells_pass_the_whole_cell_checks():
-    for name in ("P", "D", "NEOVIUS", "BATWING"):
+    for name, order in {"P": 48, "D": 48, "NEOVIUS": 48, "BATWING": 48, "IWP": 48, "FRD": 192}.items():
         cell = load_cell(name)
-        assert group_closure(cell).order == cell.group_order == 48
+        assert group_closure(cell).order == cell.group_order == order, name

@@ -110,7 +110,7 @@ def test_the_patch_mesh_has_the_patch_and_its_edges(grown):
     assert_edges_are_the_faces_edges(mesh)
 
 
-@pytest.mark.parametrize("name", ["NEOVIUS", "BATWING"])
+@pytest.mark.parametrize("name", ["NEOVIUS", "BATWING", "IWP", "FRD"])
 def test_the_cells_of_k_thicken_into_closed_solids_too(name):
     sim = Simulation(load_preset(name)[1])
     sim.run()
