@@ -7,6 +7,7 @@ index (0 for Neovius, a minimum; 1 for the batwing, I-WP and F-RD, saddles)."""
 import json
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from tpms_grower.core.model.cells import FIXED, load_cell
 from tpms_grower.core.product.metrics import intersecting_triangle_pairs, mesh_topology
 from tpms_grower.core.model.errors import SettingsError
 from tpms_grower.core.model.settings import Settings, load_preset
+from tpms_grower.core.product.simulation import Simulation
 from tpms_grower.core.soap.shape import AreaNewton
 from tpms_grower.core.product.symmetry import reflect
 from test_soap import grown
@@ -181,6 +183,19 @@ def test_the_inertia_count_agrees_with_the_eigenvalues(runs, cell):
     shift = 0.5 * np.sort(lowest)[FACTS[cell]["index"]:][1:3].sum()
     diagonal = newton.indices == np.repeat(np.arange(newton.m), np.diff(newton.indptr))
     assert newton.negative_eigenvalues(values - shift * diagonal, X) == FACTS[cell]["index"] + 2
+
+
+def test_the_index_of_a_net_whose_factorization_pivots_is_counted_from_its_eigenvalues():
+    # I-WP on P's first three levels (no saddle schedule): a 22-particle net whose LDL^T factorization
+    # swaps a pivot, so U's diagonal gives no inertia; the index comes from the dense eigenvalues
+    name, settings = load_preset("P")
+    sim = Simulation(replace(settings, cell="IWP", length_levels=settings.length_levels[:3], subdivided_levels=0))
+    sim.run()
+    newton, values, matrix, X = hessian_of(sim)
+    newton.factor(values, X)
+    assert not np.array_equal(newton.lu.perm_r, newton.lu.perm_c)
+    expected = int((np.linalg.eigvalsh(matrix.toarray()) < 0).sum())
+    assert sim.metrics()["hessian_index"] == expected == newton.negative_eigenvalues(values, X)
 
 
 @pytest.mark.parametrize("cell", CELLS)

@@ -380,13 +380,17 @@ class SoapEngine:
                                   "index-1 saddle",
         }
 
-    def hessian_index(self) -> int:
+    def hessian_index(self) -> int | None:
         """The area Hessian's number of negative eigenvalues on the solved part (its feature line held),
-        once per net."""
+        once per net; None where it cannot be counted (a large net whose factorization pivoted)."""
         p = self.patch
         X, T, kind, cid = p.positions, p.triangles, p.kind, p.constraint
         if not same_array(self._index_of[0], X):
             e = X[T[:, [1, 2, 0]]] - X[T]
             newton = AreaNewton(self.geometry, T, kind, cid, float(np.sqrt(np.einsum("fkj,fkj->fk", e, e)).mean()))
-            self._index_of = (X, newton.negative_eigenvalues(newton.hessian(newton.gradient(X)[3]), X))
+            try:
+                index = newton.negative_eigenvalues(newton.hessian(newton.gradient(X)[3]), X)
+            except ArithmeticError:  # a large net whose factorization pivoted: the index is not known
+                index = None
+            self._index_of = (X, index)
         return self._index_of[1]

@@ -135,6 +135,9 @@ def shape_gradient(geometry: ElementGeometry, positions, triangles, kind, cid):
     return area, g, d, normals, bary, geometry.has_shape_dof(kind, cid)
 
 
+# dofs up to which a Hessian whose factorization pivoted has its inertia counted from its eigenvalues
+# (a coarse net of a few hundred particles; a dense eigensolver takes seconds at this size)
+DENSE_INERTIA_LIMIT = 3_000
 DISSECTION_FROM = 8_000  # dofs: the factorization's ordering changes from MMD_AT_PLUS_A to nested dissection
 
 
@@ -218,9 +221,16 @@ class AreaNewton:
         if self.m == 0:
             return 0
         self.factor(values, positions)
-        if not np.array_equal(self.lu.perm_r, self.lu.perm_c):  # a pivot was swapped: no inertia
+        if np.array_equal(self.lu.perm_r, self.lu.perm_c):
+            return int((self.lu.U.diagonal() < 0).sum())
+        # a pivot was swapped (a nearly singular leading block, as on a coarse net): no inertia from U's
+        # diagonal, so count the eigenvalues where a dense solve is affordable
+        if self.m > DENSE_INERTIA_LIMIT:
             raise ArithmeticError("the factorization pivoted; its diagonal does not give the inertia")
-        return int((self.lu.U.diagonal() < 0).sum())
+        import scipy.sparse as sp
+
+        matrix = sp.csc_matrix((values, self.indices, self.indptr), shape=(self.m, self.m)).toarray()
+        return int((np.linalg.eigvalsh(matrix) < 0).sum())
 
     def solve(self, g: np.ndarray) -> np.ndarray:
         """The Newton step -H^-1 g of the last factorization."""
