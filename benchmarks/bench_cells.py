@@ -1,6 +1,6 @@
-"""Neovius, the batwing and Schwarz CLP against Surface Evolver, in one run.
+"""Neovius, the batwing, Schwarz CLP, I-WP and F-RD against Surface Evolver, in one run.
 
-    .venv/bin/python benchmarks/bench_cells.py [CELL ...] [--in-process]      (cells: NEOVIUS BATWING CLP; default: NEOVIUS BATWING)
+    .venv/bin/python benchmarks/bench_cells.py [CELL ...] [--in-process]      (cells: NEOVIUS BATWING CLP IWP FRD; default: NEOVIUS BATWING)
 
 For each preset of the cell (default and fine): our converged area error, and the first Evolver level
 whose error is at most ours.  Times: our ``seconds`` (Simulation.run, best of 3, the CLI's figure)
@@ -11,7 +11,9 @@ level (its command file cut after that level's report).  Evolver's models: ``neo
 converged 1024-facet start built from the adjoint patch) with ``evolver/run_batwing_levels.cmd`` (the
 refinement and Newton steps of its ``run_batwing.cmd``, without the diagnostics), ``clp_hex.fe``
 (shared/docs/evolver/catalogue, the hexagon's 6-facet fan) with ``evolver/run_clp_levels.cmd`` (the steps
-of its ``clp.cmd``, without the eigenprobe).
+of its ``clp.cmd``, without the eigenprobe), ``iwp_run.fe`` and ``frd_run.fe`` (shared/docs/evolver/catalogue)
+with ``evolver/run_iwp_levels.cmd`` and ``evolver/run_frd_levels.cmd`` (each datafile's own start, I-WP's
+volume constraint dropped, then refinement and Newton steps per level).
 """
 
 from __future__ import annotations
@@ -35,6 +37,10 @@ MODELS = {  # cell: (folder, datafile, commands, reference area per unit cell)
                 str(Path(__file__).resolve().parent / "evolver" / "run_batwing_levels.cmd"), 5.0055061),
     "CLP": (EVOLVER_DOCS / "catalogue", "clp_hex.fe",
             str(Path(__file__).resolve().parent / "evolver" / "run_clp_levels.cmd"), 1.7816507),
+    "IWP": (EVOLVER_DOCS / "catalogue", "iwp_run.fe",
+            str(Path(__file__).resolve().parent / "evolver" / "run_iwp_levels.cmd"), 3.4641016),
+    "FRD": (EVOLVER_DOCS / "catalogue", "frd_run.fe",
+            str(Path(__file__).resolve().parent / "evolver" / "run_frd_levels.cmd"), 4.769965),
 }
 
 
