@@ -1,1 +1,0 @@
-/work/wt/clp
