@@ -8,7 +8,7 @@ fractions of the cell size ``a`` (L/a); the cell size itself is a scene distance
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
-from .core.model.cells import available_cells, load_cell
+from .core.model.cells import DEFAULT_CELL, available_cells, load_cell
 from .core.model.errors import CellError
 from .core.model.files import printable
 from .core.model.settings import BOUNDS, DEFAULT_MODE
@@ -95,7 +95,7 @@ class TPMS_ObjectSettings(bpy.types.PropertyGroup):
         description="Identifies the surface's solver state across renames (internal, no unit)")
 
     # --- cell -------------------------------------------------------------------------------
-    cell: EnumProperty(name="Cell", items=CELL_ITEMS, default="P",
+    cell: EnumProperty(name="Cell", items=CELL_ITEMS, default=DEFAULT_CELL,
                        description="Which triply periodic minimal surface to grow (changing it resets the growth)")
     size: FloatProperty(
         name="Cell Size", default=2.0, **bounded("size"), soft_max=100.0, subtype='DISTANCE', unit='LENGTH',

@@ -5,6 +5,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import EnumProperty, FloatProperty
 
+from ..core.model.cells import DEFAULT_CELL
 from ..core.model.errors import GROWTH_ERRORS
 from ..core.model.settings import DEFAULT_MODE, Settings, check_cell_and_mode, load_preset, preset_for
 from ..properties import CELL_ITEMS, DISPLAY_ITEMS, MODE_ITEMS, bounded
@@ -53,7 +54,7 @@ class TPMS_OT_add_surface(bpy.types.Operator):
     bl_label = "TPMS Surface"
     bl_options = {'REGISTER', 'UNDO'}
 
-    cell: EnumProperty(name="Cell", items=CELL_ITEMS, default="P", description="Which surface to grow")
+    cell: EnumProperty(name="Cell", items=CELL_ITEMS, default=DEFAULT_CELL, description="Which surface to grow")
     size: FloatProperty(name="Cell Size", default=2.0, **bounded("size"), soft_max=100.0, subtype='DISTANCE',
                         unit='LENGTH', description="Edge a of the cubic cell, in scene length units")
     mode: EnumProperty(name="Mode", items=MODE_ITEMS, default=DEFAULT_MODE.upper(),

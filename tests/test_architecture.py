@@ -156,7 +156,7 @@ def test_a_cell_added_by_data_alone_grows_from_the_command_line(tmp_path):
     # without the data folder the cell does not exist
     result = subprocess.run([sys.executable, "-m", PACKAGE, "grow", "--cell", "q", "--out", str(tmp_path / "x")],
                             capture_output=True, text=True)
-    assert result.returncode == 2 and "unknown cell 'q'; available: BATWING, CLP, D, FRD, IWP, NEOVIUS, P" in result.stderr
+    assert result.returncode == 2 and "unknown cell 'q'; available: P, BATWING, CLP, D, FRD, IWP, NEOVIUS" in result.stderr
 
 
 BLENDER_SCRIPT = """  # after blender_with_extension's opening

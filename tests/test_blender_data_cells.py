@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 SCRIPT = """  # after blender_with_extension's opening
 items = [item.identifier for item in bpy.types.Object.bl_rna.properties["tpms"].fixed_type.properties["cell"].enum_items]
-assert items == ["BATWING", "CLP", "D", "FRD", "Good", "IWP", "NEOVIUS", "P"], items
+assert items == ["P", "BATWING", "CLP", "D", "FRD", "Good", "IWP", "NEOVIUS"], items
 assert bpy.ops.tpms.add_surface(cell="Good") == {"FINISHED"}
 assert bpy.ops.tpms.grow(steps=5) == {"FINISHED"}
 print("grown:", bpy.context.active_object.tpms.cell)

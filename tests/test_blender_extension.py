@@ -383,8 +383,11 @@ def test_every_property_has_a_tooltip_with_what_it_does():
 
 
 def test_add_menu_adds_every_cell_of_the_engine(scene):
-    assert ext("core.model.cells").available_cells() == ["BATWING", "CLP", "D", "FRD", "IWP", "NEOVIUS", "P"]
+    assert ext("core.model.cells").available_cells() == ["P", "BATWING", "CLP", "D", "FRD", "IWP", "NEOVIUS"]
     obj = add_surface(cell="D")
+    # both menus list them so: the default cell first, then by name
+    for rna in (obj.tpms.bl_rna, bpy.ops.tpms.add_surface.get_rna_type()):
+        assert [item.identifier for item in rna.properties["cell"].enum_items] == ext("core.model.cells").available_cells()
     assert bpy.ops.tpms.grow(steps=200) == {'FINISHED'}
     assert len(obj.data.vertices) > 5
     obj.tpms.weld = True

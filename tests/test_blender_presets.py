@@ -244,7 +244,7 @@ UNREADABLE_SCRIPT = """  # after blender_with_extension's opening
 presets = sys.modules["bl_ext.u.tpms_grower.operators.presets"]
 cell_property = bpy.types.Object.bl_rna.properties["tpms"].fixed_type.properties["cell"]
 items = [item.identifier for item in cell_property.enum_items]
-assert items == ["BATWING", "CLP", "D", "FRD", "IWP", "NEOVIUS", "P"], items
+assert items == ["P", "BATWING", "CLP", "D", "FRD", "IWP", "NEOVIUS"], items
 mine = presets.user_dir()
 os.mkfifo(mine / "myfifo.json")
 (mine / "\x1b[31mred.json").write_text(json.dumps({"schema_version": 1, "cell": "P", "mode": "thesis"}))

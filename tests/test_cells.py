@@ -64,7 +64,7 @@ def test_p_group_is_the_48_signed_permutations():
 
 
 def test_unknown_cell_is_rejected_with_its_name():
-    with pytest.raises(CellError, match="unknown cell 'Q'; available: BATWING, CLP, D, FRD, IWP, NEOVIUS, P"):
+    with pytest.raises(CellError, match="unknown cell 'Q'; available: P, BATWING, CLP, D, FRD, IWP, NEOVIUS"):
         load_cell("Q")
 
 

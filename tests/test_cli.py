@@ -93,7 +93,7 @@ BAD = [
     (["--mode", "thesis", "--length", "0.001"], "ideal length L/a = 0.001 is below the smallest supported 0.002"),
     (["--k", "0"], "k must be a number in [1e-09, 1e+06], got 0.0"),
     (["--k", "inf"], "k must be a number in [1e-09, 1e+06], got inf"),
-    (["--cell", "Q"], "unknown cell 'q'; available: BATWING, CLP, D, FRD, IWP, NEOVIUS, P"),
+    (["--cell", "Q"], "unknown cell 'q'; available: P, BATWING, CLP, D, FRD, IWP, NEOVIUS"),
     (["--mode", "magic"], "unknown mode 'magic'; available: thesis, soap"),
     (["--quality", "ultra"], "unknown quality 'ultra'; available: draft, default, fine"),
     (["--preset", "nope"], "unknown preset 'nope'"),

@@ -439,7 +439,7 @@ def test_file_names_with_escape_sequences_are_shown_printable(tmp_path):
     (tmp_path / "cells").mkdir()
     (tmp_path / "cells/\x1b]0;owned\x07X.json").write_text("{}")
     result = run_cli("--cell", "q", env=dict(os.environ, TPMS_DATA=str(tmp_path)), cwd=tmp_path)
-    one_line(result, 2, "unknown cell 'q'; available: \\x1b]0;owned\\x07X, BATWING, CLP, D, FRD, IWP, NEOVIUS, P")
+    one_line(result, 2, "unknown cell 'q'; available: P, \\x1b]0;owned\\x07X, BATWING, CLP, D, FRD, IWP, NEOVIUS")
     assert "\x1b" not in result.stderr and "\x07" not in result.stderr
 
 

@@ -193,8 +193,12 @@ def _cell_files() -> dict[str, Path]:
     return data_files(CELL_DIR, "cells")
 
 
+DEFAULT_CELL = "P"
+
+
 def available_cells() -> list[str]:
-    return sorted(_cell_files())
+    """Every cell's name, as menus list them: the default cell first, then by name."""
+    return sorted(_cell_files(), key=lambda name: (name != DEFAULT_CELL, name.lower(), name))
 
 
 def cell_name(name: str) -> str:

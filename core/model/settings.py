@@ -8,7 +8,7 @@ import sys
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
-from .cells import CELL_DIR, cell_name, data_files, load_cell
+from .cells import CELL_DIR, DEFAULT_CELL, cell_name, data_files, load_cell
 from .errors import CellError, SettingsError
 from .files import DataFileError, data_folders, printable, read_text, shadowed
 
@@ -89,7 +89,7 @@ BOUNDS = {
 
 @dataclass(frozen=True)
 class Settings:
-    cell: str = "P"
+    cell: str = DEFAULT_CELL
     mode: str = DEFAULT_MODE
     size: float = 650.0  # cube edge a, scene units
     length_levels: tuple[float, ...] = ()  # ideal lengths L/a, level by level; empty: start/target/rate
