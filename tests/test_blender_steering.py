@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import bpy  # noqa: I001
-from blender_helpers import add_surface, ext, extension, scene  # noqa: F401
+from blender_helpers import add_surface, ext, extension, mesh_positions, scene  # noqa: F401
 from test_blender_modal import modal, start
 
 
@@ -33,6 +33,45 @@ def test_a_lower_target_after_a_finished_growth_refines_the_net_grown(scene, mod
     assert sim.state.particle_count > 2.5 * particles  # a level finer, from the net grown (not from the seed)
     assert sim.level_rows()[levels - 1]["particles"] == particles
     assert f"level {levels + 1}/{levels + 1}" in obj.tpms.status
+
+
+@pytest.mark.parametrize("field, value", [
+    ("length_target", 0.01), ("length_start", 0.3), ("length_rate", 0.5),  # greyed: the levels are the schedule
+    ("stiffness", 3.0), ("dt", 0.1), ("seed", 7),  # the thesis's: hidden in the soap panel
+    ("split_threshold", 1.6), ("relax_iterations", 3),  # the soap's own: no level is left to run with them
+    ("parts_starts", 40), ("description", "mine"),
+])
+def test_a_finished_growth_stays_as_it_is_when_its_schedule_does(scene, field, value):
+    obj = add_surface(mode="SOAP")
+    assert bpy.ops.tpms.grow(steps=1000) == {'FINISHED'}
+    sim = cached(obj)
+    assert sim.finished and sim.state.particle_count == 2351
+    iteration, positions, levels = sim.iteration, mesh_positions(obj), sim.settings.levels()
+    setattr(obj.tpms, field, value)
+    assert bpy.ops.tpms.grow(steps=1000) == {'FINISHED'}
+    sim = cached(obj)
+    assert sim.finished and (sim.iteration, sim.state.particle_count) == (iteration, 2351)
+    assert np.array_equal(mesh_positions(obj), positions) and sim.settings.levels() == levels
+    assert sim.settings == ext("operators.props_settings").settings_from_props(obj.tpms)  # taken, changing nothing
+    arrays, saved = ext("operators.stored_state").stored_snapshot(obj)
+    assert saved == sim.settings and tuple(arrays["counters"]) == tuple(sim.counters.to_array())  # what is stored
+
+
+def test_a_lower_target_refines_a_finished_growth_of_start_target_and_rate(scene):
+    obj = add_surface(mode="SOAP")
+    props = obj.tpms
+    props.length_levels = ""
+    props.length_start, props.length_rate, props.length_target = 0.384, 0.5, 0.03
+    assert bpy.ops.tpms.grow(steps=1000) == {'FINISHED'}
+    sim = cached(obj)
+    assert sim.finished and len(sim.lengths) == 5
+    particles, iteration = sim.state.particle_count, sim.iteration
+    props.length_target = 0.015
+    assert bpy.ops.tpms.grow(steps=1000) == {'FINISHED'}
+    sim = cached(obj)
+    assert sim.finished and len(sim.lengths) == 6 and sim.iteration > iteration
+    assert sim.level_rows()[4]["particles"] == particles  # the net grown goes on, not the seed
+    assert sim.state.particle_count > 2.5 * particles
 
 
 # --- 3: one schedule source, each mode's own settings -------------------------------------------------

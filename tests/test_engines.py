@@ -153,6 +153,8 @@ def test_new_settings_move_the_named_counters():
     longer = done.with_settings(fast.with_target(fast.levels()[-1] / 2))
     assert longer.counters == Counters(iteration=done.iteration, level=len(fast.levels()), level_iteration=0,
                                        finished=False)
+    same = done.with_settings(replace(fast, length_target=0.01, split_threshold=1.6, stiffness=3.0))
+    assert same.counters == done.counters and np.array_equal(same.net.positions, done.net.positions)
 
 
 # --- engines never write the Simulation ---------------------------------------------------------

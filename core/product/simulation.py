@@ -258,11 +258,15 @@ class Simulation:
     def with_settings(self, settings: Settings) -> "Simulation":
         """The same run state under changed settings of the same cell, size and mode: the level is
         kept (the last one when the new schedule is shorter; after a finished growth the first added
-        level, so that a lower target refines the net grown so far) and the springs take its length."""
+        level, so that a lower target refines the net grown so far) and the springs take its length.
+        A finished growth whose levels stay the same stays finished, as it is: it has no level left
+        to run with whatever else changed."""
         arrays = self.snapshot()
         levels = len(settings.levels())
         counters = self.counters
-        if counters.level >= levels:  # a shorter schedule: its last level
+        if counters.finished and settings.levels() == self.settings.levels():
+            pass  # the same levels, all of them run: nothing to run with the rest of the change
+        elif counters.level >= levels:  # a shorter schedule: its last level
             counters = replace(counters, level=levels - 1, finished=False)
         elif counters.finished:  # finished, and levels were added: they run next
             counters = replace(counters, level_iteration=0, finished=False)
