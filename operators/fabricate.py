@@ -26,7 +26,7 @@ from ..core.product.reference import fine_reference
 from ..core.product.structure import triangle_mesh
 from . import cache, registry
 from .bake import face_cap, plain_mesh
-from .props_settings import settings_from_props
+from .props_settings import exact_float, settings_from_props
 from .surface import SurfaceOperator, active_surface
 
 TUBE_SIDES = 6
@@ -40,9 +40,12 @@ PARTS_FIELDS = {"standard_lengths": "parts_lengths", "coverage": "parts_coverage
 
 
 def parts_settings(props, given: dict | None = None) -> FabricationSettings:
-    """The surface's Fabrication settings (the N-panel's), with ``given`` ones (by property name)
-    taking their place, validated."""
-    value = {target: (given or {}).get(target, getattr(props, target)) for target in PARTS_FIELDS.values()}
+    """The surface's Fabrication settings (the N-panel's; a float the exact value applied while the
+    panel still shows it), with ``given`` ones (by property name) taking their place, validated."""
+    given = given or {}
+    value = {target: given[target] if target in given else
+             exact_float(props, target) if isinstance(getattr(props, target), float) else getattr(props, target)
+             for target in PARTS_FIELDS.values()}
     coverage = float(value["parts_coverage"]) if value["parts_coverage"] > 0 else None
     return FabricationSettings(classes=None if coverage else int(value["parts_lengths"]), coverage=coverage,
                                tolerance=float(value["parts_tolerance"]),

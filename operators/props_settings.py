@@ -1,6 +1,7 @@
 """An object's ``tpms`` properties <-> the engine's Settings.
 
-Every Settings field with a same-named property is read from it; fields without one come from
+Every Settings field with a same-named property is read from it; the fabrication fields from the
+Fabrication panel's properties (``FABRICATION_PROPERTIES``); the other fields without one come from
 ``extra_settings`` (JSON, written when a preset names them), else keep the engine's default.  Float
 properties are float32 in Blender: the exact float64 value applied last is kept in
 ``exact_values`` and used while the property still shows it.
@@ -18,6 +19,7 @@ import numpy as np
 from ..core.model.cells import cell_name
 from ..core.model.errors import SettingsError
 from ..core.model.settings import BOUNDS, Settings, check_cell_and_mode, parse_preset_text
+from ..core.product.fabrication import FabricationSettings
 
 
 def _floats(text: str, what: str) -> tuple[float, ...]:
@@ -31,6 +33,11 @@ def _floats(text: str, what: str) -> tuple[float, ...]:
 
 
 SPECIAL = {"cell", "mode", "size", "length_levels", "ring_radii", "description"}
+# The settings' fabrication fields and the Fabrication panel's properties that hold them.  The panel
+# cannot hold "no standard lengths" (standard_lengths 0: the command line's growth makes no parts), so
+# standard_lengths also stays in extra_settings, saying whether the growth's parts are made; while
+# they are, the panel's count is theirs.
+FABRICATION_PROPERTIES = {"standard_lengths": "parts_lengths", "fabrication_starts": "parts_starts"}
 
 
 def _plain_fields(props) -> list:
@@ -166,6 +173,9 @@ def settings_from_props(props) -> Settings:
     if props.lengths == 'MULTIPLE' and not values["ring_radii"]:
         raise SettingsError("multiple lengths need ring radii (fractions of L, comma-separated)")
     values["description"] = props.description
+    if values.get("standard_lengths"):
+        values["standard_lengths"] = int(props.parts_lengths)
+    values["fabrication_starts"] = int(props.parts_starts)
     try:
         return Settings(**{k: v for k, v in values.items() if k in names}).validated()
     except TypeError as exc:
@@ -190,7 +200,8 @@ def _write_settings(props, settings: Settings) -> None:
     props.lengths = 'MULTIPLE' if rings else 'SINGLE'
     props.ring_radii = ", ".join(repr(float(v)) for v in rings)
     props.description = settings.description
-    shown = SPECIAL | {f.name for f in plain}
+    _write_fabrication(props, settings)
+    shown = SPECIAL | {f.name for f in plain} | {"fabrication_starts"}
     extra = {}
     for f in fields(Settings):
         if f.name not in shown:
@@ -199,3 +210,16 @@ def _write_settings(props, settings: Settings) -> None:
     props.extra_settings = json.dumps(extra) if extra else ""
 
 
+
+
+def _write_fabrication(props, settings: Settings) -> None:
+    """The Fabrication panel as the command line fits the settings' growth (``cli.resolve_fabrication``):
+    their standard lengths (where they name none, the core's count) and starts, no coverage, the core's
+    tolerances."""
+    fit = FabricationSettings()
+    props.parts_lengths = settings.standard_lengths or fit.classes
+    props.parts_starts = settings.fabrication_starts
+    props.parts_coverage = 0.0
+    props.parts_tolerance = fit.tolerance
+    props.parts_surface_tolerance = fit.surface_tolerance
+    remember_exact(props, {"parts_tolerance": fit.tolerance, "parts_surface_tolerance": fit.surface_tolerance})

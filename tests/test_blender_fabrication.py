@@ -53,6 +53,47 @@ def test_rationalize_stores_its_settings_and_reports_the_figures(scene):
     assert np.array_equal(kit.grown.positions, sim.state.positions)
 
 
+def test_a_preset_fills_the_fabrication_panel_with_its_fit(scene):
+    obj = add_surface(mode="SOAP")
+    props = obj.tpms
+    props.parts_lengths, props.parts_coverage, props.parts_starts = 3, 0.5, 7
+    props.parts_tolerance, props.parts_surface_tolerance = 0.05, 0.001
+    assert bpy.ops.tpms.preset_apply(name="P-build") == {'FINISHED'}
+    preset = ext("core.model.settings").load_preset("P-build")[1]
+    assert (props.parts_lengths, props.parts_starts) == (preset.standard_lengths, preset.fabrication_starts) == (6, 40)
+    assert (props.parts_coverage, props.parts_surface_tolerance) == (0.0, 0.0)
+    fabrication = ext("core.product.fabrication")
+    # the command line's fit of the preset's growth (its lengths and starts, the core's tolerances)
+    cli_fit = fabrication.FabricationSettings(classes=6, starts=40).validated()
+    assert ext("operators.fabricate").parts_settings(props) == cli_fit
+    assert bpy.ops.tpms.grow(steps=400) == {'FINISHED'} and ext("operators.registry").cached(obj).finished
+    assert bpy.ops.tpms.rationalize() == {'FINISHED'}
+    kit, _ = ext("operators.fabricate").surface_kit(obj)
+    assert kit.settings == cli_fit and kit.figures()["share_within_1pct"] == 1656 / 1800  # the command line's 92 %
+    assert props.parts_status.startswith("6 lengths: 92.0 % of 1,800 struts within +-1 %")
+    # a preset that names no fit gives the core's: one start
+    assert bpy.ops.tpms.preset_apply(name="P") == {'FINISHED'}
+    assert (props.parts_lengths, props.parts_starts) == (6, 1)
+    assert ext("operators.fabricate").parts_settings(props) == fabrication.FabricationSettings().validated()
+
+
+def test_a_saved_preset_carries_the_fabrication_panels_fit(scene):
+    obj = add_surface(mode="SOAP")
+    settings_from_props = ext("operators.props_settings").settings_from_props
+    presets = ext("operators.presets")
+    assert bpy.ops.tpms.preset_apply(name="P-build") == {'FINISHED'}
+    obj.tpms.parts_lengths, obj.tpms.parts_starts = 8, 12
+    settings = settings_from_props(obj.tpms)
+    assert (settings.standard_lengths, settings.fabrication_starts) == (8, 12)
+    data = presets.preset_dict(obj, "mine")
+    assert (data["standard_lengths"], data["fabrication_starts"]) == (8, 12)
+    assert bpy.ops.tpms.preset_apply(name="P") == {'FINISHED'}
+    settings = settings_from_props(obj.tpms)
+    assert (settings.standard_lengths, settings.fabrication_starts) == (0, 1)  # P makes no parts
+    obj.tpms.parts_starts = 5
+    assert settings_from_props(obj.tpms).standard_lengths == 0 and presets.preset_dict(obj, "x")["fabrication_starts"] == 5
+
+
 @pytest.mark.parametrize("kw,message", [
     ({"standard_lengths": 0}, "from 1 to 64, got 0"),
     ({"tolerance": 0.0}, "the length tolerance must be in (0, 0.5]"),
