@@ -1,7 +1,7 @@
 """An object's ``tpms`` properties <-> the engine's Settings.
 
 Every Settings field with a same-named property is read from it; the fabrication fields from the
-Fabrication panel's properties (``FABRICATION_PROPERTIES``); the other fields without one come from
+Fabrication panel's (``parts_lengths``, ``parts_starts``); the other fields without one come from
 ``extra_settings`` (JSON, written when a preset names them), else keep the engine's default.  Float
 properties are float32 in Blender: the exact float64 value applied last is kept in
 ``exact_values`` and used while the property still shows it.
@@ -33,11 +33,6 @@ def _floats(text: str, what: str) -> tuple[float, ...]:
 
 
 SPECIAL = {"cell", "mode", "size", "length_levels", "ring_radii", "description"}
-# The settings' fabrication fields and the Fabrication panel's properties that hold them.  The panel
-# cannot hold "no standard lengths" (standard_lengths 0: the command line's growth makes no parts), so
-# standard_lengths also stays in extra_settings, saying whether the growth's parts are made; while
-# they are, the panel's count is theirs.
-FABRICATION_PROPERTIES = {"standard_lengths": "parts_lengths", "fabrication_starts": "parts_starts"}
 
 
 def _plain_fields(props) -> list:
@@ -173,6 +168,8 @@ def settings_from_props(props) -> Settings:
     if props.lengths == 'MULTIPLE' and not values["ring_radii"]:
         raise SettingsError("multiple lengths need ring radii (fractions of L, comma-separated)")
     values["description"] = props.description
+    # the panel cannot hold standard_lengths 0 (the command line's growth makes no parts): that stays in
+    # extra_settings, and while the growth's parts are made, their count is the panel's
     if values.get("standard_lengths"):
         values["standard_lengths"] = int(props.parts_lengths)
     values["fabrication_starts"] = int(props.parts_starts)
@@ -208,8 +205,6 @@ def _write_settings(props, settings: Settings) -> None:
             value = getattr(settings, f.name)
             extra[f.name] = list(value) if isinstance(value, tuple) else value
     props.extra_settings = json.dumps(extra) if extra else ""
-
-
 
 
 def _write_fabrication(props, settings: Settings) -> None:

@@ -35,26 +35,43 @@ def test_a_lower_target_after_a_finished_growth_refines_the_net_grown(scene, mod
     assert f"level {levels + 1}/{levels + 1}" in obj.tpms.status
 
 
-@pytest.mark.parametrize("field, value", [
-    ("length_target", 0.01), ("length_start", 0.3), ("length_rate", 0.5),  # greyed: the levels are the schedule
-    ("stiffness", 3.0), ("dt", 0.1), ("seed", 7),  # the thesis's: hidden in the soap panel
-    ("split_threshold", 1.6), ("relax_iterations", 3),  # the soap's own: no level is left to run with them
-    ("parts_starts", 40), ("description", "mine"),
-])
-def test_a_finished_growth_stays_as_it_is_when_its_schedule_does(scene, field, value):
-    obj = add_surface(mode="SOAP")
-    assert bpy.ops.tpms.grow(steps=1000) == {'FINISHED'}
+SOAP_P, THESIS_DRAFT = ("SOAP", "P"), ("THESIS", "P-thesis-draft")
+
+
+@pytest.mark.parametrize("surface, field, value", [
+    (SOAP_P, "length_target", 0.01), (SOAP_P, "length_start", 0.3), (SOAP_P, "length_rate", 0.5),  # greyed out:
+    # the levels are the schedule
+    (SOAP_P, "stiffness", 3.0), (SOAP_P, "dt", 0.1), (SOAP_P, "seed", 7),  # the thesis's: the soap panel hides them
+    (SOAP_P, "split_threshold", 1.6), (SOAP_P, "relax_iterations", 3),  # the soap's own: no level left to run
+    (SOAP_P, "parts_starts", 40), (SOAP_P, "description", "mine"),
+    (THESIS_DRAFT, "length_target", 0.01), (THESIS_DRAFT, "newton_per_level", 5), (THESIS_DRAFT, "k", 50.0),
+], ids=lambda v: v[1] if isinstance(v, tuple) else str(v))
+def test_a_finished_growth_stays_as_it_is_when_its_levels_do(scene, surface, field, value):
+    mode, preset = surface
+    obj = add_surface(mode=mode)
+    assert bpy.ops.tpms.preset_apply(name=preset) == {'FINISHED'}
+    assert bpy.ops.tpms.grow(steps=100_000) == {'FINISHED'}
     sim = cached(obj)
-    assert sim.finished and sim.state.particle_count == 2351
-    iteration, positions, levels = sim.iteration, mesh_positions(obj), sim.settings.levels()
+    assert sim.finished
+    counters, particles, positions, levels = sim.counters, sim.state.particle_count, mesh_positions(obj), sim.lengths
     setattr(obj.tpms, field, value)
-    assert bpy.ops.tpms.grow(steps=1000) == {'FINISHED'}
+    assert bpy.ops.tpms.grow(steps=100_000) == {'FINISHED'}
     sim = cached(obj)
-    assert sim.finished and (sim.iteration, sim.state.particle_count) == (iteration, 2351)
-    assert np.array_equal(mesh_positions(obj), positions) and sim.settings.levels() == levels
+    assert sim.counters == counters and sim.state.particle_count == particles
+    assert np.array_equal(mesh_positions(obj), positions) and np.array_equal(sim.lengths, levels)
     assert sim.settings == ext("operators.props_settings").settings_from_props(obj.tpms)  # taken, changing nothing
     arrays, saved = ext("operators.stored_state").stored_snapshot(obj)
-    assert saved == sim.settings and tuple(arrays["counters"]) == tuple(sim.counters.to_array())  # what is stored
+    assert saved == sim.settings and np.array_equal(arrays["counters"], counters.to_array())  # and stored
+
+
+def test_a_field_the_schedule_does_not_use_changes_nothing_mid_run(scene):
+    obj = add_surface(mode="SOAP")
+    assert bpy.ops.tpms.grow(steps=30) == {'FINISHED'}
+    assert not cached(obj).finished
+    obj.tpms.length_target, obj.tpms.stiffness = 0.01, 3.0
+    assert bpy.ops.tpms.grow(steps=100_000) == {'FINISHED'}
+    sim = cached(obj)
+    assert sim.finished and (sim.iteration, sim.state.particle_count) == (57, 2351)  # as grown without a pause
 
 
 def test_a_lower_target_refines_a_finished_growth_of_start_target_and_rate(scene):
