@@ -64,6 +64,18 @@ def test_a_finished_growth_stays_as_it_is_when_its_levels_do(scene, surface, fie
     assert saved == sim.settings and np.array_equal(arrays["counters"], counters.to_array())  # and stored
 
 
+def test_a_live_grow_of_a_finished_growth_leaves_it_as_it_is_when_a_greyed_out_field_changes(scene):
+    obj = add_surface(mode="SOAP")
+    assert bpy.ops.tpms.grow(steps=1000) == {'FINISHED'}
+    counters, positions = cached(obj).counters, mesh_positions(obj)
+    obj, session, op = start(obj)
+    obj.tpms.length_target = 0.01  # read by the tick
+    assert modal(op, 'TIMER', 'NOTHING') == {'FINISHED'}
+    assert session.sim.counters == counters and np.array_equal(mesh_positions(obj), positions)
+    assert session.sim.settings.length_target == pytest.approx(0.01)
+    assert op.report[-1][0] == {'INFO'} and "growth finished: the schedule reached its target" in op.report[-1][1]
+
+
 def test_a_field_the_schedule_does_not_use_changes_nothing_mid_run(scene):
     obj = add_surface(mode="SOAP")
     assert bpy.ops.tpms.grow(steps=30) == {'FINISHED'}
