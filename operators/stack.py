@@ -41,6 +41,11 @@ the group shows it through a second Object Info when Weld is on.  The live, unwe
 is smooth across seams too: the patch's normals are set so that they agree with every copy's
 (core.symmetry.seam_normals).
 
+Apply.  Blender applies a Geometry Nodes modifier only when its result holds a mesh, and the live
+module and lattice are instances alone: so they are joined with an empty mesh (Object Info of the
+empty "TPMS Empty Mesh" object; an empty mesh made by nodes is no mesh at all).  Applying then works
+at every display, and converted.py makes what was shown into '<name> converted'.
+
 Only node settings common to Blender 4.2-5.0 are used (no Mode of Merge by Distance or Transform
 Geometry, which became sockets in 5.0, are needed; Realize Instances' extra 5.0 inputs are left at
 their defaults).
@@ -59,8 +64,9 @@ from .display import effective_display
 from .props_settings import settings_from_props
 
 GROUP_NAME = "TPMS Reflect"
-GROUP_VERSION = 5  # a group of another version is rebuilt
+GROUP_VERSION = 6  # a group of another version is rebuilt
 MODIFIER_NAME = "TPMS Reflect"
+EMPTY_MESH_NAME = "TPMS Empty Mesh"
 SOLIDIFY_NAME = "TPMS Thickness"  # the Solidify modifier earlier versions added (removed: it skipped instances)
 # Attributes of the operation points that instancing carries onto the copies; removed once used.
 OPERATION_ATTRIBUTES = ("tpms_matrix", "tpms_turn", "tpms_mirror")
@@ -203,6 +209,11 @@ def _build_group() -> bpy.types.NodeTree:
         lattice, lattice_turned = (pick(line.outputs[0], (lattice, lattice_turned), turns),
                                    pick(line.outputs[0], (lattice_turned, lattice), turns))
 
+    # Instances joined with an empty mesh: a result Blender's Apply takes (it refuses instances alone).
+    empty = node("GeometryNodeObjectInfo")
+    empty.inputs["Object"].default_value = empty_mesh_object()
+    module, lattice = (join_geometry(N, L, copies, empty.outputs["Geometry"]) for copies in (module, lattice))
+
     welded = node("GeometryNodeObjectInfo")  # the helper mesh that weld.py keeps welded (original space)
     L.new(gi.outputs["Welded"], welded.inputs["Object"])
 
@@ -245,6 +256,22 @@ def _build_group() -> bpy.types.NodeTree:
     for i, n in enumerate(N):
         n.location = (200 * (i % 8), -150 * (i // 8))
     return nt
+
+
+def join_geometry(N, L, *geometries):
+    join = N.new("GeometryNodeJoinGeometry")
+    for geometry in geometries:
+        L.new(geometry, join.inputs["Geometry"])
+    return join.outputs[0]
+
+
+def empty_mesh_object() -> bpy.types.Object:
+    """A mesh object without vertices (never in a scene): Object Info of it is an empty mesh."""
+    obj = bpy.data.objects.get(EMPTY_MESH_NAME)
+    if obj is None or obj.type != 'MESH' or len(obj.data.vertices):
+        obj = bpy.data.objects.new(EMPTY_MESH_NAME, bpy.data.meshes.new(EMPTY_MESH_NAME))
+        obj.hide_render = True
+    return obj
 
 
 def ensure_group() -> bpy.types.NodeTree:

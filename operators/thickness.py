@@ -40,7 +40,8 @@ def _write(mesh, vertices, faces, normals, side=None) -> None:
         if len(faces):
             mesh.attributes[".corner_vert"].data.foreach_set("value", faces.ravel())
             mesh.polygons.foreach_set("loop_start", np.arange(0, faces.size, 3, dtype=np.int32))
-    mesh.attributes["position"].data.foreach_set("vector", np.ascontiguousarray(vertices, np.float32).ravel())
+    if len(vertices):  # a mesh without vertices has no position attribute
+        mesh.attributes["position"].data.foreach_set("vector", np.ascontiguousarray(vertices, np.float32).ravel())
     mesh.update(calc_edges=not same)
     if side is not None:
         a = mesh.attributes.get("tpms_side") or mesh.attributes.new("tpms_side", 'FLOAT', 'FACE')
