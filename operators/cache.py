@@ -2,7 +2,7 @@
 
 Kinds: ``"simulation"`` (the running Simulation), ``"written"`` (the float32 positions last written,
 to notice hand edits), ``"welded"`` (the welded view's seam map).  Nothing here is saved with the
-file: :func:`clear` runs on file load and on unregister, :func:`forget` when a surface is reset.
+file: :func:`clear` runs on file load and on unregister, :func:`forget` when a surface is reset, :func:`drop` when its welded view is no longer shown.
 """
 
 from __future__ import annotations
@@ -16,6 +16,11 @@ def get(uid: str, kind: str):
 
 def put(uid: str, kind: str, value) -> None:
     _ENTRIES[(uid, kind)] = value
+
+
+def drop(uid: str, kind: str) -> None:
+    """One entry of one surface (none is fine)."""
+    _ENTRIES.pop((uid, kind), None)
 
 
 def forget(uid: str) -> None:

@@ -46,6 +46,10 @@ module and lattice are instances alone: so they are joined with an empty mesh (O
 empty "TPMS Empty Mesh" object; an empty mesh made by nodes is no mesh at all).  Applying then works
 at every display, and converted.py makes what was shown into '<name> converted'.
 
+Helpers not in use (the welded mesh with Weld off, the shell and rims without a thickness or where the
+welded solid is shown, the operations of another cell or size) are unlinked from the modifier and
+removed, so that a saved file holds only what the surface shows.
+
 Only node settings common to Blender 4.2-5.0 are used (no Mode of Merge by Distance or Transform
 Geometry, which became sockets in 5.0, are needed; Realize Instances' extra 5.0 inputs are left at
 their defaults).
@@ -58,7 +62,7 @@ import numpy as np
 
 from ..core.model.cells import load_cell
 from ..core.product.symmetry import copy_orientation, symmetry_group
-from . import registry, thickness, weld
+from . import cache, registry, thickness, weld
 from .compat import FREE_NORMALS, modifier_input, set_modifier_input
 from .display import effective_display
 from .props_settings import settings_from_props
@@ -68,6 +72,8 @@ GROUP_VERSION = 6  # a group of another version is rebuilt
 MODIFIER_NAME = "TPMS Reflect"
 EMPTY_MESH_NAME = "TPMS Empty Mesh"
 SOLIDIFY_NAME = "TPMS Thickness"  # the Solidify modifier earlier versions added (removed: it skipped instances)
+# The inputs that read a surface's own helper objects: each unlinked and removed when not in use.
+HELPER_INPUTS = ("Welded", "Shell", "Rims", "Render Rims")
 # Attributes of the operation points that instancing carries onto the copies; removed once used.
 OPERATION_ATTRIBUTES = ("tpms_matrix", "tpms_turn", "tpms_mirror")
 
@@ -344,31 +350,47 @@ def _thickness(props) -> float:
     return float(props.thickness) if props.use_solidify and props.thickness > 0 else 0.0
 
 
-def welded_object(obj, shown: str):
-    """The welded helper for the shown level, brought up to date (None when nothing welded is shown)."""
+def welded_objects(obj, shown: str) -> dict:
+    """The welded helper for the shown level, brought up to date (None: its settings cannot be used, the
+    helper is left as it is); nothing where no welded level is shown."""
     props = obj.tpms
     if not props.weld or shown == "PATCH" or not props.uid:
-        return None
+        return {}
     sim = _simulation(obj)
     if sim is None:
-        return None
+        return {"Welded": None}
     counts = (props.lattice_x, props.lattice_y, props.lattice_z) if shown == "LATTICE" else (1, 1, 1)
-    return weld.update_welded(props.uid, sim, counts, _thickness(props))
+    return {"Welded": weld.update_welded(props.uid, sim, counts, _thickness(props))}
 
 
 def thickness_objects(obj, shown: str, shown_render: str, welded_render: bool) -> dict:
-    """The shell and rim helpers for the node group's inputs (empty rims where none are needed)."""
+    """The shell and rim helpers the shown levels use, for the node group's inputs: the welded solid has
+    its own sheets and rims, so a level shown welded needs neither."""
     props = obj.tpms
     t = _thickness(props)
     sim = _simulation(obj) if t > 0 and props.uid else None
     if sim is None:
         return {"Thickness": False}
     counts = (props.lattice_x, props.lattice_y, props.lattice_z)
-    welded_view = props.weld and shown != "PATCH"  # the welded solid has its own rims
-    return {"Thickness": True, "Shell": thickness.update_shell(props.uid, sim, t),
-            "Rims": thickness.update_rims(props.uid, "Rims", sim, t, None if welded_view else shown, counts),
-            "Render Rims": thickness.update_rims(props.uid, "Render Rims", sim, t,
-                                                 None if welded_render else shown_render, counts)}
+    welded_view = props.weld and shown != "PATCH"
+    helpers = {"Thickness": True}
+    if not (welded_view and welded_render):
+        helpers["Shell"] = thickness.update_shell(props.uid, sim, t)
+    if not welded_view:
+        helpers["Rims"] = thickness.update_rims(props.uid, "Rims", sim, t, shown, counts)
+    if not welded_render:
+        helpers["Render Rims"] = thickness.update_rims(props.uid, "Render Rims", sim, t, shown_render, counts)
+    return helpers
+
+
+def _release(helper) -> None:
+    """A helper object no modifier reads any more, and its mesh: removed, so that no file keeps them."""
+    if helper.users:
+        return  # another surface still shows it (a duplicate)
+    mesh = helper.data
+    bpy.data.objects.remove(helper)
+    if mesh is not None and not mesh.users:
+        bpy.data.meshes.remove(mesh)
 
 
 def update_stack(obj, triangles: int | None = None) -> str:
@@ -391,14 +413,16 @@ def update_stack(obj, triangles: int | None = None) -> str:
         "Module": shown in ("MODULE", "LATTICE"),
         "Lattice": shown == "LATTICE",
         "Weld": bool(props.weld),
-        "Welded": welded_object(obj, shown),
         "Period": cell.lattice_period * size,
         "Count X": int(props.lattice_x),
         "Count Y": int(props.lattice_y),
         "Count Z": int(props.lattice_z),
     }
     values.update(zip(("Flip X", "Flip Y", "Flip Z"), copy_orientation(load_cell(props.cell))[2]))
+    values.update(welded_objects(obj, shown))
     values.update(thickness_objects(obj, shown, shown_render, welded_render))
+    if "Welded" not in values:
+        cache.drop(props.uid, "welded")
     changed = False
     for name, value in values.items():
         key = ids[name]
@@ -412,6 +436,14 @@ def update_stack(obj, triangles: int | None = None) -> str:
         if not same:
             set_modifier_input(mod, key, value)
             changed = True
+            if isinstance(current, bpy.types.Object):  # no longer read (the operations of another cell or size)
+                _release(current)
+    for name in HELPER_INPUTS:  # helpers the shown levels do not use
+        current = modifier_input(mod, ids[name])
+        if name not in values and current is not None:
+            set_modifier_input(mod, ids[name], None)
+            changed = True
+            _release(current)
     seams = not props.weld and shown != "PATCH"
     if seams != ("custom_normal" in obj.data.attributes):
         sim = registry.cached(obj)

@@ -1,7 +1,7 @@
 """Thickness on the live stack: the patch's shell and the rims where the shown structure ends.
 
-Two helper meshes per surface, kept up to date with the patch each time the stack is (read by the
-node group through Object Info, never in a scene):
+Helper meshes per surface, kept up to date with the patch each time the stack is (read by the
+node group through Object Info, never in a scene; those the shown levels do not use are removed):
 
 - "Shell": the patch's two offset sheets (``core.shell.shell_patch``) in the patch's own space,
   with custom normals ``+n`` and ``-n`` (outwards on both) and the face attribute ``tpms_side``; the
@@ -9,7 +9,8 @@ node group through Object Info, never in a scene):
 - "Rims" / "Render Rims": the rim quads (``core.shell.patch_rims``) of every copy whose neighbour
   across a seam is not shown (``core.shell.open_copies``), placed by the copy's operation and module
   offset in the surface's space, flat (custom normals the rim's plane normal).  One for the level the
-  viewport shows, one for the level a render shows (they differ when the viewport falls back).
+  viewport shows, one for the level a render shows (they differ when the viewport falls back); none for
+  a level shown welded (the welded solid has its own rims).
 """
 
 from __future__ import annotations
@@ -59,13 +60,12 @@ def update_shell(uid: str, sim, thickness: float) -> object:
     return obj
 
 
-def update_rims(uid: str, kind: str, sim, thickness: float, level: str | None, counts) -> object:
-    """A "Rims" helper: the rims of the shown ``level`` ('PATCH', 'MODULE', 'LATTICE'; None: no rims,
-    the welded solid has its own), in the surface's space."""
+def update_rims(uid: str, kind: str, sim, thickness: float, level: str, counts) -> object:
+    """A "Rims" helper: the rims of the shown ``level`` ('PATCH', 'MODULE', 'LATTICE'), in the surface's space."""
     obj = helper_object(uid, kind)
     verts, tris, gen = patch_rims(sim.cell, sim.state, thickness)
     group = symmetry_group(sim.cell)
-    rows = open_copies(sim.cell, counts, level) if level is not None else np.empty((0, 3), np.int64)
+    rows = open_copies(sim.cell, counts, level)
     grid = np.stack(np.unravel_index(np.arange(int(np.prod(counts))), tuple(counts)), axis=1)
     pieces, faces = [], []
     offset = 0
