@@ -27,7 +27,8 @@ from .bake import record_stage
 from .converted import repair_converted
 from .props_settings import settings_from_props
 from .stored_state import store_state
-from .surface import SurfaceOperator, active_surface, figures, refresh
+from .surface import GrowthOperator, SurfaceOperator, active_surface, figures, linked_duplicate_problem, \
+    linked_duplicates, refresh
 
 RUNNING: list["GrowSession"] = []
 UI_INTERVAL = 0.2  # seconds between plot and figure updates of a live run
@@ -83,6 +84,10 @@ class GrowSession:
         if check and not registry.mesh_matches_written(obj, self.sim):
             self.message = ("the mesh no longer matches the growth (edited by hand, or undo): stopped; "
                             "Grow continues from the mesh, Reset starts again from the seed")
+            return 'STOPPED'
+        shared = linked_duplicate_problem(obj)
+        if shared:  # duplicated linked while it grew: stopped before the shared mesh is written again
+            self.message = shared
             return 'STOPPED'
         try:
             settings = settings_from_props(obj.tpms)
@@ -170,12 +175,14 @@ class GrowSession:
     # --- ending ---------------------------------------------------------------------------------
     def keep(self) -> None:
         """Store the run's exact state with the object -- in Edit Mode too (the mesh shown is the one
-        written before it; an edit made there is noticed by the next Grow)."""
+        written before it; an edit made there is noticed by the next Grow) -- and with every linked
+        duplicate made while it ran (they show the same mesh)."""
         obj = self.object()
         if obj is not None:
             try:
                 if obj.mode == 'EDIT' or registry.mesh_matches_written(obj, self.sim):
-                    store_state(obj, self.sim)
+                    for each in (obj, *linked_duplicates(obj)):
+                        store_state(each, self.sim)
             except ReferenceError:
                 pass
 
@@ -304,7 +311,7 @@ def revert_run(obj) -> Simulation:
     return sim
 
 
-class TPMS_OT_grow(SurfaceOperator, bpy.types.Operator):
+class TPMS_OT_grow(GrowthOperator, bpy.types.Operator):
     """Grow the active TPMS surface: live in the viewport (Enter keeps, Esc cancels, P pauses), or exactly N steps from a script"""
 
     bl_idname = "tpms.grow"
@@ -400,7 +407,7 @@ class TPMS_OT_grow_stop(SurfaceOperator, bpy.types.Operator):
         return {'FINISHED'}
 
 
-class TPMS_OT_revert_run(SurfaceOperator, bpy.types.Operator):
+class TPMS_OT_revert_run(GrowthOperator, bpy.types.Operator):
     """Return the active surface to the state from before its last run (as Ctrl+Z, without undo)"""
 
     bl_idname = "tpms.revert_run"

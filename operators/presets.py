@@ -29,7 +29,7 @@ from ..core.model.settings import (MIN_LENGTH_BY_MODE, PRESET_SCHEMA_VERSION, pa
                                    read_preset_text, settings_from_dict)
 from . import registry
 from .props_settings import apply_settings, applying, check_fits, kept_size, remember_exact, settings_from_props
-from .surface import active_surface, poll_editable, refresh
+from .surface import active_surface, poll_growable, refresh
 
 MIN_LENGTH = MIN_LENGTH_BY_MODE  # L/a per mode; the core's bounds (NEOVIUS-fine goes to 0.0014 in the soap mode)
 MAX_LATTICE = 10  # cells per axis
@@ -193,7 +193,7 @@ class TPMS_OT_preset_apply(bpy.types.Operator):
     @classmethod
     def poll(cls, context):
         obj = active_surface(context)
-        return obj is not None and poll_editable(cls, obj)
+        return obj is not None and poll_growable(cls, obj)
 
     def execute(self, context):
         obj = active_surface(context)

@@ -8,10 +8,10 @@ from ..core.model.errors import GROWTH_ERRORS
 from . import registry
 from .grow import RUNNING
 from .props_settings import settings_from_props
-from .surface import SurfaceOperator, active_surface, figures, refresh
+from .surface import GrowthOperator, active_surface, figures, refresh
 
 
-class TPMS_OT_reset(SurfaceOperator, bpy.types.Operator):
+class TPMS_OT_reset(GrowthOperator, bpy.types.Operator):
     """Return the active TPMS surface to its seed; the settings stay as they are"""
 
     bl_idname = "tpms.reset"

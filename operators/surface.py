@@ -48,6 +48,35 @@ def poll_editable(cls, obj) -> bool:
     return not problem
 
 
+def linked_duplicates(obj) -> list:
+    """The other surfaces that share the surface's mesh (linked duplicates, Alt+D)."""
+    mesh = obj.data
+    if mesh is None or mesh.users < 2:
+        return []
+    return [other for other in bpy.data.objects if other.data == mesh and other != obj and other.tpms.is_surface]
+
+
+def linked_duplicate_problem(obj) -> str:
+    """Why the surface cannot grow ("" when it can): its mesh is shared with another surface, whose exact
+    state would no longer match the mesh a growth writes."""
+    twins = linked_duplicates(obj)
+    if not twins:
+        return ""
+    return (f"{obj.name!r} shares its mesh with {twins[0].name!r} (a linked duplicate): "
+            "make it single user (Object > Relations > Make Single User) to grow it")
+
+
+def poll_growable(cls, obj) -> bool:
+    """A poll's answer for an operator that changes the surface's growth (its mesh and exact state):
+    refused, with the reason as the poll message, for library data and for a linked duplicate."""
+    if not poll_editable(cls, obj):
+        return False
+    problem = linked_duplicate_problem(obj)
+    if problem:
+        cls.poll_message_set(problem)
+    return not problem
+
+
 class SurfaceOperator:
     """A mixin for operators on the active surface: available in Object Mode only, on a surface that is
     not library data."""
@@ -63,6 +92,16 @@ class SurfaceOperator:
         if obj is not None:
             obj.tpms.status = str(exc)
         return {'CANCELLED'}
+
+
+class GrowthOperator(SurfaceOperator):
+    """A mixin for operators that change the active surface's growth: as SurfaceOperator, and not on a
+    linked duplicate."""
+
+    @classmethod
+    def poll(cls, context):
+        obj = active_surface(context)
+        return obj is not None and obj.mode == 'OBJECT' and poll_growable(cls, obj)
 
 
 def figures(sim: Simulation) -> str:

@@ -51,6 +51,53 @@ def test_applying_the_tpms_modifier_gives_what_was_shown_at_every_display(scene,
     assert cached(obj).iteration == iteration + 10  # the growth went on, not from the seed
 
 
+# --- Linked duplicates (Alt+D): the shared mesh's growth is refused, no surface loses its exact state --------
+def test_a_linked_duplicate_is_refused_in_one_line_and_the_original_keeps_its_exact_state(scene):
+    original = grown()
+    iteration = cached(original).iteration
+    assert bpy.ops.object.duplicate(linked=True) == {'FINISHED'}
+    twin = bpy.context.active_object
+    assert twin is not original and twin.data == original.data
+    for obj, other in ((twin, original), (original, twin)):
+        bpy.context.view_layer.objects.active = obj
+        for call in (lambda: bpy.ops.tpms.grow(steps=10), bpy.ops.tpms.reset, bpy.ops.tpms.revert_run,
+                     lambda: bpy.ops.tpms.preset_apply(name="P-thesis")):
+            with pytest.raises(RuntimeError) as refused:
+                call()
+            message = str(refused.value).strip().splitlines()[-1]
+            assert message.endswith(f"{obj.name!r} shares its mesh with {other.name!r} (a linked duplicate): "
+                                    "make it single user (Object > Relations > Make Single User) to grow it"), message
+    assert cached(original).iteration == iteration
+    bpy.ops.object.select_all(action='DESELECT')
+    twin.select_set(True)
+    bpy.context.view_layer.objects.active = twin
+    assert bpy.ops.object.make_single_user(object=True, obdata=True) == {'FINISHED'}
+    assert bpy.ops.tpms.grow(steps=20) == {'FINISHED'}
+    ext("operators.cache").clear()  # as after reopening the file: each from its stored exact state
+    for obj, grown_by in ((twin, 20), (original, 0)):
+        bpy.context.view_layer.objects.active = obj
+        assert bpy.ops.tpms.grow(steps=10) == {'FINISHED'}
+        assert cached(obj).iteration == iteration + grown_by + 10
+        assert "by hand" not in obj.tpms.status, obj.tpms.status
+
+
+def test_a_live_growth_stops_in_one_line_when_its_mesh_gets_a_linked_duplicate(scene):
+    from test_blender_modal import modal, start
+
+    obj, session, op = start()
+    assert modal(op, 'TIMER', 'NOTHING') == {'RUNNING_MODAL'}
+    assert bpy.ops.object.duplicate(linked=True) == {'FINISHED'}
+    twin = bpy.context.active_object
+    positions = ext("operators.registry").cached(obj).state.positions.copy()
+    assert modal(op, 'TIMER', 'NOTHING') == {'CANCELLED'}
+    assert obj.tpms.status.startswith(f"{obj.name!r} shares its mesh with {twin.name!r} (a linked duplicate)")
+    assert (cached(obj).state.positions == positions).all()  # stopped before the shared mesh was written
+    stored = ext("operators.stored_state").stored_snapshot
+    exact = cached(obj).snapshot()["positions"]
+    for each in (obj, twin):  # both hold the exact state of the mesh they share
+        assert (stored(each)[0]["positions"] == exact).all()
+
+
 # --- What a saved file keeps: the helpers in use, never those turned off ----------------------------------------
 def test_helpers_turned_off_are_not_kept_or_saved(scene, tmp_path):
     obj = grown("LATTICE", thick=True, counts=(2, 2, 2), steps=600)
