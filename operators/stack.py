@@ -326,6 +326,7 @@ def ensure_stack(obj) -> bpy.types.Modifier:
     mod = obj.modifiers.get(MODIFIER_NAME)
     if mod is None or mod.type != 'NODES':
         mod = obj.modifiers.new(MODIFIER_NAME, 'NODES')
+        obj.modifiers.move(len(obj.modifiers) - 1, 0)  # first: the designer's modifiers act on what it shows
     nt = ensure_group()
     if mod.node_group is not nt:
         mod.node_group = nt

@@ -51,6 +51,14 @@ def test_applying_the_tpms_modifier_gives_what_was_shown_at_every_display(scene,
     assert cached(obj).iteration == iteration + 10  # the growth went on, not from the seed
 
 
+def test_applying_the_tpms_modifier_keeps_it_first_before_the_designer_s_modifiers(scene):
+    obj = grown()
+    obj.modifiers.new("Array", 'ARRAY')
+    assert bpy.ops.object.modifier_apply(modifier=ext("operators.stack").MODIFIER_NAME) == {'FINISHED'}
+    bpy.context.view_layer.update()
+    assert [m.name for m in obj.modifiers] == [ext("operators.stack").MODIFIER_NAME, "Array"]
+
+
 # --- Linked duplicates (Alt+D): the shared mesh's growth is refused, no surface loses its exact state --------
 def test_a_linked_duplicate_is_refused_in_one_line_and_the_original_keeps_its_exact_state(scene):
     original = grown()
