@@ -41,6 +41,15 @@ the group shows it through a second Object Info when Weld is on.  The live, unwe
 is smooth across seams too: the patch's normals are set so that they agree with every copy's
 (core.symmetry.seam_normals).
 
+Apply.  Blender applies a Geometry Nodes modifier only when its result holds a mesh, and the live
+module and lattice are instances alone: so they are joined with an empty mesh (Object Info of the
+empty "TPMS Empty Mesh" object; an empty mesh made by nodes is no mesh at all).  Applying then works
+at every display, and converted.py makes what was shown into '<name> converted'.
+
+Helpers not in use (the welded mesh with Weld off, the shell and rims without a thickness or where the
+welded solid is shown, the operations of another cell or size) are unlinked from the modifier and
+removed, so that a saved file holds only what the surface shows.
+
 Only node settings common to Blender 4.2-5.0 are used (no Mode of Merge by Distance or Transform
 Geometry, which became sockets in 5.0, are needed; Realize Instances' extra 5.0 inputs are left at
 their defaults).
@@ -53,15 +62,18 @@ import numpy as np
 
 from ..core.model.cells import load_cell
 from ..core.product.symmetry import copy_orientation, symmetry_group
-from . import registry, thickness, weld
+from . import cache, registry, thickness, weld
 from .compat import FREE_NORMALS, modifier_input, set_modifier_input
 from .display import effective_display
 from .props_settings import settings_from_props
 
 GROUP_NAME = "TPMS Reflect"
-GROUP_VERSION = 5  # a group of another version is rebuilt
+GROUP_VERSION = 6  # a group of another version is rebuilt
 MODIFIER_NAME = "TPMS Reflect"
+EMPTY_MESH_NAME = "TPMS Empty Mesh"
 SOLIDIFY_NAME = "TPMS Thickness"  # the Solidify modifier earlier versions added (removed: it skipped instances)
+# The inputs that read a surface's own helper objects: each unlinked and removed when not in use.
+HELPER_INPUTS = ("Welded", "Shell", "Rims", "Render Rims")
 # Attributes of the operation points that instancing carries onto the copies; removed once used.
 OPERATION_ATTRIBUTES = ("tpms_matrix", "tpms_turn", "tpms_mirror")
 
@@ -203,6 +215,11 @@ def _build_group() -> bpy.types.NodeTree:
         lattice, lattice_turned = (pick(line.outputs[0], (lattice, lattice_turned), turns),
                                    pick(line.outputs[0], (lattice_turned, lattice), turns))
 
+    # Instances joined with an empty mesh: a result Blender's Apply takes (it refuses instances alone).
+    empty = node("GeometryNodeObjectInfo")
+    empty.inputs["Object"].default_value = empty_mesh_object()
+    module, lattice = (join_geometry(N, L, copies, empty.outputs["Geometry"]) for copies in (module, lattice))
+
     welded = node("GeometryNodeObjectInfo")  # the helper mesh that weld.py keeps welded (original space)
     L.new(gi.outputs["Welded"], welded.inputs["Object"])
 
@@ -245,6 +262,22 @@ def _build_group() -> bpy.types.NodeTree:
     for i, n in enumerate(N):
         n.location = (200 * (i % 8), -150 * (i // 8))
     return nt
+
+
+def join_geometry(N, L, *geometries):
+    join = N.new("GeometryNodeJoinGeometry")
+    for geometry in geometries:
+        L.new(geometry, join.inputs["Geometry"])
+    return join.outputs[0]
+
+
+def empty_mesh_object() -> bpy.types.Object:
+    """A mesh object without vertices (never in a scene): Object Info of it is an empty mesh."""
+    obj = bpy.data.objects.get(EMPTY_MESH_NAME)
+    if obj is None or obj.type != 'MESH' or len(obj.data.vertices):
+        obj = bpy.data.objects.new(EMPTY_MESH_NAME, bpy.data.meshes.new(EMPTY_MESH_NAME))
+        obj.hide_render = True
+    return obj
 
 
 def ensure_group() -> bpy.types.NodeTree:
@@ -293,6 +326,7 @@ def ensure_stack(obj) -> bpy.types.Modifier:
     mod = obj.modifiers.get(MODIFIER_NAME)
     if mod is None or mod.type != 'NODES':
         mod = obj.modifiers.new(MODIFIER_NAME, 'NODES')
+        obj.modifiers.move(len(obj.modifiers) - 1, 0)  # first: the designer's modifiers act on what it shows
     nt = ensure_group()
     if mod.node_group is not nt:
         mod.node_group = nt
@@ -317,31 +351,47 @@ def _thickness(props) -> float:
     return float(props.thickness) if props.use_solidify and props.thickness > 0 else 0.0
 
 
-def welded_object(obj, shown: str):
-    """The welded helper for the shown level, brought up to date (None when nothing welded is shown)."""
+def welded_objects(obj, shown: str) -> dict:
+    """The welded helper for the shown level, brought up to date (None: its settings cannot be used, the
+    helper is left as it is); nothing where no welded level is shown."""
     props = obj.tpms
     if not props.weld or shown == "PATCH" or not props.uid:
-        return None
+        return {}
     sim = _simulation(obj)
     if sim is None:
-        return None
+        return {"Welded": None}
     counts = (props.lattice_x, props.lattice_y, props.lattice_z) if shown == "LATTICE" else (1, 1, 1)
-    return weld.update_welded(props.uid, sim, counts, _thickness(props))
+    return {"Welded": weld.update_welded(props.uid, sim, counts, _thickness(props))}
 
 
 def thickness_objects(obj, shown: str, shown_render: str, welded_render: bool) -> dict:
-    """The shell and rim helpers for the node group's inputs (empty rims where none are needed)."""
+    """The shell and rim helpers the shown levels use, for the node group's inputs: the welded solid has
+    its own sheets and rims, so a level shown welded needs neither."""
     props = obj.tpms
     t = _thickness(props)
     sim = _simulation(obj) if t > 0 and props.uid else None
     if sim is None:
         return {"Thickness": False}
     counts = (props.lattice_x, props.lattice_y, props.lattice_z)
-    welded_view = props.weld and shown != "PATCH"  # the welded solid has its own rims
-    return {"Thickness": True, "Shell": thickness.update_shell(props.uid, sim, t),
-            "Rims": thickness.update_rims(props.uid, "Rims", sim, t, None if welded_view else shown, counts),
-            "Render Rims": thickness.update_rims(props.uid, "Render Rims", sim, t,
-                                                 None if welded_render else shown_render, counts)}
+    welded_view = props.weld and shown != "PATCH"
+    helpers = {"Thickness": True}
+    if not (welded_view and welded_render):
+        helpers["Shell"] = thickness.update_shell(props.uid, sim, t)
+    if not welded_view:
+        helpers["Rims"] = thickness.update_rims(props.uid, "Rims", sim, t, shown, counts)
+    if not welded_render:
+        helpers["Render Rims"] = thickness.update_rims(props.uid, "Render Rims", sim, t, shown_render, counts)
+    return helpers
+
+
+def _release(helper) -> None:
+    """A helper object no modifier reads any more, and its mesh: removed, so that no file keeps them."""
+    if helper.users:
+        return  # another surface still shows it (a duplicate)
+    mesh = helper.data
+    bpy.data.objects.remove(helper)
+    if mesh is not None and not mesh.users:
+        bpy.data.meshes.remove(mesh)
 
 
 def update_stack(obj, triangles: int | None = None) -> str:
@@ -364,14 +414,16 @@ def update_stack(obj, triangles: int | None = None) -> str:
         "Module": shown in ("MODULE", "LATTICE"),
         "Lattice": shown == "LATTICE",
         "Weld": bool(props.weld),
-        "Welded": welded_object(obj, shown),
         "Period": cell.lattice_period * size,
         "Count X": int(props.lattice_x),
         "Count Y": int(props.lattice_y),
         "Count Z": int(props.lattice_z),
     }
     values.update(zip(("Flip X", "Flip Y", "Flip Z"), copy_orientation(load_cell(props.cell))[2]))
+    values.update(welded_objects(obj, shown))
     values.update(thickness_objects(obj, shown, shown_render, welded_render))
+    if "Welded" not in values:
+        cache.drop(props.uid, "welded")
     changed = False
     for name, value in values.items():
         key = ids[name]
@@ -385,6 +437,14 @@ def update_stack(obj, triangles: int | None = None) -> str:
         if not same:
             set_modifier_input(mod, key, value)
             changed = True
+            if isinstance(current, bpy.types.Object):  # no longer read (the operations of another cell or size)
+                _release(current)
+    for name in HELPER_INPUTS:  # helpers the shown levels do not use
+        current = modifier_input(mod, ids[name])
+        if name not in values and current is not None:
+            set_modifier_input(mod, ids[name], None)
+            changed = True
+            _release(current)
     seams = not props.weld and shown != "PATCH"
     if seams != ("custom_normal" in obj.data.attributes):
         sim = registry.cached(obj)
