@@ -24,6 +24,13 @@ REALIZE_KEEPS_CUSTOM_NORMALS = FREE_NORMALS
 MODIFIER_INPUTS_AS_RNA = "properties" in bpy.types.NodesModifier.bl_rna.properties
 
 
+# 4.5+: a path property that accepts "//" (the .blend's folder) says so with the option
+# PATH_SUPPORTS_BLEND_RELATIVE; without it 4.5+ marks a "//" path as unsupported in its field.
+# 4.2-4.4 have no such option (every path may start with "//").
+BLEND_RELATIVE_PATH = ({'PATH_SUPPORTS_BLEND_RELATIVE'}
+                       if "is_path_supports_blend_relative" in bpy.types.Property.bl_rna.properties else set())
+
+
 def modifier_input(mod, identifier: str):
     """The value of a Geometry Nodes modifier's input (None where it has none)."""
     if MODIFIER_INPUTS_AS_RNA:

@@ -11,7 +11,6 @@ tubes.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import bpy
@@ -26,8 +25,9 @@ from ..core.product.reference import fine_reference
 from ..core.product.structure import triangle_mesh
 from . import cache, registry
 from .bake import face_cap, plain_mesh
-from .props_settings import settings_from_props
-from .surface import SurfaceOperator, active_surface
+from .compat import BLEND_RELATIVE_PATH
+from .props_settings import settings_from_props, typed
+from .surface import SurfaceOperator, active_surface, blend_path, unsaved_file_browser_path
 
 TUBE_SIDES = 6
 CLASS_COLOURS = [(0.85, 0.2, 0.2), (0.2, 0.4, 0.85), (0.2, 0.7, 0.25), (0.8, 0.4, 0.8), (0.95, 0.6, 0.1),
@@ -43,10 +43,10 @@ def parts_settings(props, given: dict | None = None) -> FabricationSettings:
     """The surface's Fabrication settings (the N-panel's), with ``given`` ones (by property name)
     taking their place, validated."""
     value = {target: (given or {}).get(target, getattr(props, target)) for target in PARTS_FIELDS.values()}
-    coverage = float(value["parts_coverage"]) if value["parts_coverage"] > 0 else None
+    coverage = typed(value["parts_coverage"]) if value["parts_coverage"] > 0 else None
     return FabricationSettings(classes=None if coverage else int(value["parts_lengths"]), coverage=coverage,
-                               tolerance=float(value["parts_tolerance"]),
-                               surface_tolerance=float(value["parts_surface_tolerance"]),
+                               tolerance=typed(value["parts_tolerance"]),
+                               surface_tolerance=typed(value["parts_surface_tolerance"]),
                                starts=int(value["parts_starts"])).validated()
 
 
@@ -113,32 +113,37 @@ class TPMS_OT_export_parts(SurfaceOperator, bpy.types.Operator):
     bl_label = "Export Parts"
     bl_options = {'REGISTER'}
 
-    directory: StringProperty(name="Folder", subtype='DIR_PATH', default="")
+    directory: StringProperty(name="Folder", subtype='DIR_PATH', default="", options=BLEND_RELATIVE_PATH,
+                              description="The kit's folder (// is the .blend's folder)")
     rings: bpy.props.BoolProperty(name="Rings", default=False, description="Also rings.csv (thesis 4.3)")
     hub_diameter: FloatProperty(name="Hub Strut Diameter", default=0.0, soft_min=0.0,
                                 description="When above 0: also hubs/J001.stl ..., a printable hub per joint type "
                                             "for struts of this diameter (scene length units)")
 
     def invoke(self, context, event):
+        self.directory = unsaved_file_browser_path(self.directory)
         context.window_manager.fileselect_add(self)
         return {'RUNNING_MODAL'}
 
     def execute(self, context):
         obj = active_surface(context)
         try:
-            folder = Path(os.path.abspath(bpy.path.abspath(self.directory))) if self.directory else None
-            if folder is None or not folder.is_dir():
-                raise SettingsError(f"the folder {self.directory!r} does not exist")
+            if not self.directory:
+                raise SettingsError("a folder is needed: pick one, or give directory=... (// is the .blend's folder)")
+            folder = Path(blend_path(self.directory))
+            if not folder.is_dir():
+                raise SettingsError(f"the folder {folder} does not exist")
             kit, message = surface_kit(obj)
             ring_set = None
             if self.rings:
                 from ..core.product.fabrication.rings import make_rings
 
                 ring_set = make_rings(kit)
-            if not 0 <= self.hub_diameter <= kit.size:
-                raise SettingsError(f"the hubs' strut diameter must be in [0, {kit.size:g}] (0: no hubs), got {self.hub_diameter!r}")
+            hub_diameter = typed(self.hub_diameter)
+            if not 0 <= hub_diameter <= kit.size:
+                raise SettingsError(f"the hubs' strut diameter must be in [0, {kit.size:g}] (0: no hubs), got {hub_diameter!r}")
             written = export_kit(kit, folder, f"TPMS Grower, surface {obj.name}, cube edge {kit.size:g}; Z up",
-                                 ring_set, self.hub_diameter or None)
+                                 ring_set, hub_diameter or None)
         except OSError as exc:  # a write that failed: the earlier kit is as it was
             return self.refuse(FolderError(f"cannot write to {folder}: {exc.strerror or exc}"), obj)
         except (FolderError, *GROWTH_ERRORS) as exc:

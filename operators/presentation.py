@@ -23,10 +23,10 @@ from ..core.product.io import png_problem
 from ..core.product.symmetry import symmetry_group
 from ..core.model.errors import SettingsError
 from . import registry, stack
-from .compat import eevee_engine, set_modifier_input
+from .compat import BLEND_RELATIVE_PATH, eevee_engine, set_modifier_input
 from .display import render_memory_message
 from .props_settings import settings_from_props
-from .surface import SurfaceOperator, active_surface
+from .surface import SurfaceOperator, active_surface, blend_path, unsaved_file_browser_path
 
 ENGINES = [("CYCLES", "Cycles", "Path tracing (CPU), few samples, denoised where Blender has the denoiser"),
            ("EEVEE", "EEVEE", "Blender's real-time engine (needs a GPU context; not in every headless setup)"),
@@ -185,7 +185,7 @@ def render_presentation(context, obj, filepath: str, engine: str = "CYCLES", res
         raise SettingsError(f"resolution {width}x{height}: each side must be 16 to {MAX_RESOLUTION} pixels")
     if not 1 <= int(samples) <= MAX_SAMPLES:
         raise SettingsError(f"samples {samples}: must be 1 to {MAX_SAMPLES}")
-    path = os.path.abspath(bpy.path.abspath(filepath))
+    path = blend_path(filepath)
     if not path.lower().endswith(".png"):
         path += ".png"
     if not os.path.isdir(os.path.dirname(path)):
@@ -329,7 +329,7 @@ class TPMS_OT_render_presentation(SurfaceOperator, bpy.types.Operator):
     bl_label = "Presentation Render"
     bl_options = {'REGISTER'}
 
-    filepath: StringProperty(name="File", subtype='FILE_PATH', default="//tpms.png",
+    filepath: StringProperty(name="File", subtype='FILE_PATH', default="//tpms.png", options=BLEND_RELATIVE_PATH,
                              description="Where the PNG goes (a path ending in .png; // is the .blend's folder)")
     engine: EnumProperty(name="Engine", items=ENGINES, default="CYCLES", description="The render engine")
     resolution: IntVectorProperty(name="Resolution", size=2, default=(800, 600), min=16, max=MAX_RESOLUTION,
@@ -341,6 +341,7 @@ class TPMS_OT_render_presentation(SurfaceOperator, bpy.types.Operator):
     def invoke(self, context, event):
         if context.window is None:
             return self.execute(context)
+        self.filepath = unsaved_file_browser_path(self.filepath)
         context.window_manager.fileselect_add(self)  # pick the file first
         return {'RUNNING_MODAL'}
 

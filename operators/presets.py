@@ -28,8 +28,9 @@ from ..core.model.files import json_files, printable, shadowed, write_text
 from ..core.model.settings import (MIN_LENGTH_BY_MODE, PRESET_SCHEMA_VERSION, parse_preset_text, preset_files,
                                    read_preset_text, settings_from_dict)
 from . import registry
+from .compat import BLEND_RELATIVE_PATH
 from .props_settings import apply_settings, applying, check_fits, kept_size, remember_exact, settings_from_props
-from .surface import active_surface, poll_editable, refresh
+from .surface import active_surface, blend_path, poll_editable, refresh
 
 MIN_LENGTH = MIN_LENGTH_BY_MODE  # L/a per mode; the core's bounds (NEOVIUS-fine goes to 0.0014 in the soap mode)
 MAX_LATTICE = 10  # cells per axis
@@ -188,7 +189,8 @@ class TPMS_OT_preset_apply(bpy.types.Operator):
     bl_options = {'REGISTER', 'UNDO'}
 
     name: StringProperty(name="Preset", description="Name of a shipped or saved preset")
-    filepath: StringProperty(name="File", subtype='FILE_PATH', description="A preset .json file (instead of a name)")
+    filepath: StringProperty(name="File", subtype='FILE_PATH', options=BLEND_RELATIVE_PATH,
+                             description="A preset .json file (instead of a name; // is the .blend's folder)")
 
     @classmethod
     def poll(cls, context):
@@ -197,7 +199,11 @@ class TPMS_OT_preset_apply(bpy.types.Operator):
 
     def execute(self, context):
         obj = active_surface(context)
-        path = Path(bpy.path.abspath(self.filepath)) if self.filepath else find_preset(self.name)
+        try:
+            path = Path(blend_path(self.filepath)) if self.filepath else find_preset(self.name)
+        except SettingsError as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
         if path is None:
             self.report({'ERROR'}, f"no preset called {self.name!r}")
             return {'CANCELLED'}

@@ -68,6 +68,12 @@ def exact_float(props, name: str, exact: dict | None = None) -> float:
     return float(value)
 
 
+def typed(value: float) -> float:
+    """A float property's value as the user typed it: the shortest decimal that float32 holds as this
+    value (0.7, not 0.699999988079071), for the settings that are not the growth's and for messages."""
+    return float(str(np.float32(value)))
+
+
 def kept_size(props) -> float:
     """The cell size that stays when the settings are written anew: its exact value, or the one shown
     when the exact values are damaged (the writing replaces them)."""

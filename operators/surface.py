@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import os
+
 import bpy
 
+from ..core.model.errors import SettingsError
 from ..core.model.settings import Settings
 from ..core.product.simulation import Simulation
 from . import plots, stack
@@ -37,6 +40,23 @@ def library_problem(obj) -> str:
 def _path(library) -> str:
     """A library's file as an absolute path (a saved file stores it relative to itself, as //)."""
     return bpy.path.abspath(library.filepath, library=library.library)
+
+
+def blend_path(path: str) -> str:
+    """An operator's file or folder as an absolute path: "//" is the .blend's folder.  A file never saved
+    has none, and SettingsError says so (rather than writing into the process's working folder)."""
+    if path.startswith("//") and not bpy.data.filepath:
+        raise SettingsError(f"{path} is in the .blend's folder (//), and this file has not been saved: "
+                            f"save it first, or give an absolute path")
+    return os.path.abspath(bpy.path.abspath(path))
+
+
+def unsaved_file_browser_path(path: str) -> str:
+    """Where an operator's file browser opens for ``path``: in a file never saved, a "//" path is put in
+    the home folder, so that the browser shows the place it would write to."""
+    if path.startswith("//") and not bpy.data.filepath:
+        return os.path.join(os.path.expanduser("~"), path[2:])
+    return path
 
 
 def poll_editable(cls, obj) -> bool:

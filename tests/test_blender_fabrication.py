@@ -55,15 +55,19 @@ def test_rationalize_stores_its_settings_and_reports_the_figures(scene):
 
 @pytest.mark.parametrize("kw,message", [
     ({"standard_lengths": 0}, "from 1 to 64, got 0"),
-    ({"tolerance": 0.0}, "the length tolerance must be in (0, 0.5]"),
+    ({"tolerance": 0.0}, "the length tolerance must be in (0, 0.5] (relative), got 0.0"),
     ({"coverage": 1.5}, "the coverage must be a share in (0, 1], got 1.5"),
+    # float32 properties are said as typed, not as float32 holds them (0.699999988079071)
+    ({"tolerance": 0.7}, "(relative), got 0.7"),
+    ({"coverage": 1.1}, "(0, 1], got 1.1"),
+    ({"surface_tolerance": 0.3}, "(times a), got 0.3"),
 ])
 def test_bad_parts_input_is_one_line_and_changes_nothing(scene, kw, message):
     obj = built_surface()
     before = (obj.tpms.parts_lengths, obj.tpms.parts_tolerance, obj.tpms.parts_coverage)
     with pytest.raises(RuntimeError) as info:
         bpy.ops.tpms.rationalize(**kw)
-    assert message in str(info.value) and len(str(info.value).strip().splitlines()) == 1
+    assert str(info.value).strip().endswith(message) and len(str(info.value).strip().splitlines()) == 1
     assert (obj.tpms.parts_lengths, obj.tpms.parts_tolerance, obj.tpms.parts_coverage) == before
     assert obj.tpms.parts_status == ""
 
@@ -93,8 +97,8 @@ def test_exported_labels_are_stable_across_a_save_and_reload(scene, tmp_path):
     assert len(list((first / "hubs").iterdir())) == types
     assert {p.name for p in first.iterdir()} == FILES | {"hubs"}
     with pytest.raises(RuntimeError) as info:
-        bpy.ops.tpms.export_parts(directory=str(first), hub_diameter=-1.0)
-    assert "strut diameter" in str(info.value)
+        bpy.ops.tpms.export_parts(directory=str(first), hub_diameter=-0.3)
+    assert str(info.value).strip().endswith("(0: no hubs), got -0.3")
 
 
 def test_export_never_replaces_a_file_it_did_not_write(scene, tmp_path):
@@ -108,6 +112,43 @@ def test_export_never_replaces_a_file_it_did_not_write(scene, tmp_path):
     with pytest.raises(RuntimeError) as info:
         bpy.ops.tpms.export_parts(directory=str(tmp_path / "missing"))
     assert "does not exist" in str(info.value)
+
+
+def test_an_export_without_a_folder_says_one_is_needed(scene):
+    built_surface()
+    with pytest.raises(RuntimeError) as info:
+        bpy.ops.tpms.export_parts()
+    assert "a folder is needed" in str(info.value) and "''" not in str(info.value)
+
+
+def test_a_path_in_the_blend_s_folder_is_refused_in_one_line_in_a_file_never_saved(scene, tmp_path, monkeypatch):
+    """// in a file never saved has no folder: refused, nothing written into the working folder; once
+    the file is saved, // is its folder."""
+    built_surface()
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(RuntimeError) as info:
+        bpy.ops.tpms.export_parts(directory="//")
+    assert "this file has not been saved" in str(info.value) and len(str(info.value).strip().splitlines()) == 1
+    with pytest.raises(RuntimeError) as info:
+        bpy.ops.tpms.preset_apply(filepath="//mine.json")
+    assert "this file has not been saved" in str(info.value)
+    assert list(tmp_path.iterdir()) == []
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "saved.blend"))
+    (tmp_path / "parts").mkdir()
+    assert bpy.ops.tpms.export_parts(directory="//parts") == {'FINISHED'}
+    assert {p.name for p in (tmp_path / "parts").iterdir()} == FILES
+
+
+def test_the_path_properties_take_the_blend_s_folder_without_a_warning(scene):
+    """Every path an operator resolves with // says so to Blender (4.5+ marks a // path without the
+    option as unsupported: the presentation's own default would be shown as a warning)."""
+    compat = ext("operators.compat")
+    paths = [(op, prop) for op in dir(bpy.ops.tpms)
+             for prop in getattr(bpy.ops.tpms, op).get_rna_type().properties if prop.subtype in {'FILE_PATH', 'DIR_PATH'}]
+    assert {op for op, _ in paths} == {"render_presentation", "export_parts", "preset_apply"}
+    for op, prop in paths:
+        supports = getattr(prop, "is_path_supports_blend_relative", None)
+        assert supports is (True if compat.BLEND_RELATIVE_PATH else None), (op, prop.identifier)
 
 
 def test_an_export_replaces_the_earlier_kit_whole(scene, tmp_path):

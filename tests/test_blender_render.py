@@ -194,6 +194,12 @@ def test_presentation_render_refuses_bad_input_in_one_line(scene, tmp_path, monk
     with pytest.raises(RuntimeError, match="struts .* as tubes"):
         bpy.ops.tpms.render_presentation(filepath=str(tmp_path / "x.png"), struts=True)
     assert scene_state() == before and "struts" in obj.tpms.status and not (tmp_path / "x.png").exists()
+    # the default path, "//tpms.png", in a file never saved: refused, not written into the working folder
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(RuntimeError) as info:
+        bpy.ops.tpms.render_presentation(engine='WORKBENCH', resolution=(16, 16), samples=1)
+    assert "//tpms.png is in the .blend's folder (//), and this file has not been saved" in str(info.value)
+    assert len(str(info.value).strip().splitlines()) == 1 and list(tmp_path.iterdir()) == []
 
 
 def test_a_picture_the_disk_cuts_short_is_refused_and_the_earlier_one_kept(scene, tmp_path):
