@@ -305,7 +305,7 @@ def revert_run(obj) -> Simulation:
 
 
 class TPMS_OT_grow(SurfaceOperator, bpy.types.Operator):
-    """Grow the active TPMS surface: live in the viewport (Enter keeps, Esc cancels, P pauses), or exactly N steps from a script"""
+    """Grow the active TPMS surface: live in the viewport (Enter or Esc stops and keeps what grew, P pauses), or exactly N steps from a script"""
 
     bl_idname = "tpms.grow"
     bl_label = "Grow"

@@ -59,6 +59,8 @@ def test_esc_and_enter_keep_the_run_and_revert_run_goes_back(scene, key):
     stored, _ = ext("operators.stored_state").stored_snapshot(obj)
     assert np.array_equal(stored["positions"], session.sim.net.positions)
     assert session not in ext("operators.grow").RUNNING and obj.tpms.status.startswith("growth kept")
+    tooltip = bpy.ops.tpms.grow.get_rna_type().description  # says what the key just did
+    assert "Enter or Esc stops and keeps what grew" in tooltip and "cancel" not in tooltip.lower()
     assert bpy.ops.tpms.revert_run() == {'FINISHED'}  # back to before the run, without undo
     sim = ext("operators.registry").cached(obj)
     for name, arr in before.items():
