@@ -285,6 +285,14 @@ def stop_all(reason: str) -> None:
         session.stop(reason)
 
 
+def stop_runs(obj, reason: str) -> None:
+    """Stop the run of a surface whose growth the extension itself replaces (a reset, a preset): its
+    next event ends it saying ``reason``, not that the mesh was edited by hand."""
+    for session in RUNNING:
+        if session.uid == obj.tpms.uid:
+            session.stop(f"{reason}: growth stopped")
+
+
 def running_session(obj) -> GrowSession | None:
     return next((s for s in RUNNING if obj is not None and s.uid == obj.tpms.uid), None)
 

@@ -29,6 +29,7 @@ from ..core.model.settings import (MIN_LENGTH_BY_MODE, PRESET_SCHEMA_VERSION, pa
                                    read_preset_text, settings_from_dict)
 from . import registry
 from .compat import BLEND_RELATIVE_PATH
+from .grow import stop_runs
 from .props_settings import apply_settings, applying, check_fits, kept_size, remember_exact, settings_from_props
 from .surface import active_surface, blend_path, poll_editable, refresh
 
@@ -139,6 +140,7 @@ def apply_preset(obj, path: Path) -> str:
             for name, value in before.items():
                 setattr(props, name, value)
             raise
+    stop_runs(obj, "a preset was applied")
     sim = registry.reset_simulation(obj, settings_from_props(props))
     refresh(obj, sim)
     props.status = f"preset {printable(Path(path).stem)} applied: {settings.description or 'no description'}"

@@ -6,7 +6,7 @@ import bpy
 
 from ..core.model.errors import GROWTH_ERRORS
 from . import registry
-from .grow import RUNNING
+from .grow import stop_runs
 from .props_settings import settings_from_props
 from .surface import SurfaceOperator, active_surface, figures, refresh
 
@@ -20,9 +20,7 @@ class TPMS_OT_reset(SurfaceOperator, bpy.types.Operator):
 
     def execute(self, context):
         obj = active_surface(context)
-        for session in RUNNING:
-            if session.uid == obj.tpms.uid:
-                session.stop("the surface was reset: growth stopped")
+        stop_runs(obj, "the surface was reset")
         try:
             settings = settings_from_props(obj.tpms)
         except GROWTH_ERRORS as exc:

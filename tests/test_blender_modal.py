@@ -68,6 +68,22 @@ def test_esc_and_enter_keep_the_run_and_revert_run_goes_back(scene, key):
     assert np.array_equal(mesh_positions(obj), before_mesh)
 
 
+@pytest.mark.parametrize("apply,reason", [
+    (lambda: bpy.ops.tpms.preset_apply(name="P-thesis-draft"), "a preset was applied: growth stopped"),
+    (lambda: bpy.ops.tpms.reset(), "the surface was reset: growth stopped"),
+])
+def test_a_preset_or_a_reset_mid_run_stops_it_saying_so(scene, apply, reason):
+    obj, session, op = start()
+    obj.tpms.substeps = 40
+    modal(op, 'TIMER', 'NOTHING')
+    assert session.sim.iteration > 0
+    assert apply() == {'FINISHED'}
+    assert modal(op, 'TIMER', 'NOTHING') == {'CANCELLED'}
+    assert op.report == [({'WARNING'}, reason)]
+    assert session not in ext("operators.grow").RUNNING
+    assert len(obj.data.vertices) == 5 and ext("operators.registry").cached(obj).iteration == 0  # the seed stays
+
+
 def test_right_click_passes_through_and_the_panel_buttons_pause_and_stop(scene):
     obj, session, op = start()
     assert modal(op, 'RIGHTMOUSE') == {'PASS_THROUGH'}
