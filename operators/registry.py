@@ -70,6 +70,33 @@ def write(obj, sim: Simulation, force_topology: bool = False) -> bool:
     return rebuilt
 
 
+def shows_state(obj, sim: Simulation) -> bool:
+    """Whether the object's mesh is the simulation's net as written (topology and float32 positions)."""
+    return topology_matches(obj.data, sim.state) and np.array_equal(
+        read_positions(obj.data), sim.state.positions.astype(np.float32))
+
+
+def shown_simulation(obj) -> Simulation | None:
+    """The surface's simulation for a panel to read: the cached one, else (a reopened file) its stored
+    exact state while the mesh is that state, remembered; nothing is written to the file's data, as a
+    panel's draw must not.  None when neither is there."""
+    sim = cached(obj)
+    if sim is not None or not obj.tpms.uid:
+        return sim
+    try:
+        stored = stored_snapshot(obj)
+        if stored is None:
+            return None
+        sim = Simulation.from_snapshot(stored[1], stored[0])
+    except Exception:  # damaged, or another version's: the next Grow says so
+        return None
+    if not shows_state(obj, sim):
+        return None
+    remember(obj.tpms.uid, sim)
+    cache.put(obj.tpms.uid, "written", sim.state.positions.astype(np.float32))
+    return sim
+
+
 def load_simulation(obj, settings: Settings) -> tuple[Simulation, str]:
     """(Simulation, message): from the cache, the stored exact state, the hand-edited mesh, or the seed."""
     uid = ensure_uid(obj)
@@ -101,8 +128,7 @@ def load_simulation(obj, settings: Settings) -> tuple[Simulation, str]:
             except Exception as exc:  # written by another version, or damaged
                 arrays, message = None, f"the stored state could not be read ({exc})"
             else:
-                if topology_matches(obj.data, sim.state) and np.array_equal(
-                        read_positions(obj.data), sim.state.positions.astype(np.float32)):
+                if shows_state(obj, sim):
                     remember(uid, sim)
                     cache.put(uid, "written", sim.state.positions.astype(np.float32))
                     return sim, ""

@@ -85,11 +85,20 @@ class SurfaceOperator:
         return {'CANCELLED'}
 
 
+def length_text(value: float, scene=None) -> str:
+    """A length in scene units as the scene's unit system writes it ("7.94 cm"); a plain number where
+    the scene has no unit system."""
+    units = (scene or bpy.context.scene).unit_settings
+    if units.system == 'NONE':
+        return f"{value:.4g}"
+    return bpy.utils.units.to_string(units.system, 'LENGTH', value * units.scale_length, precision=4)
+
+
 def figures(sim: Simulation) -> str:
     """The status line of a growth: the counts now, the figures of the last history row (logged at
     every level's end: nothing is measured for a status line)."""
     row = sim.last_row()
-    text = (f"TPMS: {sim.state.particle_count} particles, {sim.state.spring_count} springs, L {sim.ideal_length:.4g}, "
+    text = (f"TPMS: {sim.state.particle_count} particles, {sim.state.spring_count} springs, L {length_text(sim.ideal_length)}, "
             f"area error {100 * row['area_error']:+.2f} %, spacing spread {100 * row['length_cv']:.1f} %, "
             f"iteration {sim.iteration}, level {min(sim.level + 1, len(sim.lengths))}/{len(sim.lengths)}")
     return text + (" (finished)" if sim.finished else "")

@@ -95,8 +95,8 @@ def update_rims(uid: str, kind: str, sim, thickness: float, level: str | None, c
 
 def bound(obj) -> float | None:
     """The largest thickness whose sheets cannot fold for the surface's current patch (None before a
-    growth is cached); computed once per state."""
-    sim = registry.cached(obj)
+    growth is cached or stored); computed once per state."""
+    sim = registry.shown_simulation(obj)
     if sim is None or not len(sim.state.triangles):
         return None
     key = (sim.iteration, sim.state.particle_count, len(sim.state.triangles))

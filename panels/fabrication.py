@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import bpy
 
-from .sidebar import TPMS_PT_sub, settings_layout
+from .sidebar import TPMS_PT_sub, settings_layout, text_lines
 
 
 class TPMS_PT_fabrication(TPMS_PT_sub, bpy.types.Panel):
@@ -24,7 +24,7 @@ class TPMS_PT_fabrication(TPMS_PT_sub, bpy.types.Panel):
         if props.parts_status:
             box = layout.box()
             for line in props.parts_status.split("; "):
-                box.label(text=line)
+                text_lines(box, context, line)
         layout.prop(props, "parts_tube_radius")
         layout.operator("tpms.bake_parts", icon='MESH_CYLINDER')
         layout.operator("tpms.export_parts", icon='EXPORT')

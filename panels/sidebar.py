@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import textwrap
+
 import bpy
 
 from ..core.model import estimate
@@ -10,9 +12,22 @@ from ..core.model.settings import MODE_FIELDS, mode_unavailable
 from ..operators import plots, registry, thickness
 from ..operators.grow import running_session
 from ..operators.props_settings import settings_from_props
-from ..operators.surface import active_surface
+from ..operators.surface import active_surface, length_text
 
 
+
+
+CHARACTER_WIDTH = 7  # pixels of an average character of the interface's font at scale 1
+
+
+def text_lines(layout, context, text: str, icon: str = 'NONE') -> None:
+    """A text of any length as labels of the lines the panel's width holds (one label cuts it off)."""
+    region = getattr(context, "region", None)
+    width = region.width if region is not None else 300  # a panel drawn without a window
+    scale = bpy.context.preferences.system.ui_scale or 1.0  # 0 without a window
+    per_line = max(20, int(width / (CHARACTER_WIDTH * scale)))
+    for i, line in enumerate(textwrap.wrap(text, per_line) or [""]):
+        layout.label(text=line, icon=icon if i == 0 else 'BLANK1' if icon != 'NONE' else 'NONE')
 
 
 def settings_layout(panel, context):
@@ -63,7 +78,7 @@ class TPMS_PT_main(TPMS_PT_base, bpy.types.Panel):
                          icon='PLAY' if session.paused else 'PAUSE')
             row.operator("tpms.grow_stop", icon='SNAP_FACE')
         if obj.tpms.status:
-            layout.label(text=obj.tpms.status[:120], icon='INFO')
+            text_lines(layout, context, obj.tpms.status, icon='INFO')
 
 
 class TPMS_PT_sub(TPMS_PT_base):
@@ -87,7 +102,7 @@ class TPMS_PT_cell(TPMS_PT_sub, bpy.types.Panel):
         if refusal:
             layout.label(text=refusal, icon='ERROR')
         if props.description:
-            layout.label(text=props.description[:120])
+            text_lines(layout, context, props.description)
 
 
 class TPMS_PT_growth(TPMS_PT_sub, bpy.types.Panel):
@@ -119,14 +134,14 @@ class TPMS_PT_growth(TPMS_PT_sub, bpy.types.Panel):
             box = layout.box()
             box.label(text=f"Estimated: {estimate.patch_particles(settings):,} particles in the patch, "
                            f"{estimate.patch_particles(settings) * estimate.module_copies(settings):,} in the module")
-            box.label(text=f"Mean strut, estimated: {estimate.mean_strut(settings):.4g} "
-                           f"(L {estimate.strut_length(settings):.4g}, L/a {min(settings.levels()):.4g})")
-            sim = registry.cached(active_surface(context))
+            box.label(text=f"Mean strut, estimated: {length_text(estimate.mean_strut(settings))} "
+                           f"(L {length_text(estimate.strut_length(settings))}, L/a {min(settings.levels()):.4g})")
+            sim = registry.shown_simulation(active_surface(context))
             if sim is not None and sim.history:
-                box.label(text=f"Mean strut, measured: {sim.last_row()['mean_length']:.4g} at level "
+                box.label(text=f"Mean strut, measured: {length_text(sim.last_row()['mean_length'])} at level "
                                f"{min(sim.level + 1, len(sim.lengths))}")
         except SettingsError as exc:
-            layout.label(text=str(exc)[:120], icon='ERROR')
+            text_lines(layout, context, str(exc), icon='ERROR')
 
 
 class TPMS_PT_solver(TPMS_PT_sub, bpy.types.Panel):
@@ -157,7 +172,7 @@ class TPMS_PT_reflect(TPMS_PT_sub, bpy.types.Panel):
         limit = thickness.bound(active_surface(context))
         if props.use_solidify and limit is not None:
             over = props.thickness > limit
-            layout.label(text=f"{'Over' if over else 'Within'} the fold bound: thickness ≤ {limit:.4g}",
+            layout.label(text=f"{'Over' if over else 'Within'} the fold bound: thickness ≤ {length_text(limit)}",
                          icon='ERROR' if over else 'CHECKMARK')
         if props.display_effective and props.display_effective != props.display:
             layout.label(text=f"Viewport shows the {props.display_effective.lower()}: too many faces "
@@ -171,14 +186,14 @@ class TPMS_PT_analysis(TPMS_PT_sub, bpy.types.Panel):
     def draw(self, context):
         layout = self.layout
         obj = active_surface(context)
-        sim = registry.cached(obj)
+        sim = registry.shown_simulation(obj)
         if sim is None or not sim.history:
             layout.label(text=f"{len(obj.data.vertices)} particles, {len(obj.data.edges)} springs")
         else:  # the last history row: logged by the run, nothing measured on a redraw
             row = sim.last_row()
             col = layout.column(align=True)
             col.label(text=f"Particles {row['particles']:,}   Springs {row['springs']:,}")
-            col.label(text=f"Ideal length {row['ideal_length']:.4g}   Iteration {row['iteration']}")
+            col.label(text=f"Ideal length {length_text(row['ideal_length'])}   Iteration {row['iteration']}")
             col.label(text=f"Area error {100 * row['area_error']:+.3f} %   Spread {100 * row['length_cv']:.2f} %")
         growth, lengths = plots.plot_images(obj)
         for title, img in (("Growth: particles (blue), |area error| (orange)", growth),

@@ -1,5 +1,7 @@
 """Live growth a designer can steer: what a Blender user does to a growing surface."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -126,9 +128,33 @@ def test_the_growth_panel_shows_the_expected_and_the_measured_mean_strut(scene):
     expected = next(l for l in labels if l.startswith("Mean strut, estimated"))
     measured = next(l for l in labels if l.startswith("Mean strut, measured"))
     L = min(sim.lengths)
-    assert f"{0.84 * L:.4g}" in expected and f"(L {L:.4g}" in expected
+    length = ext("operators.surface").length_text
+    assert f"{length(0.84 * L)} (L {length(L)}" in expected
     mean = float(np.linalg.norm(np.diff(sim.state.positions[sim.state.springs], axis=1)[:, 0], axis=1).mean())
-    assert f"{mean:.4g}" in measured and abs(mean / (0.84 * L) - 1) < 0.05
+    assert length(mean) in measured and abs(mean / (0.84 * L) - 1) < 0.05
+
+
+def test_a_reopened_thick_surface_shows_its_fold_bound_and_its_lengths_with_their_unit(scene, tmp_path):
+    """Before anything loads the growth again: the panels read the stored state; a length says its unit."""
+    obj = add_surface(mode='SOAP')
+    bpy.ops.tpms.grow(steps=100)
+    obj.tpms.use_solidify, obj.tpms.thickness = True, 0.001
+    path = str(tmp_path / "thick.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    obj = bpy.data.objects["TPMS P"]
+    bpy.context.view_layer.objects.active = obj
+    assert cached(obj) is None  # nothing has loaded the growth yet
+    labels = [c[1] for name in ("TPMS_PT_reflect", "TPMS_PT_growth", "TPMS_PT_analysis")
+              for c in drawn(name, obj) if c[0] == "label"]
+    assert any(re.fullmatch(r"Within the fold bound: thickness ≤ [\d.]+ (mm|cm|m)", label) for label in labels), labels
+    lengths = [label for label in labels if label.startswith(("Mean strut", "Ideal length"))]
+    assert len(lengths) == 3, labels
+    for label in lengths:
+        assert re.search(r"\d (mm|cm|m)\b", label), label
+    obj.tpms.status = " ".join(f"word{i}" for i in range(60))  # 409 characters: more than a label holds
+    shown = [c[1] for c in drawn("TPMS_PT_main", obj) if c[0] == "label"]
+    assert len(shown) > 1 and " ".join(shown) == obj.tpms.status
 
 
 # --- 7: a duplicate is its own surface ---------------------------------------------------------------
