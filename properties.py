@@ -86,6 +86,14 @@ def _mode_update(self, context):
         mode_changed(obj)
 
 
+def _cell_update(self, context):
+    from .operators.props_settings import cell_changed
+
+    obj = self.id_data
+    if isinstance(obj, bpy.types.Object) and self.is_surface and _editable(obj):
+        cell_changed(obj)
+
+
 class TPMS_ObjectSettings(bpy.types.PropertyGroup):
     is_surface: BoolProperty(
         name="TPMS Surface", default=False,
@@ -95,11 +103,14 @@ class TPMS_ObjectSettings(bpy.types.PropertyGroup):
         description="Identifies the surface's solver state across renames (internal, no unit)")
 
     # --- cell -------------------------------------------------------------------------------
-    cell: EnumProperty(name="Cell", items=CELL_ITEMS, default="P",
+    cell: EnumProperty(name="Cell", items=CELL_ITEMS, default="P", update=_cell_update,
                        description="Which triply periodic minimal surface to grow (changing it resets the growth)")
     size: FloatProperty(
         name="Cell Size", default=2.0, **bounded("size"), soft_max=100.0, subtype='DISTANCE', unit='LENGTH',
         description="Edge a of the cubic cell, in scene length units (changing it resets the growth)")
+    description_size: FloatProperty(
+        name="Description's Cell Size", default=0.0, min=0.0, options={'HIDDEN'},
+        description="The cell size the description's lengths are for: its preset's (scene length units; 0: none)")
     mode: EnumProperty(name="Mode", items=MODE_ITEMS, default=DEFAULT_MODE.upper(), update=_mode_update,
                        description="Which model moves the particles; switching applies that mode's default "
                                    "preset for the cell, keeping the size, display and lattice (resets the growth)")

@@ -6,18 +6,10 @@ import bpy
 from bpy.props import EnumProperty, FloatProperty
 
 from ..core.model.errors import GROWTH_ERRORS
-from ..core.model.settings import DEFAULT_MODE, Settings, check_cell_and_mode, load_preset, preset_for
+from ..core.model.settings import DEFAULT_MODE, check_cell_and_mode
 from ..properties import CELL_ITEMS, DISPLAY_ITEMS, MODE_ITEMS, bounded
 from . import registry, stack
-from .props_settings import apply_settings, applying, remember_exact, settings_from_props
-
-
-def default_settings(cell: str, mode: str) -> Settings:
-    """The cell's default built-in preset for the mode, or the engine's defaults."""
-    try:
-        return load_preset(preset_for(cell, mode, "default"))[1]
-    except GROWTH_ERRORS:
-        return Settings(cell=cell, mode=mode)
+from .props_settings import apply_settings, applying, default_settings, keep_size, settings_from_props
 
 
 def new_surface(context, cell: str, size: float, mode: str | None = None, display: str = "MODULE"):
@@ -32,9 +24,10 @@ def new_surface(context, cell: str, size: float, mode: str | None = None, displa
     props = obj.tpms
     props.is_surface = True
     with applying():
-        apply_settings(props, default_settings(cell, mode))
-        props.cell, props.mode, props.size, props.display = cell, mode.upper(), size, display
-        remember_exact(props, {"size": size})
+        settings = default_settings(cell, mode)
+        apply_settings(props, settings)
+        props.cell, props.mode, props.display = cell, mode.upper(), display
+        keep_size(props, size, settings)
     registry.ensure_uid(obj)
     registry.reset_simulation(obj, settings_from_props(props))
     stack.ensure_stack(obj)

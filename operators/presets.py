@@ -30,7 +30,8 @@ from ..core.model.settings import (MIN_LENGTH_BY_MODE, PRESET_SCHEMA_VERSION, pa
 from . import registry
 from .compat import BLEND_RELATIVE_PATH
 from .grow import stop_runs
-from .props_settings import apply_settings, applying, check_fits, kept_size, remember_exact, settings_from_props
+from .props_settings import (apply_settings, applying, check_fits, keep_size, kept_size, settings_from_props,
+                             size_note)
 from .surface import active_surface, blend_path, poll_editable, refresh
 
 MIN_LENGTH = MIN_LENGTH_BY_MODE  # L/a per mode; the core's bounds (NEOVIUS-fine goes to 0.0014 in the soap mode)
@@ -143,7 +144,8 @@ def apply_preset(obj, path: Path) -> str:
     stop_runs(obj, "a preset was applied")
     sim = registry.reset_simulation(obj, settings_from_props(props))
     refresh(obj, sim)
-    props.status = f"preset {printable(Path(path).stem)} applied: {settings.description or 'no description'}"
+    props.status = " ".join(filter(None, (f"preset {printable(Path(path).stem)} applied: "
+                                         f"{settings.description or 'no description'}", size_note(props))))
     return props.status
 
 
@@ -151,8 +153,7 @@ def _apply(obj, settings, options: dict) -> None:
     props = obj.tpms
     size = kept_size(props)
     apply_settings(props, settings)
-    props.size = size  # the cell size is the scene's, not the preset's
-    remember_exact(props, {"size": size})
+    keep_size(props, size, settings)  # the cell size is the scene's, not the preset's
     if "display" in options:
         props.display = options["display"]
     if "lattice" in options:

@@ -16,8 +16,9 @@ import bpy
 import numpy as np
 
 from ..core.model.cells import cell_name
-from ..core.model.errors import SettingsError
-from ..core.model.settings import BOUNDS, Settings, check_cell_and_mode, parse_preset_text
+from ..core.model.errors import GROWTH_ERRORS, SettingsError
+from ..core.model.settings import (BOUNDS, DEFAULT_MODE, Settings, check_cell_and_mode, load_preset, mode_unavailable,
+                                   parse_preset_text, preset_for)
 
 
 def _floats(text: str, what: str) -> tuple[float, ...]:
@@ -105,11 +106,35 @@ def applying():
         _applying.pop()
 
 
+def keep_size(props, size: float, settings: Settings) -> None:
+    """After ``settings`` were written: the surface keeps its cell size ``size`` (the scene's); the
+    preset's own is kept for its description, whose lengths are that a's."""
+    props.size = size
+    remember_exact(props, {"size": size})
+    props.description_size = settings.size
+
+
+def size_note(props) -> str:
+    """What the description needs said when its preset was made for another cell size ("" when not)."""
+    from .surface import length_text
+
+    made_for = props.description_size
+    if not props.description or not made_for or np.float32(made_for) == np.float32(props.size):
+        return ""
+    return f"The preset is for a = {made_for:g}; here a = {length_text(props.size)}, and its lengths scale with a."
+
+
+def default_settings(cell: str, mode: str) -> Settings:
+    """The cell's default built-in preset for the mode, or the engine's defaults."""
+    try:
+        return load_preset(preset_for(cell, mode, "default"))[1]
+    except GROWTH_ERRORS:
+        return Settings(cell=cell, mode=mode)
+
+
 def mode_changed(obj) -> None:
     """The user switched the mode: that mode's default preset for the cell, keeping the cell size,
     the display and the lattice (``Object.tpms.mode``'s update)."""
-    from ..core.model.settings import load_preset, preset_for
-
     props = obj.tpms
     if _applying or not props.is_surface:
         return
@@ -121,9 +146,34 @@ def mode_changed(obj) -> None:
     size = kept_size(props)
     with applying():
         apply_settings(props, settings)
-        props.size = size
-        remember_exact(props, {"size": size})
+        keep_size(props, size, settings)
     props.status = f"mode {props.mode}: preset {name} applied (cell size, display and lattice kept); press Grow"
+
+
+def cell_changed(obj) -> None:
+    """The user chose another cell (``Object.tpms.cell``'s update): its default preset for the mode (the
+    default mode where the cell rules the mode out), keeping the cell size, the display and the lattice,
+    and its seed at once -- what is shown is the new cell's surface and the description its preset's,
+    never the old cell's net mapped by the new cell's symmetry."""
+    from . import registry
+    from .grow import stop_runs
+    from .surface import figures, refresh
+
+    props = obj.tpms
+    if _applying or not props.is_surface:
+        return
+    ruled_out = mode_unavailable(props.cell, props.mode.lower())
+    settings = default_settings(props.cell, DEFAULT_MODE if ruled_out else props.mode.lower())
+    size = kept_size(props)
+    with applying():
+        apply_settings(props, settings)
+        keep_size(props, size, settings)
+    stop_runs(obj, f"the cell was changed to {props.cell}")
+    sim = registry.reset_simulation(obj, settings_from_props(props))
+    refresh(obj, sim)
+    props.status = (f"cell {props.cell}{f' ({ruled_out}: mode {props.mode})' if ruled_out else ''}: "
+                    f"its {props.mode.lower()} preset applied (cell size, display and lattice kept), "
+                    f"{figures(sim)}")
 
 
 def check_fits(settings: Settings, source: str) -> None:

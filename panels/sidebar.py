@@ -11,7 +11,7 @@ from ..core.model.errors import SettingsError
 from ..core.model.settings import MODE_FIELDS, mode_unavailable
 from ..operators import plots, registry, thickness
 from ..operators.grow import running_session
-from ..operators.props_settings import settings_from_props
+from ..operators.props_settings import settings_from_props, size_note
 from ..operators.surface import active_surface, length_text
 
 
@@ -102,7 +102,7 @@ class TPMS_PT_cell(TPMS_PT_sub, bpy.types.Panel):
         if refusal:
             layout.label(text=refusal, icon='ERROR')
         if props.description:
-            text_lines(layout, context, props.description)
+            text_lines(layout, context, " ".join(filter(None, (props.description, size_note(props)))))
 
 
 class TPMS_PT_growth(TPMS_PT_sub, bpy.types.Panel):

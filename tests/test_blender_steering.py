@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import bpy  # noqa: I001
-from blender_helpers import add_surface, ext, extension, scene  # noqa: F401
+from blender_helpers import add_surface, ext, extension, mesh_positions, scene  # noqa: F401
 from test_blender_modal import modal, start
 
 
@@ -132,6 +132,38 @@ def test_the_growth_panel_shows_the_expected_and_the_measured_mean_strut(scene):
     assert f"{length(0.84 * L)} (L {length(L)}" in expected
     mean = float(np.linalg.norm(np.diff(sim.state.positions[sim.state.springs], axis=1)[:, 0], axis=1).mean())
     assert length(mean) in measured and abs(mean / (0.84 * L) - 1) < 0.05
+
+
+@pytest.mark.parametrize("mode, cell, preset", [("SOAP", "D", "D"), ("THESIS", "NEOVIUS", "NEOVIUS")])
+def test_changing_the_cell_of_a_grown_surface_shows_the_new_cell_s_seed_and_preset_at_once(scene, mode, cell, preset):
+    """Never the old cell's net under the new cell's symmetry: the new cell's preset for the mode (the
+    soap mode where the cell rules the thesis out) and its seed, the size, display and lattice kept."""
+    obj = add_surface(mode=mode)
+    obj.tpms.size, obj.tpms.display, obj.tpms.lattice_x = 3.0, 'LATTICE', 3
+    bpy.ops.tpms.grow(steps=100)
+    assert cached(obj).state.particle_count > 5
+    obj.tpms.cell = cell
+    settings = ext("core.model.settings").load_preset(preset)[1]
+    sim = cached(obj)
+    assert (sim.settings.cell, sim.iteration, sim.settings.length_levels) == (cell, 0, settings.length_levels)
+    seed = ext("core.model.cells").load_cell(cell).seed
+    rows = sorted(map(tuple, np.round(mesh_positions(obj) / 3.0, 6)))
+    assert rows == sorted(map(tuple, np.round([p.position for p in seed], 6)))  # the new cell's seed is shown
+    assert (obj.tpms.size, obj.tpms.display, obj.tpms.lattice_x) == (3.0, 'LATTICE', 3)
+    assert obj.tpms.description == settings.description and obj.tpms.status.startswith(f"cell {cell}")
+    assert ext("operators.stack").operations_object(cell, 3.0).name in {o.name for o in bpy.data.objects}
+
+
+def test_a_preset_made_for_another_cell_size_says_so_with_its_description(scene):
+    obj = add_surface(mode='THESIS')  # a = 2 m; P-thesis is the thesis's a = 650
+    bpy.ops.tpms.preset_apply(name="P-thesis")
+    note = "The preset is for a = 650; here a = 2 m, and its lengths scale with a."
+    assert obj.tpms.status.endswith(note)
+    labels = [c[1] for c in drawn("TPMS_PT_cell", obj) if c[0] == "label"]
+    assert " ".join(labels).endswith("(the six recorded levels; L/a 0.23 to 0.031). Expect about 70 particles and "
+                                     "180 springs. " + note)
+    obj.tpms.size = 650.0  # where the sizes agree, nothing is added
+    assert not any("The preset is for" in label for c in drawn("TPMS_PT_cell", obj) for label in [c[1]])
 
 
 def test_a_reopened_thick_surface_shows_its_fold_bound_and_its_lengths_with_their_unit(scene, tmp_path):
