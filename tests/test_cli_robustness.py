@@ -350,13 +350,13 @@ def test_a_preset_saved_from_blender_runs_on_the_command_line(tmp_path):
 
 # --- 5: caps checked at every iteration ------------------------------------------------------------
 def test_the_particle_cap_is_checked_at_every_iteration_and_keeps_the_last_good_state():
-    settings = load_preset("P-thesis")[1]
+    settings = load_preset("P-thesis-draft")[1]
     from dataclasses import replace
 
-    sim = Simulation(replace(settings, max_particles=60))  # estimated 59: accepted; it grows to 64
-    with pytest.raises(LimitExceeded, match="more than max_particles 60; kept the state before it"):
+    sim = Simulation(replace(settings, max_particles=26))  # estimated 24: accepted; it grows to 28
+    with pytest.raises(LimitExceeded, match="more than max_particles 26; kept the state before it"):
         sim.run()
-    assert sim.state.particle_count <= 60
+    assert sim.state.particle_count <= 26
     sim.state.positions.sum()  # a state, not a half-built one
 
 
