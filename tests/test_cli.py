@@ -1,6 +1,7 @@
 import csv
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -184,6 +185,9 @@ def test_grow_render_writes_a_presentation_png_headless(tmp_path):
                      "--samples", "4", "--out", str(tmp_path / "out"))
     assert result.returncode == 0, result.stderr[-2000:]
     assert f"wrote {picture}" in result.stderr and (tmp_path / "out" / "report.json").exists()
+    # only the command's own lines: nothing Blender says to a user of its interface ("press Grow")
+    lines = (result.stdout + result.stderr).splitlines()
+    assert lines and all(re.match(r"(level \d+/\d+  L = |wrote )", line) for line in lines), lines
     img = bpy.data.images.load(str(picture))
     assert tuple(img.size) == (160, 120)
     px = np.empty(160 * 120 * 4, np.float32)
