@@ -171,9 +171,8 @@ def cell_changed(obj) -> None:
     stop_runs(obj, f"the cell was changed to {props.cell}")
     sim = registry.reset_simulation(obj, settings_from_props(props))
     refresh(obj, sim)
-    props.status = (f"cell {props.cell}{f' ({ruled_out}: mode {props.mode})' if ruled_out else ''}: "
-                    f"its {props.mode.lower()} preset applied (cell size, display and lattice kept), "
-                    f"{figures(sim)}")
+    props.status = (f"cell {props.cell}: its default {props.mode.lower()} settings applied (cell size, display "
+                    f"and lattice kept){f' ({ruled_out})' if ruled_out else ''}; {figures(sim)}")
 
 
 def check_fits(settings: Settings, source: str) -> None:
