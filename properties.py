@@ -87,7 +87,7 @@ def _mode_update(self, context):
 
 
 def _cell_update(self, context):
-    from .operators.props_settings import cell_changed
+    from .operators.presets import cell_changed
 
     obj = self.id_data
     if isinstance(obj, bpy.types.Object) and self.is_surface and _editable(obj):

@@ -10,6 +10,9 @@ copies the viewport draws as instances).  A preset is validated as a whole (also
 the ranges of the Blender properties it sets) before anything changes, and applying it restores the
 surface's properties when anything fails: a rejected preset changes nothing.
 
+A cell chosen in the Cell menu applies that cell's default preset the same way (``cell_changed``), and a
+preset made for another cell size than the surface keeps says so beside its description (``size_note``).
+
 Names: surrounding white space is dropped; one case rule for save, apply and delete (a name matches
 whatever its case); shipped names are reserved; saving over a preset of one's own needs Overwrite.
 """
@@ -21,18 +24,19 @@ import re
 from pathlib import Path
 
 import bpy
+import numpy as np
 from bpy.props import BoolProperty, StringProperty
 
 from ..core.model.errors import GROWTH_ERRORS, SettingsError
 from ..core.model.files import json_files, printable, shadowed, write_text
-from ..core.model.settings import (MIN_LENGTH_BY_MODE, PRESET_SCHEMA_VERSION, parse_preset_text, preset_files,
-                                   read_preset_text, settings_from_dict)
+from ..core.model.settings import (DEFAULT_MODE, MIN_LENGTH_BY_MODE, PRESET_SCHEMA_VERSION, mode_unavailable,
+                                   parse_preset_text, preset_files, read_preset_text, settings_from_dict)
 from . import registry
 from .compat import BLEND_RELATIVE_PATH
 from .grow import stop_runs
-from .props_settings import (apply_settings, applying, check_fits, keep_size, kept_size, settings_from_props,
-                             size_note)
-from .surface import active_surface, blend_path, poll_editable, refresh
+from .props_settings import (apply_settings, applying, check_fits, default_settings, is_applying, keep_size, kept_size,
+                             settings_from_props)
+from .surface import active_surface, blend_path, figures, length_text, poll_editable, refresh
 
 MIN_LENGTH = MIN_LENGTH_BY_MODE  # L/a per mode; the core's bounds (NEOVIUS-fine goes to 0.0014 in the soap mode)
 MAX_LATTICE = 10  # cells per axis
@@ -126,6 +130,35 @@ def parse_preset(text: str, source: str):
 def read_preset(path: Path):
     path = Path(path)
     return parse_preset(read_preset_text(path), printable(path.name))
+
+
+def size_note(props) -> str:
+    """What the description needs said when its preset was made for another cell size ("" when not)."""
+    made_for = props.description_size
+    if not props.description or not made_for or np.float32(made_for) == np.float32(props.size):
+        return ""
+    return f"The preset is for a = {made_for:g}; here a = {length_text(props.size)}, and its lengths scale with a."
+
+
+def cell_changed(obj) -> None:
+    """The user chose another cell (``Object.tpms.cell``'s update): its default preset for the mode (the
+    default mode where the cell rules the mode out), keeping the cell size, the display and the lattice,
+    and its seed at once -- what is shown is the new cell's surface and the description its preset's,
+    never the old cell's net mapped by the new cell's symmetry."""
+    props = obj.tpms
+    if is_applying() or not props.is_surface:
+        return
+    ruled_out = mode_unavailable(props.cell, props.mode.lower())
+    settings = default_settings(props.cell, DEFAULT_MODE if ruled_out else props.mode.lower())
+    size = kept_size(props)
+    with applying():
+        apply_settings(props, settings)
+        keep_size(props, size, settings)
+    stop_runs(obj, f"the cell was changed to {props.cell}")
+    sim = registry.reset_simulation(obj, settings_from_props(props))
+    refresh(obj, sim)
+    props.status = (f"cell {props.cell}: its default {props.mode.lower()} settings applied (cell size, display "
+                    f"and lattice kept){f' ({ruled_out})' if ruled_out else ''}; {figures(sim)}")
 
 
 def apply_preset(obj, path: Path) -> str:

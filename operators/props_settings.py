@@ -17,8 +17,7 @@ import numpy as np
 
 from ..core.model.cells import cell_name
 from ..core.model.errors import GROWTH_ERRORS, SettingsError
-from ..core.model.settings import (BOUNDS, DEFAULT_MODE, Settings, check_cell_and_mode, load_preset, mode_unavailable,
-                                   parse_preset_text, preset_for)
+from ..core.model.settings import BOUNDS, Settings, check_cell_and_mode, load_preset, parse_preset_text, preset_for
 
 
 def _floats(text: str, what: str) -> tuple[float, ...]:
@@ -96,6 +95,11 @@ def remember_exact(props, values: dict) -> None:
 _applying = []  # non-empty while settings are written: the mode's update callback stands back
 
 
+def is_applying() -> bool:
+    """Whether the extension itself is writing settings now (an update callback then stands back)."""
+    return bool(_applying)
+
+
 @contextmanager
 def applying():
     """Properties written by the extension itself (a preset, a new surface): no update reacts."""
@@ -112,16 +116,6 @@ def keep_size(props, size: float, settings: Settings) -> None:
     props.size = size
     remember_exact(props, {"size": size})
     props.description_size = settings.size
-
-
-def size_note(props) -> str:
-    """What the description needs said when its preset was made for another cell size ("" when not)."""
-    from .surface import length_text
-
-    made_for = props.description_size
-    if not props.description or not made_for or np.float32(made_for) == np.float32(props.size):
-        return ""
-    return f"The preset is for a = {made_for:g}; here a = {length_text(props.size)}, and its lengths scale with a."
 
 
 def default_settings(cell: str, mode: str) -> Settings:
@@ -148,31 +142,6 @@ def mode_changed(obj) -> None:
         apply_settings(props, settings)
         keep_size(props, size, settings)
     props.status = f"mode {props.mode}: preset {name} applied (cell size, display and lattice kept); press Grow"
-
-
-def cell_changed(obj) -> None:
-    """The user chose another cell (``Object.tpms.cell``'s update): its default preset for the mode (the
-    default mode where the cell rules the mode out), keeping the cell size, the display and the lattice,
-    and its seed at once -- what is shown is the new cell's surface and the description its preset's,
-    never the old cell's net mapped by the new cell's symmetry."""
-    from . import registry
-    from .grow import stop_runs
-    from .surface import figures, refresh
-
-    props = obj.tpms
-    if _applying or not props.is_surface:
-        return
-    ruled_out = mode_unavailable(props.cell, props.mode.lower())
-    settings = default_settings(props.cell, DEFAULT_MODE if ruled_out else props.mode.lower())
-    size = kept_size(props)
-    with applying():
-        apply_settings(props, settings)
-        keep_size(props, size, settings)
-    stop_runs(obj, f"the cell was changed to {props.cell}")
-    sim = registry.reset_simulation(obj, settings_from_props(props))
-    refresh(obj, sim)
-    props.status = (f"cell {props.cell}: its default {props.mode.lower()} settings applied (cell size, display "
-                    f"and lattice kept){f' ({ruled_out})' if ruled_out else ''}; {figures(sim)}")
 
 
 def check_fits(settings: Settings, source: str) -> None:

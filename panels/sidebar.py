@@ -11,7 +11,8 @@ from ..core.model.errors import SettingsError
 from ..core.model.settings import MODE_FIELDS, mode_unavailable
 from ..operators import plots, registry, thickness
 from ..operators.grow import running_session
-from ..operators.props_settings import settings_from_props, size_note
+from ..operators.presets import size_note
+from ..operators.props_settings import settings_from_props
 from ..operators.surface import active_surface, length_text
 
 
