@@ -116,7 +116,7 @@ class TPMS_OT_export_parts(SurfaceOperator, bpy.types.Operator):
     directory: StringProperty(name="Folder", subtype='DIR_PATH', default="", options=BLEND_RELATIVE_PATH,
                               description="The kit's folder (// is the .blend's folder)")
     rings: bpy.props.BoolProperty(name="Rings", default=False, description="Also rings.csv (thesis 4.3)")
-    hub_diameter: FloatProperty(name="Hub Strut Diameter", default=0.0, soft_min=0.0,
+    hub_diameter: FloatProperty(name="Hub Strut Diameter", default=0.0, soft_min=0.0, subtype='DISTANCE', unit='LENGTH',
                                 description="When above 0: also hubs/J001.stl ..., a printable hub per joint type "
                                             "for struts of this diameter (scene length units)")
 

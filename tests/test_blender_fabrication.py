@@ -151,6 +151,11 @@ def test_the_path_properties_take_the_blend_s_folder_without_a_warning(scene):
         assert supports is (True if compat.BLEND_RELATIVE_PATH else None), (op, prop.identifier)
 
 
+def test_the_operators_lengths_are_shown_in_the_scene_s_unit(scene):
+    hub = bpy.ops.tpms.export_parts.get_rna_type().properties["hub_diameter"]
+    assert (hub.subtype, hub.unit) == ('DISTANCE', 'LENGTH')
+
+
 def test_an_export_replaces_the_earlier_kit_whole(scene, tmp_path):
     built_surface()
     kit = tmp_path / "kit"
