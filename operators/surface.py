@@ -88,8 +88,9 @@ class SurfaceOperator:
 def length_text(value: float, scene=None) -> str:
     """A length in scene units as the scene's unit system writes it ("7.94 cm"); a plain number where
     the scene has no unit system."""
-    units = (scene or bpy.context.scene).unit_settings
-    if units.system == 'NONE':
+    scene = scene or bpy.context.scene
+    units = scene.unit_settings if scene is not None else None  # no scene while a file loads
+    if units is None or units.system == 'NONE':
         return f"{value:.4g}"
     return bpy.utils.units.to_string(units.system, 'LENGTH', value * units.scale_length, precision=4)
 
