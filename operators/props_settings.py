@@ -17,8 +17,8 @@ import bpy
 import numpy as np
 
 from ..core.model.cells import cell_name
-from ..core.model.errors import SettingsError
-from ..core.model.settings import BOUNDS, Settings, check_cell_and_mode, parse_preset_text
+from ..core.model.errors import GROWTH_ERRORS, SettingsError
+from ..core.model.settings import BOUNDS, Settings, check_cell_and_mode, load_preset, parse_preset_text, preset_for
 from ..core.product.fabrication import FabricationSettings
 
 
@@ -70,6 +70,12 @@ def exact_float(props, name: str, exact: dict | None = None) -> float:
     return float(value)
 
 
+def typed(value: float) -> float:
+    """A float property's value as the user typed it: the shortest decimal that float32 holds as this
+    value (0.7, not 0.699999988079071), for the settings that are not the growth's and for messages."""
+    return float(str(np.float32(value)))
+
+
 def kept_size(props) -> float:
     """The cell size that stays when the settings are written anew: its exact value, or the one shown
     when the exact values are damaged (the writing replaces them)."""
@@ -91,6 +97,11 @@ def remember_exact(props, values: dict) -> None:
 _applying = []  # non-empty while settings are written: the mode's update callback stands back
 
 
+def is_applying() -> bool:
+    """Whether the extension itself is writing settings now (an update callback then stands back)."""
+    return bool(_applying)
+
+
 @contextmanager
 def applying():
     """Properties written by the extension itself (a preset, a new surface): no update reacts."""
@@ -101,11 +112,25 @@ def applying():
         _applying.pop()
 
 
+def keep_size(props, size: float, settings: Settings) -> None:
+    """After ``settings`` were written: the surface keeps its cell size ``size`` (the scene's); the
+    preset's own is kept for its description, whose lengths are that a's."""
+    props.size = size
+    remember_exact(props, {"size": size})
+    props.description_size = settings.size
+
+
+def default_settings(cell: str, mode: str) -> Settings:
+    """The cell's default built-in preset for the mode, or the engine's defaults."""
+    try:
+        return load_preset(preset_for(cell, mode, "default"))[1]
+    except GROWTH_ERRORS:
+        return Settings(cell=cell, mode=mode)
+
+
 def mode_changed(obj) -> None:
     """The user switched the mode: that mode's default preset for the cell, keeping the cell size,
     the display and the lattice (``Object.tpms.mode``'s update)."""
-    from ..core.model.settings import load_preset, preset_for
-
     props = obj.tpms
     if _applying or not props.is_surface:
         return
@@ -117,8 +142,7 @@ def mode_changed(obj) -> None:
     size = kept_size(props)
     with applying():
         apply_settings(props, settings)
-        props.size = size
-        remember_exact(props, {"size": size})
+        keep_size(props, size, settings)
     props.status = f"mode {props.mode}: preset {name} applied (cell size, display and lattice kept); press Grow"
 
 

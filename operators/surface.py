@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import os
+
 import bpy
 
-from ..core.model.settings import Settings
+from ..core.model.errors import SettingsError
 from ..core.product.simulation import Simulation
 from . import plots, stack
 
@@ -37,6 +39,23 @@ def library_problem(obj) -> str:
 def _path(library) -> str:
     """A library's file as an absolute path (a saved file stores it relative to itself, as //)."""
     return bpy.path.abspath(library.filepath, library=library.library)
+
+
+def blend_path(path: str) -> str:
+    """An operator's file or folder as an absolute path: "//" is the .blend's folder.  A file never saved
+    has none, and SettingsError says so (rather than writing into the process's working folder)."""
+    if path.startswith("//") and not bpy.data.filepath:
+        raise SettingsError(f"{path} is in the .blend's folder (//), and this file has not been saved: "
+                            f"save it first, or give an absolute path")
+    return os.path.abspath(bpy.path.abspath(path))
+
+
+def unsaved_file_browser_path(path: str) -> str:
+    """Where an operator's file browser opens for ``path``: in a file never saved, a "//" path is put in
+    the home folder, so that the browser shows the place it would write to."""
+    if path.startswith("//") and not bpy.data.filepath:
+        return os.path.join(os.path.expanduser("~"), path[2:])
+    return path
 
 
 def poll_editable(cls, obj) -> bool:
@@ -104,11 +123,21 @@ class GrowthOperator(SurfaceOperator):
         return obj is not None and obj.mode == 'OBJECT' and poll_growable(cls, obj)
 
 
+def length_text(value: float, scene=None) -> str:
+    """A length in scene units as the scene's unit system writes it ("7.94 cm"); a plain number where
+    the scene has no unit system."""
+    scene = scene or bpy.context.scene
+    units = scene.unit_settings if scene is not None else None  # no scene while a file loads
+    if units is None or units.system == 'NONE':
+        return f"{value:.4g}"
+    return bpy.utils.units.to_string(units.system, 'LENGTH', value * units.scale_length, precision=4)
+
+
 def figures(sim: Simulation) -> str:
     """The status line of a growth: the counts now, the figures of the last history row (logged at
     every level's end: nothing is measured for a status line)."""
     row = sim.last_row()
-    text = (f"TPMS: {sim.state.particle_count} particles, {sim.state.spring_count} springs, L {sim.ideal_length:.4g}, "
+    text = (f"TPMS: {sim.state.particle_count} particles, {sim.state.spring_count} springs, L {length_text(sim.ideal_length)}, "
             f"area error {100 * row['area_error']:+.2f} %, spacing spread {100 * row['length_cv']:.1f} %, "
             f"iteration {sim.iteration}, level {min(sim.level + 1, len(sim.lengths))}/{len(sim.lengths)}")
     return text + (" (finished)" if sim.finished else "")

@@ -1,5 +1,7 @@
 """Live growth a designer can steer: what a Blender user does to a growing surface."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -194,9 +196,65 @@ def test_the_growth_panel_shows_the_expected_and_the_measured_mean_strut(scene):
     expected = next(l for l in labels if l.startswith("Mean strut, estimated"))
     measured = next(l for l in labels if l.startswith("Mean strut, measured"))
     L = min(sim.lengths)
-    assert f"{0.84 * L:.4g}" in expected and f"(L {L:.4g}" in expected
+    length = ext("operators.surface").length_text
+    assert f"{length(0.84 * L)} (L {length(L)}" in expected
     mean = float(np.linalg.norm(np.diff(sim.state.positions[sim.state.springs], axis=1)[:, 0], axis=1).mean())
-    assert f"{mean:.4g}" in measured and abs(mean / (0.84 * L) - 1) < 0.05
+    assert length(mean) in measured and abs(mean / (0.84 * L) - 1) < 0.05
+
+
+@pytest.mark.parametrize("mode, cell, preset", [("SOAP", "D", "D"), ("THESIS", "NEOVIUS", "NEOVIUS")])
+def test_changing_the_cell_of_a_grown_surface_shows_the_new_cell_s_seed_and_preset_at_once(scene, mode, cell, preset):
+    """Never the old cell's net under the new cell's symmetry: the new cell's preset for the mode (the
+    soap mode where the cell rules the thesis out) and its seed, the size, display and lattice kept."""
+    obj = add_surface(mode=mode)
+    obj.tpms.size, obj.tpms.display, obj.tpms.lattice_x = 3.0, 'LATTICE', 3
+    bpy.ops.tpms.grow(steps=100)
+    assert cached(obj).state.particle_count > 5
+    obj.tpms.cell = cell
+    settings = ext("core.model.settings").load_preset(preset)[1]
+    sim = cached(obj)
+    assert (sim.settings.cell, sim.iteration, sim.settings.length_levels) == (cell, 0, settings.length_levels)
+    seed = ext("core.model.cells").load_cell(cell).seed
+    rows = sorted(map(tuple, np.round(mesh_positions(obj) / 3.0, 6)))
+    assert rows == sorted(map(tuple, np.round([p.position for p in seed], 6)))  # the new cell's seed is shown
+    assert (obj.tpms.size, obj.tpms.display, obj.tpms.lattice_x) == (3.0, 'LATTICE', 3)
+    assert obj.tpms.description == settings.description and obj.tpms.status.startswith(f"cell {cell}")
+    assert ext("operators.stack").operations_object(cell, 3.0).name in {o.name for o in bpy.data.objects}
+
+
+def test_a_preset_made_for_another_cell_size_says_so_with_its_description(scene):
+    obj = add_surface(mode='THESIS')  # a = 2 m; P-thesis is the thesis's a = 650
+    bpy.ops.tpms.preset_apply(name="P-thesis")
+    note = "The preset is for a = 650; here a = 2 m, and its lengths scale with a."
+    assert obj.tpms.status.endswith(note)
+    labels = [c[1] for c in drawn("TPMS_PT_cell", obj) if c[0] == "label"]
+    assert " ".join(labels).endswith("(the six recorded levels; L/a 0.23 to 0.031). Expect about 70 particles and "
+                                     "180 springs. " + note)
+    obj.tpms.size = 650.0  # where the sizes agree, nothing is added
+    assert not any("The preset is for" in label for c in drawn("TPMS_PT_cell", obj) for label in [c[1]])
+
+
+def test_a_reopened_thick_surface_shows_its_fold_bound_and_its_lengths_with_their_unit(scene, tmp_path):
+    """Before anything loads the growth again: the panels read the stored state; a length says its unit."""
+    obj = add_surface(mode='SOAP')
+    bpy.ops.tpms.grow(steps=100)
+    obj.tpms.use_solidify, obj.tpms.thickness = True, 0.001
+    path = str(tmp_path / "thick.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    obj = bpy.data.objects["TPMS P"]
+    bpy.context.view_layer.objects.active = obj
+    assert cached(obj) is None  # nothing has loaded the growth yet
+    labels = [c[1] for name in ("TPMS_PT_reflect", "TPMS_PT_growth", "TPMS_PT_analysis")
+              for c in drawn(name, obj) if c[0] == "label"]
+    assert any(re.fullmatch(r"Within the fold bound: thickness ≤ [\d.]+ (mm|cm|m)", label) for label in labels), labels
+    lengths = [label for label in labels if label.startswith(("Mean strut", "Ideal length"))]
+    assert len(lengths) == 3, labels
+    for label in lengths:
+        assert re.search(r"\d (mm|cm|m)\b", label), label
+    obj.tpms.status = " ".join(f"word{i}" for i in range(60))  # 409 characters: more than a label holds
+    shown = [c[1] for c in drawn("TPMS_PT_main", obj) if c[0] == "label"]
+    assert len(shown) > 1 and " ".join(shown) == obj.tpms.status
 
 
 # --- 7: a duplicate is its own surface ---------------------------------------------------------------
