@@ -13,7 +13,6 @@ everything outside the engine (meshes, files, figures, fabrication).
 
 from __future__ import annotations
 
-import time
 from dataclasses import astuple, dataclass, fields, replace
 
 import numpy as np
