@@ -225,3 +225,178 @@ def test_a_picture_the_disk_cuts_short_is_refused_and_the_earlier_one_kept(scene
     assert "damaged" in obj.tpms.status
     assert bpy.ops.tpms.render_presentation(filepath=str(path), engine='WORKBENCH', resolution=SIZE) == {'FINISHED'}
     assert load_png(path).shape == (SIZE[1], SIZE[0], 3)
+
+
+def load_rgba(path) -> np.ndarray:
+    """(h, w, 4) float RGBA of a PNG, top row first."""
+    img = bpy.data.images.load(str(path))
+    w, h = img.size
+    px = np.empty(w * h * 4, np.float32)
+    img.pixels.foreach_get(px)
+    bpy.data.images.remove(img)
+    return px.reshape(h, w, 4)[::-1]
+
+
+class Cameras(list):
+    """The presentation cameras as each render starts (a render_pre handler): where each looks, its
+    kind, and where the 8 corners of a given world box fall in its frame (0..1 inside)."""
+
+    def __init__(self, corners=()):
+        super().__init__()
+        self.corners = [Vector(c) for c in corners]
+
+    def __call__(self, sc, *args):
+        from bpy_extras.object_utils import world_to_camera_view
+
+        cam = sc.camera
+        self.append({"scene": sc.name, "direction": -Vector(cam.matrix_world.col[2][:3]).normalized(),
+                     "type": cam.data.type, "data": cam.data.name,
+                     "frame": [tuple(world_to_camera_view(sc, cam, c)) for c in self.corners]})
+
+
+@pytest.fixture
+def cameras():
+    seen = Cameras()
+    bpy.app.handlers.render_pre.append(seen)
+    yield seen
+    bpy.app.handlers.render_pre.remove(seen)
+
+
+def rendered_corners(obj) -> np.ndarray:
+    """The 8 world corners of the box around what ``obj`` renders: its baked module (the render's
+    realized geometry) with the surface's later modifiers, evaluated as a plain mesh."""
+    later = [m for m in obj.modifiers if m.name != ext("operators.stack").MODIFIER_NAME]
+    assert bpy.ops.tpms.bake(what='MODULE') == {'FINISHED'}
+    (baked,) = [o for o in bpy.data.objects if o.name == f"{obj.name} module"]
+    for m in later:
+        copy = baked.modifiers.new(m.name, m.type)
+        for name in ("deform_method", "deform_axis", "angle", "count", "relative_offset_displace"):
+            if hasattr(m, name):
+                setattr(copy, name, getattr(m, name))
+    ev = baked.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    co = np.array([ev.matrix_world @ v.co for v in ev.data.vertices])
+    bpy.data.objects.remove(baked)
+    lo, hi = co.min(axis=0), co.max(axis=0)
+    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+
+
+def test_the_presentation_camera_frames_a_twist_and_an_array_after_the_stack(scene, tmp_path, cameras):
+    """A Simple Deform twist and an Array of 3 after the stack: the camera frames the twisted row,
+    not the bare module (whose frame the row leaves on both sides)."""
+    obj = grown()
+    twist = obj.modifiers.new("Twist", 'SIMPLE_DEFORM')
+    twist.deform_method, twist.deform_axis, twist.angle = 'TWIST', 'Z', np.pi / 2
+    row = obj.modifiers.new("Row", 'ARRAY')
+    row.count = 3
+    cameras.corners = [Vector(c) for c in rendered_corners(obj)]
+    extent = np.ptp(np.array(cameras.corners), axis=0)
+    assert extent[0] > 2.5 * obj.tpms.size  # the row: three modules along x
+    before = scene_state()
+    for view in ("THREE_QUARTER", "FRONT", "TOP", "AXONOMETRIC"):
+        assert bpy.ops.tpms.render_presentation(filepath=str(tmp_path / f"{view}.png"), engine='WORKBENCH',
+                                                resolution=SIZE, view=view) == {'FINISHED'}
+        frame = np.array(cameras[-1]["frame"])
+        assert (frame[:, :2] >= 0).all() and (frame[:, :2] <= 1).all(), (view, frame)  # all in the frame
+        assert frame[:, :2].ptp(axis=0).max() > 0.75, (view, frame)  # and filling it, not lost in it
+        assert (frame[:, 2] > 0).all()  # in front of the camera
+    assert scene_state() == before and [m.name for m in obj.modifiers][1:] == ["Twist", "Row"]
+    structure = ~background_mask(load_png(tmp_path / "FRONT.png"), 0.1)
+    rows, cols = np.flatnonzero(structure.any(axis=1)), np.flatnonzero(structure.any(axis=0))
+    assert cols[0] > 0 and cols[-1] < SIZE[0] - 1 and rows[0] > 0 and rows[-1] < SIZE[1] - 1  # nothing cropped
+
+
+def test_each_presentation_view_looks_its_own_way_and_the_scene_camera_is_the_designers(scene, tmp_path, cameras):
+    obj = grown()
+    sc = bpy.context.scene
+    user = bpy.data.objects.new("user camera", bpy.data.cameras.new("user camera"))
+    sc.collection.objects.link(user)
+    user.location = (3.0 * obj.tpms.size, 0.5, 0.2)
+    user.rotation_euler = (np.pi / 2, 0.0, np.pi / 2)  # looks along -x, at the surface
+    sc.camera = user
+    before = scene_state()
+    views = ("THREE_QUARTER", "FRONT", "TOP", "AXONOMETRIC", "SCENE_CAMERA")
+    for view in views:
+        assert bpy.ops.tpms.render_presentation(filepath=str(tmp_path / f"{view}.png"), engine='WORKBENCH',
+                                                resolution=(32, 24), view=view) == {'FINISHED'}
+    assert scene_state() == before and sc.camera == user
+    seen = dict(zip(views, cameras))
+    directions = np.array([seen[v]["direction"] for v in views])
+    cosines = directions @ directions.T
+    assert (cosines[~np.eye(len(views), dtype=bool)] < 0.98).all(), cosines  # five directions apart
+    assert np.allclose(seen["FRONT"]["direction"], (0, 1, 0), atol=1e-6)
+    assert np.allclose(seen["TOP"]["direction"], (0, 0, -1), atol=1e-6)
+    assert np.allclose(seen["AXONOMETRIC"]["direction"], -np.ones(3) / np.sqrt(3), atol=1e-6)
+    assert np.allclose(seen["SCENE_CAMERA"]["direction"], -Vector(user.matrix_world.col[2][:3]), atol=1e-6)
+    assert [seen[v]["type"] for v in views] == ['PERSP', 'PERSP', 'PERSP', 'ORTHO', 'PERSP']
+    assert seen["SCENE_CAMERA"]["data"] == "user camera"  # the designer's own lens
+
+
+def test_the_scene_camera_view_is_refused_in_one_line_when_the_scene_has_none(scene, tmp_path):
+    grown()
+    assert bpy.context.scene.camera is None
+    before = scene_state()
+    with pytest.raises(RuntimeError) as info:
+        bpy.ops.tpms.render_presentation(filepath=str(tmp_path / "x.png"), engine='WORKBENCH', resolution=(32, 24),
+                                         view='SCENE_CAMERA')
+    message = str(info.value).strip()
+    assert "the scene has no camera" in message and len(message.splitlines()) == 1
+    assert scene_state() == before and list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("engine", ['WORKBENCH', 'CYCLES'])
+def test_a_transparent_picture_is_an_rgba_png_clear_around_the_surface(scene, tmp_path, engine):
+    grown()
+    path = tmp_path / "clear.png"
+    assert bpy.ops.tpms.render_presentation(filepath=str(path), engine=engine, resolution=SIZE, samples=4,
+                                            picture='TRANSPARENT') == {'FINISHED'}
+    img = load_rgba(path)
+    alpha = img[..., 3]
+    assert alpha[0, 0] == 0 and alpha[-1, -1] == 0  # the corners are clear
+    assert 0.08 < (alpha > 0.99).mean() < 0.9  # the surface is opaque
+    with open(path, "rb") as f:
+        assert f.read(26)[25] == 6  # the PNG's colour type: RGBA
+
+
+def test_the_picture_takes_the_background_the_side_colours_or_the_surfaces_material(scene, tmp_path):
+    obj = grown()
+    green = (0.0, 0.5, 0.0)
+    common = dict(engine='WORKBENCH', resolution=SIZE)
+    assert bpy.ops.tpms.render_presentation(filepath=str(tmp_path / "sides.png"), background=green,
+                                            side_a=(0.9, 0.9, 0.0), side_b=(0.9, 0.9, 0.0), **common) == {'FINISHED'}
+    img = load_png(tmp_path / "sides.png")
+    assert np.allclose(img[0, 0], (0.0, 0.735, 0.0), atol=0.01), img[0, 0]  # linear 0.5 is sRGB 0.735
+    structure = ~background_mask(img, 0.1)
+    colours = img[structure]
+    assert (colours[:, 0] > colours[:, 2] + 0.2).mean() > 0.9  # yellow: red and green, no blue
+    with pytest.raises(RuntimeError, match="the surface has no material"):
+        bpy.ops.tpms.render_presentation(filepath=str(tmp_path / "none.png"), colouring='MATERIAL', **common)
+    red = bpy.data.materials.new("designer red")
+    red.diffuse_color = (0.8, 0.02, 0.02, 1.0)
+    obj.data.materials.append(red)
+    before = scene_state()
+    assert bpy.ops.tpms.render_presentation(filepath=str(tmp_path / "own.png"), colouring='MATERIAL',
+                                            **common) == {'FINISHED'}
+    assert scene_state() == before and obj.data.materials[0] == red  # the designer's material stays theirs
+    img = load_png(tmp_path / "own.png")
+    colours = img[~background_mask(img, 0.1)]
+    assert (colours[:, 0] > colours[:, 1] + 0.2).mean() > 0.9  # red
+
+
+def test_picture_presets_fill_the_options_and_shadows_change_the_picture(scene, tmp_path):
+    grown()
+    presentation = ext("operators.presentation")
+    common = dict(engine='WORKBENCH', resolution=SIZE)
+    for shadows in (True, False):
+        assert bpy.ops.tpms.render_presentation(filepath=str(tmp_path / f"{shadows}.png"), shadows=shadows,
+                                                **common) == {'FINISHED'}
+    lit, unlit = (load_png(tmp_path / f"{s}.png") for s in (True, False))
+    assert np.abs(lit - unlit).max(axis=2).mean() > 0.005  # the shadows are on the picture
+    assert bpy.ops.tpms.render_presentation(filepath=str(tmp_path / "blue.png"), picture='BLUEPRINT',
+                                            **common) == {'FINISHED'}
+    props = bpy.context.window_manager.operator_properties_last("tpms.render_presentation")
+    blueprint = presentation.PICTURES["BLUEPRINT"]
+    assert props.view == blueprint.view == 'AXONOMETRIC' and props.shadows == blueprint.shadows
+    assert np.allclose(tuple(props.background), blueprint.background)
+    assert np.allclose((tuple(props.side_a), tuple(props.side_b)), blueprint.side_colours)
+    img = load_png(tmp_path / "blue.png")
+    assert img[0, 0, 2] > img[0, 0, 0] + 0.15  # a blue background
