@@ -355,7 +355,7 @@ def _render_whole(context, obj, path: str, engine: str, width: int, height: int,
         raise SettingsError("the surface has no material: give it one, or colour the picture by side")
 
     made = {"objects": [], "meshes": [], "materials": [], "node_groups": [], "cameras": [], "lights": [],
-            "worlds": []}
+            "worlds": [], "images": []}
     scene = bpy.data.scenes.new("TPMS Presentation")
     try:
         copy = obj.copy()  # shares the mesh; its own modifiers (and no claim to be the surface)
@@ -407,9 +407,9 @@ def _render_whole(context, obj, path: str, engine: str, width: int, height: int,
         r = scene.render
         r.resolution_x, r.resolution_y, r.resolution_percentage = width, height, 100
         r.image_settings.file_format = 'PNG'
-        r.image_settings.color_mode = 'RGBA' if picture.transparent else 'RGB'
+        r.image_settings.color_mode = 'RGBA'
         r.filepath = path
-        r.film_transparent = picture.transparent
+        r.film_transparent = True  # the background is laid under it after (Cycles' denoiser would shift its colour)
         scene.view_settings.view_transform = 'Standard'
         if engine == "CYCLES":
             r.engine = 'CYCLES'
@@ -441,6 +441,8 @@ def _render_whole(context, obj, path: str, engine: str, width: int, height: int,
                                 f"{str(exc).strip().splitlines()[-1]}") from None
         if result != {'FINISHED'} or not os.path.isfile(path):
             raise SettingsError(f"the {engine.lower()} engine wrote no picture")
+        if not picture.transparent:
+            _lay_on_background(path, picture.background, scene, made)
     finally:
         bpy.data.scenes.remove(scene)
         for kind, items in made.items():
@@ -472,6 +474,23 @@ def _world(background) -> bpy.types.World:
     L.new(seen.outputs[0], mix.inputs[2])
     L.new(mix.outputs[0], N["World Output"].inputs["Surface"])
     return world
+
+
+def _lay_on_background(path: str, background, scene, made) -> None:
+    """The transparent picture at ``path`` laid on the background colour (linear RGB), written back as
+    an RGB PNG: the background's pixels are exactly that colour."""
+    linear = np.asarray(background, np.float32)
+    shown = np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * linear ** (1 / 2.4) - 0.055)  # sRGB
+    img = bpy.data.images.load(path)
+    made["images"].append(img)
+    px = np.empty(len(img.pixels), np.float32)
+    img.pixels.foreach_get(px)  # a PNG's values as stored (sRGB), alpha straight
+    px = px.reshape(-1, 4)
+    px[:, :3] = px[:, :3] * px[:, 3:] + shown * (1 - px[:, 3:])
+    px[:, 3] = 1.0
+    img.pixels.foreach_set(px.ravel())
+    scene.render.image_settings.color_mode = 'RGB'
+    img.save_render(path, scene=scene)
 
 
 def _mean_edge(sim) -> float:

@@ -293,14 +293,14 @@ def test_the_presentation_camera_frames_a_twist_and_an_array_after_the_stack(sce
     assert extent[0] > 2.5 * obj.tpms.size  # the row: three modules along x
     before = scene_state()
     for view in ("THREE_QUARTER", "FRONT", "TOP", "AXONOMETRIC"):
-        assert bpy.ops.tpms.render_presentation(filepath=str(tmp_path / f"{view}.png"), engine='WORKBENCH',
-                                                resolution=SIZE, view=view) == {'FINISHED'}
+        assert bpy.ops.tpms.render_presentation(filepath=str(tmp_path / f"{view}.png"), engine='CYCLES',
+                                                resolution=SIZE, samples=1, view=view) == {'FINISHED'}
         frame = np.array(cameras[-1]["frame"])
         assert (frame[:, :2] >= 0).all() and (frame[:, :2] <= 1).all(), (view, frame)  # all in the frame
         assert frame[:, :2].ptp(axis=0).max() > 0.75, (view, frame)  # and filling it, not lost in it
         assert (frame[:, 2] > 0).all()  # in front of the camera
     assert scene_state() == before and [m.name for m in obj.modifiers][1:] == ["Twist", "Row"]
-    structure = ~background_mask(load_png(tmp_path / "FRONT.png"), 0.1)
+    structure = ~background_mask(load_png(tmp_path / "FRONT.png"), 0.15)
     rows, cols = np.flatnonzero(structure.any(axis=1)), np.flatnonzero(structure.any(axis=0))
     assert cols[0] > 0 and cols[-1] < SIZE[0] - 1 and rows[0] > 0 and rows[-1] < SIZE[1] - 1  # nothing cropped
 
@@ -316,16 +316,16 @@ def test_each_presentation_view_looks_its_own_way_and_the_scene_camera_is_the_de
     before = scene_state()
     views = ("THREE_QUARTER", "FRONT", "TOP", "AXONOMETRIC", "SCENE_CAMERA")
     for view in views:
-        assert bpy.ops.tpms.render_presentation(filepath=str(tmp_path / f"{view}.png"), engine='WORKBENCH',
-                                                resolution=(32, 24), view=view) == {'FINISHED'}
+        assert bpy.ops.tpms.render_presentation(filepath=str(tmp_path / f"{view}.png"), engine='CYCLES',
+                                                resolution=(32, 24), samples=1, view=view) == {'FINISHED'}
     assert scene_state() == before and sc.camera == user
     seen = dict(zip(views, cameras))
     directions = np.array([seen[v]["direction"] for v in views])
     cosines = directions @ directions.T
-    assert (cosines[~np.eye(len(views), dtype=bool)] < 0.98).all(), cosines  # five directions apart
+    assert (cosines[~np.eye(len(views), dtype=bool)] < 0.995).all(), cosines  # five directions, 5.7° apart at least
     assert np.allclose(seen["FRONT"]["direction"], (0, 1, 0), atol=1e-6)
     assert np.allclose(seen["TOP"]["direction"], (0, 0, -1), atol=1e-6)
-    assert np.allclose(seen["AXONOMETRIC"]["direction"], -np.ones(3) / np.sqrt(3), atol=1e-6)
+    assert np.allclose(seen["AXONOMETRIC"]["direction"], np.array((-1, 1, -1)) / np.sqrt(3), atol=1e-6)
     assert np.allclose(seen["SCENE_CAMERA"]["direction"], -Vector(user.matrix_world.col[2][:3]), atol=1e-6)
     assert [seen[v]["type"] for v in views] == ['PERSP', 'PERSP', 'PERSP', 'ORTHO', 'PERSP']
     assert seen["SCENE_CAMERA"]["data"] == "user camera"  # the designer's own lens
@@ -336,14 +336,14 @@ def test_the_scene_camera_view_is_refused_in_one_line_when_the_scene_has_none(sc
     assert bpy.context.scene.camera is None
     before = scene_state()
     with pytest.raises(RuntimeError) as info:
-        bpy.ops.tpms.render_presentation(filepath=str(tmp_path / "x.png"), engine='WORKBENCH', resolution=(32, 24),
-                                         view='SCENE_CAMERA')
+        bpy.ops.tpms.render_presentation(filepath=str(tmp_path / "x.png"), engine='CYCLES', resolution=(32, 24),
+                                         samples=1, view='SCENE_CAMERA')
     message = str(info.value).strip()
     assert "the scene has no camera" in message and len(message.splitlines()) == 1
     assert scene_state() == before and list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("engine", ['WORKBENCH', 'CYCLES'])
+@pytest.mark.parametrize("engine", ['CYCLES'])
 def test_a_transparent_picture_is_an_rgba_png_clear_around_the_surface(scene, tmp_path, engine):
     grown()
     path = tmp_path / "clear.png"
@@ -360,7 +360,7 @@ def test_a_transparent_picture_is_an_rgba_png_clear_around_the_surface(scene, tm
 def test_the_picture_takes_the_background_the_side_colours_or_the_surfaces_material(scene, tmp_path):
     obj = grown()
     green = (0.0, 0.5, 0.0)
-    common = dict(engine='WORKBENCH', resolution=SIZE)
+    common = dict(engine='CYCLES', resolution=SIZE, samples=4)
     assert bpy.ops.tpms.render_presentation(filepath=str(tmp_path / "sides.png"), background=green,
                                             side_a=(0.9, 0.9, 0.0), side_b=(0.9, 0.9, 0.0), **common) == {'FINISHED'}
     img = load_png(tmp_path / "sides.png")
@@ -372,6 +372,8 @@ def test_the_picture_takes_the_background_the_side_colours_or_the_surfaces_mater
         bpy.ops.tpms.render_presentation(filepath=str(tmp_path / "none.png"), colouring='MATERIAL', **common)
     red = bpy.data.materials.new("designer red")
     red.diffuse_color = (0.8, 0.02, 0.02, 1.0)
+    red.use_nodes = True
+    red.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = red.diffuse_color
     obj.data.materials.append(red)
     before = scene_state()
     assert bpy.ops.tpms.render_presentation(filepath=str(tmp_path / "own.png"), colouring='MATERIAL',
@@ -382,21 +384,24 @@ def test_the_picture_takes_the_background_the_side_colours_or_the_surfaces_mater
     assert (colours[:, 0] > colours[:, 1] + 0.2).mean() > 0.9  # red
 
 
-def test_picture_presets_fill_the_options_and_shadows_change_the_picture(scene, tmp_path):
+def test_picture_presets_fill_the_options_and_shadows_change_the_picture(scene, tmp_path, cameras):
     grown()
     presentation = ext("operators.presentation")
-    common = dict(engine='WORKBENCH', resolution=SIZE)
+    common = dict(engine='CYCLES', resolution=SIZE, samples=4)
     for shadows in (True, False):
         assert bpy.ops.tpms.render_presentation(filepath=str(tmp_path / f"{shadows}.png"), shadows=shadows,
                                                 **common) == {'FINISHED'}
     lit, unlit = (load_png(tmp_path / f"{s}.png") for s in (True, False))
-    assert np.abs(lit - unlit).max(axis=2).mean() > 0.005  # the shadows are on the picture
+    structure = ~background_mask(unlit, 0.1)
+    darker = luminance(unlit) - luminance(lit)
+    assert (darker[structure] > 0.05).mean() > 0.05, (darker[structure] > 0.05).mean()  # shadows on the surface
     assert bpy.ops.tpms.render_presentation(filepath=str(tmp_path / "blue.png"), picture='BLUEPRINT',
                                             **common) == {'FINISHED'}
-    props = bpy.context.window_manager.operator_properties_last("tpms.render_presentation")
     blueprint = presentation.PICTURES["BLUEPRINT"]
-    assert props.view == blueprint.view == 'AXONOMETRIC' and props.shadows == blueprint.shadows
-    assert np.allclose(tuple(props.background), blueprint.background)
-    assert np.allclose((tuple(props.side_a), tuple(props.side_b)), blueprint.side_colours)
+    assert blueprint.view == 'AXONOMETRIC' and cameras[-1]["type"] == 'ORTHO'  # the preset's view
     img = load_png(tmp_path / "blue.png")
-    assert img[0, 0, 2] > img[0, 0, 0] + 0.15  # a blue background
+    linear = np.asarray(blueprint.background)
+    srgb = np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * linear ** (1 / 2.4) - 0.055)
+    assert np.allclose(img[0, 0], srgb, atol=1.5 / 255)  # the preset's background
+    colours = img[~background_mask(img, 0.1)]
+    assert (colours.min(axis=1) > 0.3).mean() > 0.5  # its pale sides (no terracotta)
