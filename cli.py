@@ -94,6 +94,10 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--thickness", type=float, default=0.0,
                         help="show the surface as a shell this thick, in scene units (default 0: bare)")
     render.add_argument("--struts", action="store_true", help="show the springs as tubes")
+    render.add_argument("--picture", type=_lower, default="studio", choices=("studio", "blueprint", "transparent"),
+                        help="the picture's preset: view, background, colours, shadows (default studio)")
+    render.add_argument("--view", type=_lower, choices=("three-quarter", "front", "top", "axonometric"),
+                        help="where the camera looks from (default: the picture's)")
     return parser
 
 
@@ -137,7 +141,7 @@ def render_options(args, size: float) -> dict | None:
         raise InputError(f"--render needs Blender as a Python module (bpy): {problem}; ./tpms test sets it up")
     return {"path": path, "engine": args.engine, "resolution": (width, height), "samples": args.samples,
             "display": args.display, "counts": (args.lattice,) * 3, "thickness": args.thickness,
-            "struts": args.struts}
+            "struts": args.struts, "picture": args.picture, "view": args.view}
 
 
 def output_options(args, settings, fabrication) -> tuple[str, tuple[str, ...]]:

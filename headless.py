@@ -13,6 +13,7 @@ command removes it, and a later render sweeps one whose command was killed.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import importlib.util
 import io
 import json
@@ -52,7 +53,8 @@ RENDER_TARGET = "tpms-render"  # the name its work folders are staged for, in th
 
 
 def render_grown(sim, path: Path, engine: str, resolution: tuple[int, int], samples: int, display: str,
-                 counts: tuple[int, int, int], thickness: float, struts: bool) -> Path:
+                 counts: tuple[int, int, int], thickness: float, struts: bool, picture: str,
+                 view: str | None) -> Path:
     """Render the grown simulation's presentation picture to ``path`` in a child process; raises
     SettingsError (one line).  An interruption (KeyboardInterrupt, or the command's own signal
     exception) kills the child and removes the work folder before it goes on."""
@@ -72,7 +74,7 @@ def render_grown(sim, path: Path, engine: str, resolution: tuple[int, int], samp
             "settings": dict(sim.settings.to_json_dict(), schema_version=PRESET_SCHEMA_VERSION),
             "path": str(path), "engine": engine,
             "resolution": list(resolution), "samples": samples, "display": display, "counts": list(counts),
-            "thickness": thickness, "struts": struts}))
+            "thickness": thickness, "struts": struts, "picture": picture, "view": view}))
         # the child imports this package as this process did: by its name, from the folder above it
         above = str(Path(__file__).parent.parent)
         (work / "tmp").mkdir()  # Blender's own temporary folder too: a killed child leaves it here
@@ -125,7 +127,8 @@ def _render_job(work: Path) -> None:
         sim = Simulation.from_snapshot(settings, {k: arrays[k] for k in arrays.files})
     try:
         written = _render_here(sim, Path(job["path"]), job["engine"], tuple(job["resolution"]), job["samples"],
-                               job["display"], tuple(job["counts"]), job["thickness"], job["struts"], work)
+                               job["display"], tuple(job["counts"]), job["thickness"], job["struts"],
+                               job["picture"], job["view"], work)
         answer = {"written": str(written)}
     except SettingsError as exc:
         answer = {"error": str(exc)}
@@ -133,7 +136,8 @@ def _render_job(work: Path) -> None:
 
 
 def _render_here(sim, path: Path, engine: str, resolution: tuple[int, int], samples: int, display: str,
-                 counts: tuple[int, int, int], thickness: float, struts: bool, work: Path) -> Path:
+                 counts: tuple[int, int, int], thickness: float, struts: bool, picture: str, view: str | None,
+                 work: Path) -> Path:
     """Render in this process (the child), with Blender's folders inside ``work``."""
     user = work / "blender-user"
     user.mkdir()
@@ -175,8 +179,11 @@ def _render_here(sim, path: Path, engine: str, resolution: tuple[int, int], samp
         stored_state.store_state(obj, engine_sim)
         stack.update_stack(obj, len(engine_sim.state.triangles))
         try:
+            chosen = presentation.PICTURES[picture.upper()]
+            if view is not None:
+                chosen = dataclasses.replace(chosen, view=view.upper().replace("-", "_"))
             written = presentation.render_presentation(bpy.context, obj, str(path), engine.upper(), resolution,
-                                                       samples, struts)
+                                                       samples, struts, chosen)
         except errors.SettingsError as exc:
             from .core.model.errors import SettingsError
 

@@ -333,9 +333,12 @@ def render_presentation(context, obj, filepath: str, engine: str = "CYCLES", res
         raise SettingsError(f"cannot write {path}: {exc.strerror or exc}") from None
     try:
         _render_whole(context, obj, rendering, engine, width, height, samples, struts, picture)
-        problem = png_problem(rendering, width, height)
-        if problem:
-            raise SettingsError(f"the {engine.lower()} engine's picture for {path} is damaged: {problem}")
+        for step in ("render", "background"):
+            problem = png_problem(rendering, width, height)
+            if problem:
+                raise SettingsError(f"the {engine.lower()} engine's picture for {path} is damaged: {problem}")
+            if step == "render" and not picture.transparent:
+                lay_on_background(rendering, picture.background)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(rendering, 0o666 & ~umask)  # mkstemp makes it private; a picture is the user's file
@@ -355,7 +358,7 @@ def _render_whole(context, obj, path: str, engine: str, width: int, height: int,
         raise SettingsError("the surface has no material: give it one, or colour the picture by side")
 
     made = {"objects": [], "meshes": [], "materials": [], "node_groups": [], "cameras": [], "lights": [],
-            "worlds": [], "images": []}
+            "worlds": []}
     scene = bpy.data.scenes.new("TPMS Presentation")
     try:
         copy = obj.copy()  # shares the mesh; its own modifiers (and no claim to be the surface)
@@ -441,8 +444,6 @@ def _render_whole(context, obj, path: str, engine: str, width: int, height: int,
                                 f"{str(exc).strip().splitlines()[-1]}") from None
         if result != {'FINISHED'} or not os.path.isfile(path):
             raise SettingsError(f"the {engine.lower()} engine wrote no picture")
-        if not picture.transparent:
-            _lay_on_background(path, picture.background, scene, made)
     finally:
         bpy.data.scenes.remove(scene)
         for kind, items in made.items():
@@ -476,21 +477,30 @@ def _world(background) -> bpy.types.World:
     return world
 
 
-def _lay_on_background(path: str, background, scene, made) -> None:
+def lay_on_background(path: str, background) -> None:
     """The transparent picture at ``path`` laid on the background colour (linear RGB), written back as
     an RGB PNG: the background's pixels are exactly that colour."""
     linear = np.asarray(background, np.float32)
     shown = np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * linear ** (1 / 2.4) - 0.055)  # sRGB
-    img = bpy.data.images.load(path)
-    made["images"].append(img)
-    px = np.empty(len(img.pixels), np.float32)
-    img.pixels.foreach_get(px)  # a PNG's values as stored (sRGB), alpha straight
-    px = px.reshape(-1, 4)
-    px[:, :3] = px[:, :3] * px[:, 3:] + shown * (1 - px[:, 3:])
-    px[:, 3] = 1.0
-    img.pixels.foreach_set(px.ravel())
-    scene.render.image_settings.color_mode = 'RGB'
-    img.save_render(path, scene=scene)
+    rendered = bpy.data.images.load(path)
+    laid = None
+    try:
+        width, height = rendered.size
+        px = np.empty(len(rendered.pixels), np.float32)
+        rendered.pixels.foreach_get(px)  # a PNG's values as stored (sRGB), alpha straight
+        px = px.reshape(-1, 4)
+        px[:, :3] = px[:, :3] * px[:, 3:] + shown * (1 - px[:, 3:])
+        px[:, 3] = 1.0
+        laid = bpy.data.images.new("TPMS Presentation picture", width, height, alpha=False)
+        laid.pixels.foreach_set(px.ravel())
+        laid.filepath_raw, laid.file_format = path, 'PNG'
+        laid.save()
+    except RuntimeError as exc:
+        raise SettingsError(f"cannot write {path}: {str(exc).strip().splitlines()[-1]}") from None
+    finally:
+        for img in (rendered, laid):
+            if img is not None:
+                bpy.data.images.remove(img)
 
 
 def _mean_edge(sim) -> float:

@@ -168,6 +168,8 @@ def test_a_rerun_replaces_the_previous_output(tmp_path):
     (["--render", "{tmp}/x.png", "--lattice", "11"], "--lattice 11: must be 1 to 10"),
     (["--render", "{tmp}/x.png", "--thickness", "nan"], "--thickness nan: must be at least 0"),
     (["--render", "{tmp}/x.png", "--engine", "povray"], "argument --engine: invalid choice"),
+    (["--render", "{tmp}/x.png", "--view", "side"], "argument --view: invalid choice"),
+    (["--render", "{tmp}/x.png", "--picture", "sepia"], "argument --picture: invalid choice"),
 ])
 def test_bad_render_options_get_one_line_and_exit_2_before_growing(tmp_path, args, message):
     result = run_cli("grow", "--preset", "P-thesis-draft", *[a.format(tmp=tmp_path) for a in args],
@@ -176,6 +178,23 @@ def test_bad_render_options_get_one_line_and_exit_2_before_growing(tmp_path, arg
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("tpms_grower: error: ") and message in lines[0], result.stderr
     assert list(tmp_path.iterdir()) == [], "no output folder, no picture"
+
+
+def test_grow_render_takes_the_picture_and_the_view(tmp_path):
+    bpy = pytest.importorskip("bpy")
+    picture = tmp_path / "P.png"
+    result = run_cli("grow", "--preset", "P-thesis", "--render", str(picture), "--resolution", "64x48",
+                     "--samples", "1", "--picture", "transparent", "--view", "top", "--out", str(tmp_path / "out"))
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert picture.read_bytes()[25] == 6  # the PNG's colour type: RGBA
+    img = bpy.data.images.load(str(picture))
+    px = np.empty(64 * 48 * 4, np.float32)
+    img.pixels.foreach_get(px)
+    alpha = px.reshape(48, 64, 4)[..., 3]
+    assert alpha[0, 0] == 0 and alpha[-1, -1] == 0 and (alpha > 0.99).mean() > 0.08
+    # seen from the top, the P module's square outline: its opaque box is as wide as it is high
+    rows, cols = np.flatnonzero((alpha > 0.5).any(axis=1)), np.flatnonzero((alpha > 0.5).any(axis=0))
+    assert abs((rows[-1] - rows[0]) - (cols[-1] - cols[0])) <= 2
 
 
 def test_grow_render_writes_a_presentation_png_headless(tmp_path):
