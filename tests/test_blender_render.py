@@ -293,8 +293,9 @@ def test_the_presentation_camera_frames_a_twist_and_an_array_after_the_stack(sce
     assert extent[0] > 2.5 * obj.tpms.size  # the row: three modules along x
     before = scene_state()
     for view in ("THREE_QUARTER", "FRONT", "TOP", "AXONOMETRIC"):
+        chosen = {} if view == "THREE_QUARTER" else {"view": view}  # the default view first
         assert bpy.ops.tpms.render_presentation(filepath=str(tmp_path / f"{view}.png"), engine='CYCLES',
-                                                resolution=SIZE, samples=1, view=view) == {'FINISHED'}
+                                                resolution=SIZE, samples=1, **chosen) == {'FINISHED'}
         frame = np.array(cameras[-1]["frame"])
         assert (frame[:, :2] >= 0).all() and (frame[:, :2] <= 1).all(), (view, frame)  # all in the frame
         assert frame[:, :2].ptp(axis=0).max() > 0.75, (view, frame)  # and filling it, not lost in it
