@@ -376,6 +376,9 @@ def _render_whole(context, obj, path: str, engine: str, width: int, height: int,
             made["materials"].append(mat)
         set_modifier_input(mod, ids["Use Material"], True)
         set_modifier_input(mod, ids["Material"], mat)
+        too_much = render_memory_message(scene)
+        if too_much:  # Blender would fail, or crash, part way: refused before it starts, and before framing
+            raise SettingsError(f"{too_much}: not rendered; a smaller lattice or the module renders safely")
         realize = _evaluate_as_rendered(copy, ids)
         if realize is not None:
             made["node_groups"].append(realize)
@@ -434,9 +437,6 @@ def _render_whole(context, obj, path: str, engine: str, width: int, height: int,
             shading.show_shadows = picture.shadows
             shading.background_type = 'WORLD'
             scene.display.render_aa = '8'
-        too_much = render_memory_message(scene)
-        if too_much:  # Blender would fail, or crash, part way: refused before it starts
-            raise SettingsError(f"{too_much}: not rendered; a smaller lattice or the module renders safely")
         try:
             result = bpy.ops.render.render(write_still=True, scene=scene.name)
         except RuntimeError as exc:
