@@ -36,7 +36,7 @@ ENGINES = [("CYCLES", "Cycles", "Path tracing (CPU), few samples, denoised where
            ("EEVEE", "EEVEE", "Blender's real-time engine (needs a GPU context; not in every headless setup)"),
            ("WORKBENCH", "Workbench", "The viewport's solid shading: fastest, one colour")]
 RIM_COLOUR = (0.75, 0.75, 0.72, 1.0)
-LIGHTING = (0.92, 0.92, 0.93)  # the world's light on the surface: a light grey studio (whatever the background)
+LIGHTING = (0.92, 0.92, 0.93)  # the world's light on the surface: a light grey studio
 VIEW = Vector((1.0, -1.35, 0.95)).normalized()  # camera direction from the centre: a three-quarter view
 # view: (direction from the centre towards the camera, the camera's up, orthographic)
 VIEW_AXES = {"THREE_QUARTER": (tuple(VIEW), (0.0, 0.0, 1.0), False),
@@ -407,7 +407,7 @@ def _render_whole(context, obj, path: str, engine: str, width: int, height: int,
             light.data.use_shadow = picture.shadows
             made["objects"].append(light)
             made["lights"].append(light.data)
-        scene.world = _world(picture.background)
+        scene.world = _world()
         made["worlds"].append(scene.world)
 
         r = scene.render
@@ -435,7 +435,6 @@ def _render_whole(context, obj, path: str, engine: str, width: int, height: int,
             shading.light, shading.color_type = 'STUDIO', 'MATERIAL'
             shading.show_cavity = True
             shading.show_shadows = picture.shadows
-            shading.background_type = 'WORLD'
             scene.display.render_aa = '8'
         try:
             result = bpy.ops.render.render(write_still=True, scene=scene.name)
@@ -455,25 +454,15 @@ def _render_whole(context, obj, path: str, engine: str, width: int, height: int,
                     pass
 
 
-def _world(background) -> bpy.types.World:
-    """The studio's light on the surface, and the background colour where the camera sees the world
-    (exactly: strength 1 through the Standard view transform; Workbench shows the world's colour)."""
+def _world() -> bpy.types.World:
+    """The studio's light on the surface (the camera sees no world: the film is transparent, and the
+    background is laid under the picture afterwards)."""
     world = bpy.data.worlds.new("TPMS Presentation world")
-    world.color = tuple(background)
+    world.color = LIGHTING
     world.use_nodes = True
-    N, L = world.node_tree.nodes, world.node_tree.links
-    lighting = N["Background"]
+    lighting = world.node_tree.nodes["Background"]
     lighting.inputs["Color"].default_value = (*LIGHTING, 1.0)
     lighting.inputs["Strength"].default_value = 0.45
-    seen = N.new("ShaderNodeBackground")
-    seen.inputs["Color"].default_value = (*background, 1.0)
-    seen.inputs["Strength"].default_value = 1.0
-    camera_ray = N.new("ShaderNodeLightPath")
-    mix = N.new("ShaderNodeMixShader")
-    L.new(camera_ray.outputs["Is Camera Ray"], mix.inputs["Fac"])
-    L.new(lighting.outputs[0], mix.inputs[1])
-    L.new(seen.outputs[0], mix.inputs[2])
-    L.new(mix.outputs[0], N["World Output"].inputs["Surface"])
     return world
 
 
