@@ -20,6 +20,8 @@ NOT_SETTINGS = {
     # FabricationSettings (core/fabrication), bounded by its own validated() (operators/fabricate.py)
     "parts_lengths", "parts_coverage", "parts_tolerance", "parts_surface_tolerance", "parts_starts",
     "parts_tube_radius",
+    # the preset's description (operators/presets.py): the cell size its lengths are for
+    "description_size",
 }
 
 

@@ -62,6 +62,26 @@ def metrics(runs):
     return {cell: {name: sim.metrics() for name, sim in series.items()} for cell, series in runs.items()}
 
 
+FAST = ["FRD", "IWP"]  # the cells with a -fast preset (curvature sizing, no spacing rounds)
+
+
+@pytest.fixture(scope="module")
+def fast_metrics():
+    return {cell: grown(f"{cell}-fast").metrics() for cell in FAST}
+
+
+@pytest.mark.parametrize("cell", FAST)
+def test_the_fast_preset_reaches_the_default_presets_error(metrics, fast_metrics, cell):
+    # the time it takes against Surface Evolver's is benchmarks/bench_cells.py's (docs/benchmarks.md)
+    fast, default = fast_metrics[cell], metrics[cell]["default"]
+    assert fast["converged"] is True and fast["finished"] is True
+    assert 0 < fast["area_error"] <= default["area_error"], (fast["area_error"], default["area_error"])
+    assert fast["hessian_index"] == FACTS[cell]["index"] and fast["mirror_angle_max_deg"] <= 1.5
+    assert fast["corners_a"].keys() == FACTS[cell]["corners"].keys()
+    for segment, exact in FACTS[cell]["corners"].items():
+        assert np.abs(np.array(fast["corners_a"][segment]) - exact).max() <= FACTS[cell]["corner_tol"], segment
+
+
 def module_of(sim, periodic=False):
     return reflect(sim.cell, sim.state, sim.size, periodic=periodic)
 
