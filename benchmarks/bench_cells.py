@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_cells.py [CELL ...] [--in-process]      (cells: NEOVIUS BATWING CLP IWP FRD; default: NEOVIUS BATWING)
 
-For each preset of the cell (default and fine): our converged area error, and the first Evolver level
+For each preset of the cell (default, fast where it has one, and fine): our converged area error, and the first Evolver level
 whose error is at most ours.  Times: our ``seconds`` (Simulation.run, best of 3, the CLI's figure)
 against Evolver's own clock at that level (the best of 3 runs); whole-process wall times (a fresh interpreter growing the
 patch only, and the full CLI writing every output) against a whole Evolver process that stops at that
@@ -75,7 +75,9 @@ def cell_table(cell: str) -> None:
           "Evolver clock s | ratio, wall / CPU | our process, grow only s | our CLI process s | "
           "Evolver process to that level s | ratio (processes: CLI / Evolver) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for preset in (cell, f"{cell}-fine"):
+    from tpms_grower.core.model.settings import builtin_presets
+
+    for preset in [p for p in (cell, f"{cell}-fast", f"{cell}-fine") if p in builtin_presets()]:
         sim, seconds, cpu = grow(preset)
         m = sim.metrics()
         reached = [lv for lv, ev in sorted(evolver["levels"].items()) if 0 < ev["error"] <= m["area_error"]]

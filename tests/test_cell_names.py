@@ -83,7 +83,8 @@ assert bpy.ops.tpms.grow(steps=30) == {"FINISHED"}
 sim = registry.cached(obj)
 assert (sim.settings.cell, sim.settings.mode, sim.iteration) == ("Gyr", "thesis", 30)
 assert bpy.ops.tpms.preset_apply(name="gyr") == {"FINISHED"}  # a preset's name in any case
-assert (props.cell, props.mode, props.status) == ("Gyr", "SOAP", "preset Gyr applied: " + props.description)
+assert (props.cell, props.mode) == ("Gyr", "SOAP")  # the status adds the cell size the preset was made for
+assert props.status.startswith("preset Gyr applied: " + props.description + " The preset is for a = 650; here a = "), props.status
 print("cell Gyr grown:", sim.state.particle_count)
 """
 
