@@ -406,7 +406,9 @@ def run_growth(preset_name: str, settings, folder: Path, deadline=None, fabricat
         settings=settings.to_json_dict(),
     )
     if kit is not None:
-        report["fabrication"] = {**kit.figures(), "settings": asdict(kit.settings)}
+        from .core.product.fabrication.export import SIZE_UNITS
+
+        report["fabrication"] = {**kit.figures(), "length_unit": SIZE_UNITS, "settings": asdict(kit.settings)}
         if rings:
             report["fabrication"]["rings"] = ring_set.figures
     io.write_json(folder / "report.json", report)

@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,6 +25,8 @@ from tpms_grower.core.model.settings import load_preset
 from tpms_grower.core.product.simulation import Simulation
 from tpms_grower.core.product.symmetry import reflect
 
+PRESETS = Path(__file__).resolve().parent.parent / "presets"
+
 
 def run_cli(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "tpms_grower", *args], capture_output=True, text=True, cwd=cwd)
@@ -39,6 +42,13 @@ def grown_p():
 @pytest.fixture(scope="module")
 def kit_p(grown_p):
     return make_kit(grown_p, FabricationSettings(classes=6), fine_reference(grown_p))
+
+
+@pytest.fixture(scope="module")
+def kit_build():
+    sim = Simulation(load_preset("P-build")[1])
+    sim.run()
+    return make_kit(sim, FabricationSettings(classes=6), fine_reference(sim))
 
 
 @pytest.fixture(scope="module")
@@ -303,13 +313,13 @@ def test_cutlist_lengths_are_the_module_obj_edges(cli_run):
     obj = np.sort(np.linalg.norm(vertices[edges[:, 1]] - vertices[edges[:, 0]], axis=1))
     with open(cli_run / "cutlist.csv") as f:
         rows = list(csv.DictReader(f))
-    actual = np.sort([float(r["actual_length"]) for r in rows])
+    actual = np.sort([float(r["actual_length (scene units)"]) for r in rows])
     assert len(rows) == len(edges) == 325944
     assert np.abs(actual / obj - 1).max() <= 1e-9
     labels = [r["label"] for r in rows]
     assert len(set(labels)) == len(labels)
     for r in rows[:2000]:
-        deviation = float(r["actual_length"]) / float(r["nominal_length"]) - 1
+        deviation = float(r["actual_length (scene units)"]) / float(r["nominal_length (scene units)"]) - 1
         assert deviation == pytest.approx(float(r["deviation"]), rel=1e-5, abs=1e-9)
         assert (abs(deviation) <= 0.01 + 1e-9) == (r["class"] != "special")
     with open(cli_run / "cutlist_summary.csv") as f:
@@ -330,7 +340,7 @@ def test_cutlist_lengths_are_the_module_obj_edges(cli_run):
 def test_svg_and_rings_csv_parse(cli_run):
     root = ET.parse(cli_run / "cutlist.svg").getroot()
     texts = [t.text for t in root.iter("{http://www.w3.org/2000/svg}text")]
-    assert any(t and t.startswith("A ") for t in texts) and any(t == "p0" for t in texts)
+    assert {"A", "F", "special"} <= set(texts)
     assert len(list(root.iter("{http://www.w3.org/2000/svg}rect"))) == 40  # the histogram's bins
     with open(cli_run / "rings.csv") as f:
         rings = list(csv.DictReader(f))
@@ -345,9 +355,9 @@ def test_svg_and_rings_csv_parse(cli_run):
     # the report's linked share is the share of these rows (of the module's struts)
     assert np.mean([p["linked"] == "1" for p in pairs]) == pytest.approx(report["rings"]["after"]["linked_share"],
                                                                           abs=1e-12)
-    radius = {r["label"]: float(r["radius"]) for r in rings}
+    radius = {r["label"]: float(r["radius (scene units)"]) for r in rings}
     first = pairs[0]
-    assert float(first["overlap"]) < radius[first["ring_a"]] + radius[first["ring_b"]]
+    assert float(first["overlap (scene units)"]) < radius[first["ring_a"]] + radius[first["ring_b"]]
 
 
 def read_stl(path):
@@ -370,6 +380,185 @@ def test_a_printable_hub_per_joint_type(cli_run):
         volume = np.einsum("sfi,sfi->sf", sockets[:, :, 0], np.cross(sockets[:, :, 1], sockets[:, :, 2])).sum(1) / 6
         # each socket: an octagon of diameter 1.5 (area 2 sqrt(2) r^2) 3.75 long, wound outwards
         assert volume == pytest.approx(np.full(k, 2 * np.sqrt(2) * 0.75**2 * 3.75), rel=1e-6)
+
+
+def table(path, key=None):
+    """A CSV's rows (dicts), or one column of numbers."""
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    return rows if key is None else np.array([[float(x) for x in r[key].split()] for r in rows]).squeeze()
+
+
+def test_the_command_lines_kit_names_its_length_unit_in_every_file(cli_run):
+    unit = "(scene units)"  # the unit of the preset's size, as --size names it
+    assert (cli_run / "cutlist.csv").open().readline().strip() == \
+        f"label,class,nominal_length {unit},actual_length {unit},deviation,joint_a,joint_b"
+    assert (cli_run / "cutlist_summary.csv").open().readline().strip() == \
+        f"class,count,nominal_length {unit},total_length {unit},worst_deviation,shortest {unit},longest {unit}"
+    assert (cli_run / "joints.csv").open().readline().strip() == f"label,type,valence,position {unit},directions"
+    assert (cli_run / "rings.csv").open().readline().strip() == \
+        f"label,class,radius {unit},rod_length {unit},centre {unit},normal"
+    assert (cli_run / "ring_pairs.csv").open().readline().strip() == f"strut,ring_a,ring_b,overlap {unit},linked"
+    head = [line for line in (cli_run / "module.obj").read_text(errors="replace")[:2000].splitlines()
+            if line.startswith("#")]
+    assert any("lengths in scene units" in line for line in head), head
+    assert json.loads((cli_run / "report.json").read_text())["fabrication"]["length_unit"] == "scene units"
+
+
+def test_a_placement_scales_turns_and_moves_every_file(kit_build, tmp_path):
+    """The kit as an object scaled, turned (a mirror image too) and moved in a millimetre scene puts it."""
+    from tpms_grower.core.product.fabrication.export import Placement, write_parts
+
+    rings = make_rings(kit_build)
+    turn = rotation([1, 2, 3], 0.7) @ np.diag([1.0, 1.0, -1.0])
+    offset = np.array([5.0, -2.0, 30.0])
+    own, placed = tmp_path / "own", tmp_path / "placed"
+    own.mkdir()
+    placed.mkdir()
+    write_parts(kit_build, own, "kit", rings, 20.0)
+    write_parts(kit_build, placed, "kit", rings, 2.0, placement=Placement("mm", 0.1, turn, offset))
+    a = 0.1 * kit_build.size  # the placed cell's edge
+    v0, f0 = read_obj(own / "module.obj")
+    v1, f1 = read_obj(placed / "module.obj")
+    assert np.array_equal(f0, f1) and np.abs(v1 - (0.1 * v0 @ turn.T + offset)).max() <= 1e-12 * a
+    for name, key in [("cutlist.csv", "actual_length"), ("cutlist.csv", "nominal_length"),
+                      ("cutlist_summary.csv", "total_length"), ("rings.csv", "radius"), ("rings.csv", "rod_length"),
+                      ("ring_pairs.csv", "overlap")]:
+        before, after = table(own / name, f"{key} (scene units)"), table(placed / name, f"{key} (mm)")
+        assert np.abs(after - 0.1 * before).max() <= 1e-10 * a, (name, key)
+    assert [r["class"] for r in table(own / "cutlist.csv")] == [r["class"] for r in table(placed / "cutlist.csv")]
+    assert np.abs(table(own / "cutlist.csv", "deviation") - table(placed / "cutlist.csv", "deviation")).max() <= 1e-9
+    before, after = table(own / "joints.csv", "position (scene units)"), table(placed / "joints.csv", "position (mm)")
+    assert np.abs(after - (0.1 * before @ turn.T + offset)).max() <= 1e-8 * a  # written with 9 digits
+    for before, after in zip(table(own / "joints.csv"), table(placed / "joints.csv")):
+        d0 = np.array(before["directions"].split(), float).reshape(-1, 3)
+        d1 = np.array(after["directions"].split(), float).reshape(-1, 3)
+        assert np.abs(d1 - d0 @ turn.T).max() <= 2e-5  # written with 5 decimals
+    centre0, centre1 = table(own / "rings.csv", "centre (scene units)"), table(placed / "rings.csv", "centre (mm)")
+    assert np.abs(centre1 - (0.1 * centre0 @ turn.T + offset)).max() <= 1e-8 * a
+    assert np.abs(table(placed / "rings.csv", "normal") - table(own / "rings.csv", "normal") @ turn.T).max() <= 2e-6
+    # the hubs: sockets a tenth as wide (2 mm struts), pointing where the placed struts do
+    for hub in sorted((own / "hubs").iterdir())[:3]:
+        tips0 = read_stl(hub)[20:].reshape(-1, 32, 3, 3)[:, 3, 0]  # each socket's far end, 2.5 diameters out
+        tips1 = read_stl(placed / "hubs" / hub.name)[20:].reshape(-1, 32, 3, 3)[:, 3, 0]
+        assert np.abs(tips1 - 0.1 * tips0 @ turn.T).max() <= 1e-7 * 2.5 * 2.0
+
+
+SVG = "{http://www.w3.org/2000/svg}"
+A4 = (297.0, 210.0)  # mm, landscape
+LEAST_TEXT = 2.5  # mm: the smallest text readable on the printed page
+
+
+def sheet_faults(root, unit: str) -> list[str]:
+    """What makes an assembly sheet hard to read printed on A4: text under 2.5 mm high or off the page,
+    two texts' boxes overlapping (a box: its font size high above the baseline, 0.6 of it wide per
+    character: monospace), a table column whose cells do not share one x, or the unit or the scale
+    bar missing."""
+    faults = []
+    box = [float(v) for v in root.get("viewBox").split()]
+    page = min(A4[0] / box[2], A4[1] / box[3])  # mm on the page per user unit, the sheet fitted to A4
+    if (root.get("width"), root.get("height")) != (f"{A4[0]:g}mm", f"{A4[1]:g}mm"):
+        faults.append(f"the sheet is {root.get('width')} x {root.get('height')}, not A4 landscape")
+    boxes, texts = [], []
+    for t in root.iter(f"{SVG}text"):
+        text = "".join(t.itertext())
+        size = float(t.get("font-size")) * page
+        x, y = float(t.get("x")) * page, float(t.get("y")) * page
+        w = 0.6 * size * len(text)
+        x0 = {"start": x, "middle": x - w / 2, "end": x - w}[t.get("text-anchor", "start")]
+        if size < LEAST_TEXT - 1e-9:
+            faults.append(f"{text!r} is {size:.2f} mm high")
+        if x0 < -1e-9 or x0 + w > A4[0] + 1e-9 or y - size < -1e-9 or y > A4[1] + 1e-9:
+            faults.append(f"{text!r} leaves the page")
+        boxes.append((x0, y - size, x0 + w, y))
+        texts.append(text)
+    b = np.array(boxes)
+    lo, hi = b[:, None], b[None, :]
+    hit = (lo[..., 0] < hi[..., 2] - 1e-9) & (hi[..., 0] < lo[..., 2] - 1e-9) & \
+          (lo[..., 1] < hi[..., 3] - 1e-9) & (hi[..., 1] < lo[..., 3] - 1e-9)
+    for i, j in zip(*np.nonzero(np.triu(hit, 1))):
+        faults.append(f"{texts[i]!r} overlaps {texts[j]!r}")
+    blocks = root.findall(f".//{SVG}g[@class='table-block']")
+    if not blocks:
+        faults.append("no class table")
+    for block in blocks:
+        columns = {}
+        for t in block.iter(f"{SVG}text"):
+            columns.setdefault(t.get("class"), set()).add(t.get("x"))
+        if len(columns) != 5 or any(len(xs) != 1 for xs in columns.values()):
+            faults.append(f"the table's columns do not line up: {columns}")
+    if sum(unit in text for text in texts) < 3:  # the title, the table's lengths, the scale bar
+        faults.append(f"the unit {unit!r} is named {sum(unit in text for text in texts)} times")
+    bar = root.find(f".//{SVG}g[@id='scale-bar']")
+    if bar is None or not any(t.endswith(f" {unit}") for t in bar.itertext()):
+        faults.append("no scale bar")
+    return faults
+
+
+def test_the_default_p_sheet_reads_at_a4(cli_run):
+    root = ET.parse(cli_run / "cutlist.svg").getroot()
+    assert sheet_faults(root, "scene units") == []
+    texts = ["".join(t.itertext()) for t in root.iter(f"{SVG}text")]
+    # 6 864 springs: labelled by class colour, as the table's swatches say, not one by one
+    assert not any(t.startswith(("s0 ", "p0")) for t in texts)
+    assert "too many to label" in " ".join(texts)  # the caption, in lines
+
+
+def test_p_builds_sheet_labels_every_spring_and_particle_and_its_scale_bar_is_true(kit_build, tmp_path):
+    from tpms_grower.core.product.fabrication.export import Placement, write_svg
+
+    write_svg(kit_build, tmp_path / "cutlist.svg", Placement("mm", 0.1))
+    root = ET.parse(tmp_path / "cutlist.svg").getroot()
+    assert sheet_faults(root, "mm") == []
+    st = kit_build.state
+    text = {"".join(t.itertext()): t for t in root.iter(f"{SVG}text")}
+    assert {f"p{i}" for i in range(st.particle_count)} <= set(text)
+    assert sum(t.startswith("s") and t.split()[0][1:].isdigit() for t in text) == len(st.springs)
+    assert "TPMS Grower cut list: cell P, a = 200 mm" in text
+    # the bar's length on the page is its label's length at the drawing's scale (from two particles)
+    bar = root.find(f".//{SVG}g[@id='scale-bar']")
+    first = bar.find(f"{SVG}line")
+    label = float("".join(bar.find(f"{SVG}text").itertext()).split()[0])
+    uv = np.stack([st.positions @ kit_build.cell.base_u, st.positions @ kit_build.cell.base_v], axis=1)
+    i, j = 0, int(np.argmax(np.linalg.norm(uv - uv[0], axis=1)))
+    page = np.hypot(*(np.array([float(text[f"p{j}"].get(k)) - float(text[f"p{i}"].get(k)) for k in "xy"])))
+    per_mm = page / (0.1 * np.linalg.norm(uv[j] - uv[i]))
+    assert float(first.get("x2")) - float(first.get("x1")) == pytest.approx(label * per_mm, rel=1e-3)
+
+
+def grown_sheet(preset: str, classes: int | None = None, unit: str = "scene units") -> str:
+    """The assembly sheet of a preset's grown patch, its springs put in classes as the grown lengths
+    give them (coverage_classes: the sheet's layout is the kit's, without the kit's long fit)."""
+    from tpms_grower.core.product.fabrication.export import assembly_sheet, class_names, table_rows
+
+    settings = load_preset(preset)[1]
+    sim = Simulation(settings)
+    sim.run()
+    st = sim.state
+    lengths = np.linalg.norm(st.positions[st.springs[:, 1]] - st.positions[st.springs[:, 0]], axis=1)
+    if classes is None:
+        nominal = coverage_classes(lengths, np.ones(len(lengths)), settings.standard_lengths or 6, 0.01).nominal
+    else:
+        nominal = np.quantile(lengths, (np.arange(classes) + 0.5) / classes)
+    cls, deviation = nearest_class(lengths, nominal)
+    cls = np.where(np.abs(deviation) <= 0.01, cls, -1)
+    names = class_names(len(nominal))
+    rows = table_rows(names, nominal, cls, lengths, deviation)
+    uv = np.stack([st.positions @ sim.cell.base_u, st.positions @ sim.cell.base_v], axis=1)
+    return assembly_sheet(f"TPMS Grower cut list: cell {sim.cell.name}, a = {sim.size:g} {unit}",
+                          f"{len(lengths)} springs; lengths in {unit}", rows, 100 * deviation, uv, st.springs, cls,
+                          names, 1.0, unit)
+
+
+@pytest.mark.parametrize("preset", sorted(p.stem for p in PRESETS.glob("*.json")))
+def test_every_presets_sheet_reads_at_a4(preset):
+    assert sheet_faults(ET.fromstring(grown_sheet(preset)), "scene units") == []
+
+
+def test_a_sheet_of_64_lengths_in_blender_units_reads_at_a4():
+    root = ET.fromstring(grown_sheet("P-thesis-fine", classes=64, unit="Blender units"))
+    assert sheet_faults(root, "Blender units") == []
+    assert len(root.findall(f".//{SVG}g[@class='table-block']")) == 2  # the table goes on beside itself
 
 
 @pytest.mark.parametrize("args,message", [
