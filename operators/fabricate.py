@@ -28,6 +28,7 @@ from . import cache, registry
 from .bake import face_cap, plain_mesh
 from .props_settings import settings_from_props
 from .surface import SurfaceOperator, active_surface
+from .units import object_placement, scene_length_unit
 
 TUBE_SIDES = 6
 CLASS_COLOURS = [(0.85, 0.2, 0.2), (0.2, 0.4, 0.85), (0.2, 0.7, 0.25), (0.8, 0.4, 0.8), (0.95, 0.6, 0.1),
@@ -107,7 +108,7 @@ class TPMS_OT_rationalize(SurfaceOperator, bpy.types.Operator):
 
 
 class TPMS_OT_export_parts(SurfaceOperator, bpy.types.Operator):
-    """Write the rationalized module and its cut list (module.obj, cutlist.csv, cutlist_summary.csv, joints.csv, cutlist.svg) as a folder of its own: an empty one, or an earlier export's, which it replaces whole"""
+    """Write the rationalized module and its cut list (module.obj, cutlist.csv, cutlist_summary.csv, joints.csv, cutlist.svg) as the object stands in the scene, in the scene's length unit, as a folder of its own: an empty one, or an earlier export's, which it replaces whole"""
 
     bl_idname = "tpms.export_parts"
     bl_label = "Export Parts"
@@ -115,7 +116,7 @@ class TPMS_OT_export_parts(SurfaceOperator, bpy.types.Operator):
 
     directory: StringProperty(name="Folder", subtype='DIR_PATH', default="")
     rings: bpy.props.BoolProperty(name="Rings", default=False, description="Also rings.csv (thesis 4.3)")
-    hub_diameter: FloatProperty(name="Hub Strut Diameter", default=0.0, soft_min=0.0,
+    hub_diameter: FloatProperty(name="Hub Strut Diameter", default=0.0, soft_min=0.0, unit='LENGTH',
                                 description="When above 0: also hubs/J001.stl ..., a printable hub per joint type "
                                             "for struts of this diameter (scene length units)")
 
@@ -129,23 +130,27 @@ class TPMS_OT_export_parts(SurfaceOperator, bpy.types.Operator):
             folder = Path(os.path.abspath(bpy.path.abspath(self.directory))) if self.directory else None
             if folder is None or not folder.is_dir():
                 raise SettingsError(f"the folder {self.directory!r} does not exist")
+            placement = object_placement(obj, context.scene)
             kit, message = surface_kit(obj)
             ring_set = None
             if self.rings:
                 from ..core.product.fabrication.rings import make_rings
 
                 ring_set = make_rings(kit)
-            if not 0 <= self.hub_diameter <= kit.size:
-                raise SettingsError(f"the hubs' strut diameter must be in [0, {kit.size:g}] (0: no hubs), got {self.hub_diameter!r}")
-            written = export_kit(kit, folder, f"TPMS Grower, surface {obj.name}, cube edge {kit.size:g}; Z up",
-                                 ring_set, self.hub_diameter or None)
+            a, unit = placement.scale * kit.size, placement.unit  # the cell's edge as placed
+            hub_diameter = self.hub_diameter * scene_length_unit(context.scene)[1]
+            if not 0 <= hub_diameter <= a:
+                raise SettingsError(f"the hubs' strut diameter must be in [0, {a:g}] {unit} (0: no hubs), "
+                                    f"got {hub_diameter!r}")
+            written = export_kit(kit, folder, f"TPMS Grower, surface {obj.name} as placed in the scene, cube edge "
+                                              f"{a:g} {unit}; Z up", ring_set, hub_diameter or None, placement)
         except OSError as exc:  # a write that failed: the earlier kit is as it was
             return self.refuse(FolderError(f"cannot write to {folder}: {exc.strerror or exc}"), obj)
         except (FolderError, *GROWTH_ERRORS) as exc:
             return self.refuse(exc, obj)
         if message:
             self.report({'WARNING'}, message)
-        self.report({'INFO'}, f"wrote {', '.join(written)} into {folder}")
+        self.report({'INFO'}, f"wrote {', '.join(written)} into {folder}, lengths in {placement.unit}")
         return {'FINISHED'}
 
 

@@ -9,7 +9,7 @@ import bpy  # noqa: I001 -- bpy first: it puts Blender's own modules on the path
 import numpy as np
 import pytest
 
-from blender_helpers import add_surface, ext, extension, scene  # noqa: F401 -- fixtures
+from blender_helpers import add_surface, evaluated_positions, ext, extension, scene  # noqa: F401 -- fixtures
 
 FILES = {"module.obj", "cutlist.csv", "cutlist_summary.csv", "joints.csv", "cutlist.svg", "tpms_parts.json"}
 
@@ -30,7 +30,9 @@ def tree(folder):
 
 def labels(folder):
     with open(folder / "cutlist.csv") as f:
-        return [(r["label"], r["class"], r["actual_length"]) for r in csv.DictReader(f)]
+        rows = csv.DictReader(f)
+        actual = next(c for c in rows.fieldnames if c.startswith("actual_length ("))  # its unit the scene's
+        return [(r["label"], r["class"], r[actual]) for r in rows]
 
 
 def test_the_operators_and_the_panel_are_registered(scene):
@@ -195,3 +197,72 @@ def test_the_fabrication_panel_draws_its_settings_and_operators(scene):
     panel.draw(SimpleNamespace(layout=FakeLayout(calls)), ctx)
     assert {name for _, name in calls} == {"parts_lengths", "parts_coverage", "parts_tolerance",
                                             "parts_surface_tolerance", "parts_starts", "parts_tube_radius"}
+
+
+def column(path, key):
+    with open(path) as f:
+        return np.array([float(r[key]) for r in csv.DictReader(f) if r[key]])
+
+
+def obj_vertices_and_comment(path):
+    lines = path.read_text().splitlines()
+    vertices = np.array([[float(x) for x in line.split()[1:4]] for line in lines if line.startswith("v ")])
+    return vertices, " ".join(line for line in lines if line.startswith("#"))
+
+
+def test_export_writes_the_object_as_placed_in_the_scenes_length_unit(scene, tmp_path):
+    units = bpy.context.scene.unit_settings
+    units.system, units.length_unit, units.scale_length = 'METRIC', 'MILLIMETERS', 0.001
+    obj = add_surface(mode="SOAP")
+    assert bpy.ops.tpms.preset_apply(name="P-build") == {'FINISHED'}
+    obj.tpms.size = 200.0  # a 200 mm cell
+    assert bpy.ops.tpms.grow(steps=400) == {'FINISHED'}
+    folder = {name: tmp_path / name for name in ("own", "placed", "metres", "uneven", "plain")}
+    for path in folder.values():
+        path.mkdir()
+    assert bpy.ops.tpms.export_parts(directory=str(folder["own"])) == {'FINISHED'}
+    obj.scale = (2.0, 2.0, 2.0)
+    obj.rotation_euler = (0.0, 0.0, np.pi / 2)
+    obj.location = (10.0, 20.0, 30.0)
+    bpy.context.view_layer.update()
+    assert bpy.ops.tpms.export_parts(directory=str(folder["placed"]), rings=True) == {'FINISHED'}
+    # the lengths are the placed object's, in millimetres, and every file says so
+    own = column(folder["own"] / "cutlist_summary.csv", "nominal_length (mm)")
+    placed = column(folder["placed"] / "cutlist_summary.csv", "nominal_length (mm)")
+    assert len(own) == 6 and np.abs(placed / own - 2).max() <= 1e-9
+    actual = column(folder["placed"] / "cutlist.csv", "actual_length (mm)")
+    assert np.abs(actual / column(folder["own"] / "cutlist.csv", "actual_length (mm)") - 2).max() <= 1e-9
+    v0, comment0 = obj_vertices_and_comment(folder["own"] / "module.obj")
+    v1, comment1 = obj_vertices_and_comment(folder["placed"] / "module.obj")
+    turned = np.column_stack([-v0[:, 1], v0[:, 0], v0[:, 2]])  # a quarter turn about Z
+    assert np.abs(v1 - (2 * turned + [10.0, 20.0, 30.0])).max() <= 1e-6 * 400
+    assert "cube edge 200 mm" in comment0 and "cube edge 400 mm" in comment1 and "lengths in mm" in comment1
+    obj.tpms.weld = True  # the module as the viewport shows it, realized, where the files put it
+    shown = evaluated_positions(obj) @ np.array(obj.matrix_world)[:3, :3].T + [10.0, 20.0, 30.0]
+    assert np.abs(np.concatenate([shown.min(0) - v1.min(0), shown.max(0) - v1.max(0)])).max() <= 1e-3 * 400
+    positions = np.array([[float(x) for x in r["position (mm)"].split()]
+                          for r in csv.DictReader(open(folder["placed"] / "joints.csv"))])
+    assert np.abs(positions - v1).max() <= 1e-6 * 400  # joints.csv writes 9 digits
+    assert "radius (mm)" in (folder["placed"] / "rings.csv").read_text().splitlines()[0]
+    sheet = (folder["placed"] / "cutlist.svg").read_text()
+    assert "a = 400 mm" in sheet and "(mm)" in sheet and " mm</text>" in sheet  # the title, the table, the scale bar
+    assert json.loads((folder["placed"] / "tpms_parts.json").read_text())["length_unit"] == "mm"
+    # metres: the same object, its lengths a thousandth
+    units.length_unit = 'METERS'
+    assert bpy.ops.tpms.export_parts(directory=str(folder["metres"])) == {'FINISHED'}
+    metres = column(folder["metres"] / "cutlist_summary.csv", "nominal_length (m)")
+    assert np.abs(metres / placed - 1e-3).max() <= 1e-12
+    # a non-uniform world scale: one line, nothing written
+    obj.scale = (1.0, 2.0, 1.0)
+    bpy.context.view_layer.update()
+    with pytest.raises(RuntimeError) as info:
+        bpy.ops.tpms.export_parts(directory=str(folder["uneven"]))
+    assert "scaled unevenly" in str(info.value) and len(str(info.value).strip().splitlines()) == 1
+    assert list(folder["uneven"].iterdir()) == []
+    # no unit system: Blender units, unscaled
+    obj.scale = (1.0, 1.0, 1.0)
+    units.system = 'NONE'
+    bpy.context.view_layer.update()
+    assert bpy.ops.tpms.export_parts(directory=str(folder["plain"])) == {'FINISHED'}
+    assert np.abs(column(folder["plain"] / "cutlist_summary.csv", "nominal_length (Blender units)") / own - 1).max() \
+        <= 1e-12
