@@ -3,9 +3,8 @@ cutlist_summary.csv, joints.csv, cutlist.svg (an assembly sheet) and, when asked
 ring_pairs.csv and hubs/.  ``write_parts`` writes them into a folder being written (the CLI's
 output); ``export_kit`` makes them a folder of their own, written whole like the CLI's output.
 
-The files are the kit as its ``Placement`` puts it: scaled, turned and moved as the object stands in
-the scene, in the scene's length unit, which every file names (the CSV headers, module.obj's comment,
-the sheet).  Lengths are written with 12 significant digits, computed from the module's vertices as
+The files are the kit as its ``Placement`` puts it (scaled, turned and moved) in one length unit,
+which every file names (the CSV headers, module.obj's comment, the sheet).  Lengths are written with 12 significant digits, computed from the module's vertices as
 module.obj writes them (%.17g), so the cut list's actual lengths are the OBJ's edge lengths.
 """
 
@@ -31,10 +30,11 @@ MANIFEST = "tpms_parts.json"  # a kit's own folder: lists every file in it (core
 SIZE_UNITS = "scene units"  # the unit of the cell's size, as the command line calls it
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: compared by identity
 class Placement:
     """Where the kit's files put it: a kit point x at ``scale * rotation @ x + offset``, a length l at
-    ``scale * l``, both in ``unit``.  The default is the kit as it is, in the units of its size."""
+    ``scale * l``, both in ``unit`` (Blender's export: the object as it stands in the scene, in the
+    scene's length unit).  The default is the kit as it is, in the units of its size."""
     unit: str = SIZE_UNITS
     scale: float = 1.0
     rotation: np.ndarray = field(default_factory=lambda: np.eye(3))  # orthogonal (a mirror too)
