@@ -93,6 +93,31 @@ def test_the_same_preset_at_every_cell_size_grows_the_same_net(preset):
         assert np.allclose(sim.state.positions, first.state.positions * size, rtol=0, atol=1e-15 * size)
 
 
+@pytest.mark.parametrize("preset", ["P", "P-thesis"])
+def test_a_resized_growth_goes_on_as_it_would_have_at_its_old_size(preset):
+    """Another cell size keeps the run: the net scaled, its counters and particles, and the same growth after."""
+    settings = replace(load_preset(preset)[1], size=2.0)
+    sim = Simulation(settings)
+    sim.step(50)
+    resized = sim.with_settings(replace(settings, size=4.0))
+    assert resized.counters == sim.counters and resized.state.particle_count == sim.state.particle_count
+    assert np.array_equal(resized.state.triangles, sim.state.triangles)
+    assert np.abs(resized.state.positions / 4.0 - sim.state.positions / 2.0).max() <= 1e-12
+    col = {name: i for i, name in enumerate(HISTORY_COLUMNS)}
+    old, new = np.array(sim.history), np.array(resized.history)
+    for name, power in (("ideal_length", 1), ("mean_length", 1), ("patch_area", 2)):
+        assert np.allclose(new[:, col[name]], old[:, col[name]] * 2.0**power, rtol=1e-12, atol=0), name
+    for name in ("iteration", "particles", "area_error", "length_cv"):
+        assert np.array_equal(new[:, col[name]], old[:, col[name]]), name
+    sim.step(50)
+    resized.step(50)
+    assert resized.counters == sim.counters and np.array_equal(resized.net.positions, sim.net.positions)  # bit for bit
+    assert np.abs(resized.state.positions / 4.0 - sim.state.positions / 2.0).max() <= 1e-12
+    rows = np.array(resized.history)[len(old):]
+    assert len(rows) and np.allclose(rows[:, col["patch_area"]], np.array(sim.history)[len(old):, col["patch_area"]] * 4.0,
+                       rtol=1e-12, atol=0)  # rows logged after at the new size
+
+
 def test_a_snapshot_saved_at_the_cells_size_resumes_in_units_of_a(thesis_settings):
     """Snapshots from before the engine computed in units of a hold lengths at the cell's size."""
     settings = replace(thesis_settings, size=650.0)

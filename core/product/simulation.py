@@ -33,6 +33,8 @@ HISTORY_COLUMNS = ("iteration", "level", "ideal_length", "particles", "springs",
                    "area_error",
                    "thesis_radius_deviation", "level_end")
 _INTEGER_COLUMNS = {"iteration", "level", "particles", "springs", "triangles", "level_end"}
+HISTORY_LENGTHS = ("ideal_length", "mean_length")  # the columns at the cell's size; the others are counts
+HISTORY_AREAS = ("patch_area",)  # or relative figures
 LOG_EVERY = 100  # iterations between history rows inside a level
 
 
@@ -255,12 +257,16 @@ class Simulation:
         return sim
 
     def with_settings(self, settings: Settings) -> "Simulation":
-        """The same run state under changed settings of the same cell, size and mode: the level is
-        kept (the last one when the new schedule is shorter; after a finished growth the first added
-        level, so that a lower target refines the net grown so far) and the springs take its length.
-        A finished growth whose levels stay the same stays finished, as it is: it has no level left
-        to run with whatever else changed."""
+        """The same run state under changed settings of the same cell and mode: the level is kept (the
+        last one when the new schedule is shorter; after a finished growth the first added level, so
+        that a lower target refines the net grown so far) and the springs take its length.  A finished
+        growth whose levels stay the same stays finished, as it is: it has no level left to run with
+        whatever else changed.  Another cell size scales the net with it: the run state is in units of
+        a, so it goes on bit for bit as it would have at the old size; the history's lengths and areas
+        are scaled to the new size."""
         arrays = self.snapshot()
+        if settings.size != self.size:
+            arrays["history"] = _history_scaled(arrays["history"], settings.size / self.size)
         levels = len(settings.levels())
         counters = self.counters
         if counters.finished and settings.levels() == self.settings.levels():
@@ -444,6 +450,15 @@ def _check_elements(cell, kind, constraint, on_faces, on_segments) -> None:
         i = int(np.argmax(wrong))
         raise SnapshotError(f"saved particle {i}'s face or segment bits ({int(faces[i]):#x}, {int(segments[i]):#x}) "
                             f"are not those of the cell's elements it lies on")
+
+
+def _history_scaled(history: np.ndarray, ratio: float) -> np.ndarray:
+    """History rows of a cell scaled by ``ratio``: lengths times it, areas times its square."""
+    out = np.array(history, np.float64)
+    for names, power in ((HISTORY_LENGTHS, 1), (HISTORY_AREAS, 2)):
+        for name in names:
+            out[:, HISTORY_COLUMNS.index(name)] *= ratio**power
+    return out
 
 
 def _history_value(column: str, value):
