@@ -86,6 +86,14 @@ def _mode_update(self, context):
         mode_changed(obj)
 
 
+def _size_update(self, context):
+    from .operators.cell_size import size_changed
+
+    obj = self.id_data
+    if isinstance(obj, bpy.types.Object) and self.is_surface and _editable(obj):
+        size_changed(obj)
+
+
 def _cell_update(self, context):
     from .operators.presets import cell_changed
 
@@ -107,7 +115,9 @@ class TPMS_ObjectSettings(bpy.types.PropertyGroup):
                        description="Which triply periodic minimal surface to grow (changing it resets the growth)")
     size: FloatProperty(
         name="Cell Size", default=2.0, **bounded("size"), soft_max=100.0, subtype='DISTANCE', unit='LENGTH',
-        description="Edge a of the cubic cell, in scene length units (changing it resets the growth)")
+        update=_size_update,
+        description="Edge a of the cubic cell, in scene length units; changing it scales the growth (kept, "
+                    "going on as it would have) and the wall thickness with it")
     description_size: FloatProperty(
         name="Description's Cell Size", default=0.0, min=0.0, options={'HIDDEN'},
         description="The cell size the description's lengths are for: its preset's (scene length units; 0: none)")
@@ -214,7 +224,8 @@ class TPMS_ObjectSettings(bpy.types.PropertyGroup):
                                            "ends (a bake is one closed solid, for printing)")
     thickness: FloatProperty(name="Thickness", default=0.02, min=0.0, soft_max=1.0, subtype='DISTANCE',
                              unit='LENGTH', update=_stack_update,
-                             description="Wall thickness of the shell, in scene length units; the panel states "
+                             description="Wall thickness of the shell, in scene length units (a new surface's is "
+                                         "1 % of its cell size; a new cell size scales it); the panel states "
                                          "the largest that cannot fold (from the patch's sharpest curvature)")
     display_effective: StringProperty(name="Shown", default="",
                                       description="The display level actually shown after the face-count fallback (read only, text)")

@@ -10,6 +10,7 @@ from ..core.model.errors import GROWTH_ERRORS
 from ..core.model.settings import DEFAULT_MODE, check_cell_and_mode
 from ..properties import CELL_ITEMS, DISPLAY_ITEMS, MODE_ITEMS, bounded
 from . import registry, stack
+from .cell_size import default_size, default_thickness
 from .props_settings import apply_settings, applying, default_settings, keep_size, settings_from_props
 
 
@@ -29,6 +30,7 @@ def new_surface(context, cell: str, size: float, mode: str | None = None, displa
         apply_settings(props, settings)
         props.cell, props.mode, props.display = cell, mode.upper(), display
         keep_size(props, size, settings)
+        props.thickness = default_thickness(size)
     registry.ensure_uid(obj)
     registry.reset_simulation(obj, settings_from_props(props))
     stack.ensure_stack(obj)
@@ -49,7 +51,9 @@ class TPMS_OT_add_surface(bpy.types.Operator):
 
     cell: EnumProperty(name="Cell", items=CELL_ITEMS, default=DEFAULT_CELL, description="Which surface to grow")
     size: FloatProperty(name="Cell Size", default=2.0, **bounded("size"), soft_max=100.0, subtype='DISTANCE',
-                        unit='LENGTH', description="Edge a of the cubic cell, in scene length units")
+                        unit='LENGTH', options={'SKIP_SAVE'},
+                        description="Edge a of the cubic cell, in scene length units; unless given, 2 m in the "
+                                    "scene's unit (2000 mm in a millimetre scene), with a wall of 1 % of it")
     mode: EnumProperty(name="Mode", items=MODE_ITEMS, default=DEFAULT_MODE.upper(),
                        description="Which model moves the particles")
     display: EnumProperty(name="Display", items=DISPLAY_ITEMS, default="MODULE",
@@ -58,6 +62,8 @@ class TPMS_OT_add_surface(bpy.types.Operator):
     def execute(self, context):
         if context.mode != 'OBJECT' and bpy.ops.object.mode_set.poll():
             bpy.ops.object.mode_set(mode='OBJECT')
+        if not self.properties.is_property_set("size"):
+            self.size = default_size(context.scene)
         try:
             obj = new_surface(context, self.cell, self.size, self.mode, self.display)
         except GROWTH_ERRORS as exc:

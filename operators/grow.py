@@ -16,6 +16,7 @@ Stop buttons do what P and Enter do.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import bpy
 from bpy.props import BoolProperty, IntProperty
@@ -25,7 +26,7 @@ from ..core.product.simulation import Simulation
 from . import cache, registry, stack
 from .bake import record_stage
 from .converted import repair_converted
-from .props_settings import settings_from_props
+from .props_settings import kept_size, settings_from_props
 from .stored_state import store_state
 from .surface import GrowthOperator, SurfaceOperator, active_surface, figures, linked_duplicate_problem, \
     linked_duplicates, refresh
@@ -95,10 +96,10 @@ class GrowSession:
             self.message = f"settings: {exc}"
             return 'STOPPED'
         sim = self.sim
-        if (settings.cell, settings.size, settings.mode) != (sim.settings.cell, sim.size, sim.settings.mode):
-            self.message = "cell, size or mode changed: press Reset to grow the new surface"
+        if (settings.cell, settings.mode) != (sim.settings.cell, sim.settings.mode):
+            self.message = "cell or mode changed: press Reset to grow the new surface"
             return 'STOPPED'
-        if settings != sim.settings:
+        if settings != sim.settings:  # another cell size too: the same run, scaled (the tick writes it)
             self.sim = sim = sim.with_settings(settings)
             registry.remember(self.uid, sim)
         # soap levels are few and each a stage of the surface: recorded as each ends; the thesis's
@@ -311,6 +312,9 @@ def revert_run(obj) -> Simulation:
         raise SettingsError("no run to revert since the file was opened")
     settings, snapshot = before
     sim = Simulation.from_snapshot(settings, snapshot)
+    size = kept_size(obj.tpms)
+    if size != sim.size:  # resized since: the state from before the run at the surface's size now
+        sim = sim.with_settings(replace(settings, size=size))
     registry.remember(obj.tpms.uid, sim)
     registry.write(obj, sim, force_topology=True)
     store_state(obj, sim)

@@ -103,11 +103,12 @@ def load_simulation(obj, settings: Settings) -> tuple[Simulation, str]:
     if any(other != obj and other.tpms.uid == uid for other in bpy.data.objects):
         obj.tpms.uid = uid = uuid.uuid4().hex  # a duplicated surface: its own id, its own run
     sim = cached(obj)
-    if sim is not None and sim.settings.cell == settings.cell and sim.size == settings.size \
-            and sim.settings.mode == settings.mode and mesh_matches_written(obj, sim):
+    if sim is not None and sim.settings.cell == settings.cell and sim.settings.mode == settings.mode \
+            and mesh_matches_written(obj, sim):
         if sim.settings != settings:
-            sim = sim.with_settings(settings)
+            shown, sim = sim, sim.with_settings(settings)
             remember(uid, sim)
+            _written_if_resized(obj, shown, sim)
         return sim, ""
     message = ""
     arrays = None
@@ -117,28 +118,28 @@ def load_simulation(obj, settings: Settings) -> tuple[Simulation, str]:
         stored, message = None, f"the stored state could not be read ({exc})"
     if stored is not None:
         arrays, saved = stored
-        same = (saved.cell.upper(), saved.mode, saved.size) == (settings.cell.upper(), settings.mode, settings.size)
-        if not same:
-            arrays, message = None, "cell, mode or size changed: started again from the seed"
+        if (saved.cell.upper(), saved.mode) != (settings.cell.upper(), settings.mode):
+            arrays, message = None, "cell or mode changed: started again from the seed"
         else:
-            try:  # a state of the settings it was saved with, then under the surface's settings now
-                sim = Simulation.from_snapshot(saved, arrays)
-                if sim.settings != settings:
-                    sim = sim.with_settings(settings)
+            try:  # a state of the settings it was saved with (the mesh is at its size), then of those now
+                saved_sim = Simulation.from_snapshot(saved, arrays)
+                shown = shows_state(obj, saved_sim)
+                sim = saved_sim.with_settings(settings) if saved_sim.settings != settings else saved_sim
             except Exception as exc:  # written by another version, or damaged
                 arrays, message = None, f"the stored state could not be read ({exc})"
             else:
-                if shows_state(obj, sim):
+                if shown:
                     remember(uid, sim)
-                    cache.put(uid, "written", sim.state.positions.astype(np.float32))
+                    cache.put(uid, "written", saved_sim.state.positions.astype(np.float32))
+                    _written_if_resized(obj, saved_sim, sim)
                     return sim, ""
                 message = "the mesh was edited by hand"
     if message and not message.startswith("cell") and len(obj.data.vertices):
         try:
             if arrays is None:  # the saved run is lost: the mesh, at the level its spacing matches
                 sim = Simulation.from_net(settings, *read_net(obj.data))
-            else:  # the saved run goes on with the edited mesh
-                state = sim.state_from_net(*read_net(obj.data))
+            else:  # the saved run goes on with the edited mesh (at the size it was saved with)
+                state = saved_sim.state_from_net(*read_net(obj.data))
                 arrays = sim.snapshot()  # its counters under the surface's settings
                 for name in STATE_ARRAYS:
                     arrays[name] = getattr(state, name)
@@ -152,6 +153,14 @@ def load_simulation(obj, settings: Settings) -> tuple[Simulation, str]:
         remember(uid, sim)
         return sim, message
     return reset_simulation(obj, settings), message
+
+
+def _written_if_resized(obj, shown: Simulation, sim: Simulation) -> None:
+    """The run ``sim`` that follows the one the mesh shows: at another cell size (set where the size's
+    update did not scale it, as by a driver) its mesh written and its state stored at the new size."""
+    if sim.size != shown.size:
+        write(obj, sim)
+        store_state(obj, sim)
 
 
 def reset_simulation(obj, settings: Settings) -> Simulation:

@@ -168,9 +168,11 @@ def test_a_setting_changed_mid_run_takes_effect_at_the_next_tick(scene):
     obj.tpms.k = 42.0
     modal(op, 'TIMER', 'NOTHING')
     assert session.sim.settings.k == 42.0
-    obj.tpms.size = 3.0  # needs a reset: stop with a message
-    assert modal(op, 'TIMER', 'NOTHING') == {'CANCELLED'}
-    assert "Reset" in op.report[-1][1]
+    iteration = session.sim.iteration
+    obj.tpms.size = 3.0  # the run goes on, scaled
+    assert modal(op, 'TIMER', 'NOTHING') == {'RUNNING_MODAL'}
+    assert session.sim.size == 3.0 and session.sim.iteration > iteration
+    assert np.array_equal(mesh_positions(obj), session.sim.state.positions.astype(np.float32))
 
 
 def test_growth_stops_by_itself_at_the_target(scene):
