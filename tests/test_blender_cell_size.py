@@ -1,5 +1,7 @@
 """The cell size: a new one scales the growth (kept, going on as it would have); a new surface's follows the scene's unit."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -28,6 +30,7 @@ def test_a_new_cell_size_scales_the_growth_and_grow_goes_on_as_at_the_old_size(s
     obj.tpms.size = 4.0
     resized = cached(obj)
     assert resized.size == 4.0 and resized.counters == sim.counters
+    assert resized.settings == replace(settings, size=4.0)  # nothing else changes
     assert resized.state.particle_count == sim.state.particle_count
     assert np.array_equal(resized.state.triangles, sim.state.triangles)
     assert shifted_a(resized, 4.0, sim, 2.0) <= 1e-12
@@ -48,7 +51,6 @@ def test_a_new_cell_size_scales_the_growth_and_grow_goes_on_as_at_the_old_size(s
     assert grown.counters == reference.counters and grown.state.particle_count == reference.state.particle_count
     assert np.array_equal(grown.net.positions, reference.net.positions)  # bit for bit, in units of a
     assert shifted_a(grown, 4.0, reference, 2.0) <= 1e-12
-    assert "seed" not in obj.tpms.status
 
 
 def test_a_mesh_edited_by_hand_is_scaled_as_it_is_and_grow_goes_on_from_it(scene):
@@ -105,3 +107,23 @@ def test_a_new_surface_is_a_2_m_cell_with_a_2_cm_wall_in_every_unit_scale(scene,
     assert 0.2 * size < extent <= 0.5 * size * (1 + 1e-6)  # the seed is a patch of that cell
     obj = add_surface(size=200.0)  # a size given: its wall is 1 % of it
     assert (obj.tpms.size, obj.tpms.thickness) == (200.0, pytest.approx(2.0, rel=1e-6))
+
+
+@pytest.mark.parametrize("cached_run", [True, False], ids=["cached", "stored"])
+def test_grow_scales_a_growth_whose_size_was_set_without_its_update(scene, cached_run):
+    """As a driver sets it: the next Grow finds the run at the old size and goes on with it scaled."""
+    obj = add_surface()
+    bpy.ops.tpms.grow(steps=100)
+    snapshot, settings = cached(obj).snapshot(), cached(obj).settings
+    if not cached_run:
+        ext("operators.cache").clear()  # a reopened file: only the stored state
+    with ext("operators.props_settings").applying():
+        obj.tpms.size = 4.0
+    assert bpy.ops.tpms.grow(steps=50) == {'FINISHED'}
+    reference = ext("core.product.simulation").Simulation.from_snapshot(settings, snapshot)
+    reference.step(50)
+    sim = cached(obj)
+    assert sim.size == 4.0 and sim.counters == reference.counters
+    assert np.array_equal(sim.net.positions, reference.net.positions)
+    assert np.array_equal(mesh_positions(obj), sim.state.positions.astype(np.float32))
+    assert ext("operators.stored_state").stored_snapshot(obj)[1].size == 4.0
