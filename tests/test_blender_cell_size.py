@@ -1,4 +1,5 @@
-"""The cell size: a new one scales the growth (kept, going on as it would have); a new surface's follows the scene's unit."""
+"""The cell size: a new one scales the growth (kept, going on as it would have); a new surface's follows the
+scene's unit."""
 
 from dataclasses import replace
 

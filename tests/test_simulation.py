@@ -113,9 +113,9 @@ def test_a_resized_growth_goes_on_as_it_would_have_at_its_old_size(preset):
     resized.step(50)
     assert resized.counters == sim.counters and np.array_equal(resized.net.positions, sim.net.positions)  # bit for bit
     assert np.abs(resized.state.positions / 4.0 - sim.state.positions / 2.0).max() <= 1e-12
-    rows = np.array(resized.history)[len(old):]
-    assert len(rows) and np.allclose(rows[:, col["patch_area"]], np.array(sim.history)[len(old):, col["patch_area"]] * 4.0,
-                       rtol=1e-12, atol=0)  # rows logged after at the new size
+    rows, reference = np.array(resized.history)[len(old):], np.array(sim.history)[len(old):]
+    assert len(rows) and np.allclose(rows[:, col["patch_area"]], reference[:, col["patch_area"]] * 4.0,
+                                     rtol=1e-12, atol=0)  # rows logged after, at the new size
 
 
 def test_a_snapshot_saved_at_the_cells_size_resumes_in_units_of_a(thesis_settings):
