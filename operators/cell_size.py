@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from ..core.model.errors import GROWTH_ERRORS
+from ..core.model.settings import BOUNDS
 from ..core.product.simulation import Simulation
 from . import registry
 from .mesh_sync import read_positions
@@ -28,7 +29,8 @@ def default_size(scene) -> float:
     units = scene.unit_settings if scene is not None else None
     if units is None or units.system == 'NONE':
         return DEFAULT_SIZE_M
-    return DEFAULT_SIZE_M / units.scale_length
+    low, high = BOUNDS["size"]  # a micrometre scene: the largest cell the settings take
+    return min(max(DEFAULT_SIZE_M / units.scale_length, low), high)
 
 
 def default_thickness(size: float) -> float:
@@ -38,7 +40,8 @@ def default_thickness(size: float) -> float:
 
 def _growth(obj) -> tuple[Simulation | None, bool]:
     """(the surface's run, whether its mesh shows it): the cached run while the mesh is what was written,
-    else the stored one; (None, False) when it has neither (or the stored one is damaged: Grow says so)."""
+    else the stored one, else the cached one; (None, False) when it has neither (or only a damaged stored
+    one: the next Grow says so)."""
     sim = registry.cached(obj)
     if sim is not None and registry.mesh_matches_written(obj, sim):
         return sim, True

@@ -95,7 +95,8 @@ def test_revert_run_after_a_new_cell_size_gives_the_state_from_before_at_the_new
 
 @pytest.mark.parametrize("system, scale, unit, size", [
     ('METRIC', 1.0, 'METERS', 2.0), ('METRIC', 0.001, 'MILLIMETERS', 2000.0), ('METRIC', 0.01, 'CENTIMETERS', 200.0),
-    ('IMPERIAL', 1.0, 'FEET', 2.0), ('NONE', 0.001, None, 2.0)])
+    ('IMPERIAL', 1.0, 'FEET', 2.0), ('NONE', 0.001, None, 2.0), ('METRIC', 1e-7, 'MICROMETERS', 1e6)])  # the
+# largest cell the settings take
 def test_a_new_surface_is_a_2_m_cell_with_a_2_cm_wall_in_every_unit_scale(scene, system, scale, unit, size):
     units = bpy.context.scene.unit_settings
     units.system, units.scale_length = system, scale
