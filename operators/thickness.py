@@ -100,7 +100,7 @@ def bound(obj) -> float | None:
     sim = registry.shown_simulation(obj)
     if sim is None or not len(sim.state.triangles):
         return None
-    key = (sim.iteration, sim.state.particle_count, len(sim.state.triangles))
+    key = (sim.iteration, sim.state.particle_count, len(sim.state.triangles), sim.size)
     entry = cache.get(obj.tpms.uid, "thickness_bound")
     if entry is None or entry[0] != key:
         entry = (key, thickness_bound(sim.cell, sim.state, sim.size))

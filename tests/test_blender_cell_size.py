@@ -28,7 +28,9 @@ def test_a_new_cell_size_scales_the_growth_and_grow_goes_on_as_at_the_old_size(s
     assert sim.finished == (steps == 1000) and sim.iteration > 0
     snapshot, settings = sim.snapshot(), sim.settings
     obj.tpms.use_solidify, obj.tpms.thickness = True, 0.02
+    fold_bound = ext("operators.thickness").bound(obj)
     obj.tpms.size = 4.0
+    assert ext("operators.thickness").bound(obj) == pytest.approx(2.0 * fold_bound, rel=1e-9)  # the panel's
     resized = cached(obj)
     assert resized.size == 4.0 and resized.counters == sim.counters
     assert resized.settings == replace(settings, size=4.0)  # nothing else changes
