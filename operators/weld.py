@@ -27,8 +27,8 @@ def helper_object(uid: str, kind: str = "Welded") -> bpy.types.Object:
     return obj
 
 
-def _same(entry, state, counts, thick) -> bool:
-    return (entry is not None and entry["counts"] == counts and entry["thick"] == thick
+def _same(entry, state, size, counts, thick) -> bool:
+    return (entry is not None and entry["counts"] == counts and entry["thick"] == thick and entry["size"] == size
             and np.array_equal(entry["triangles"], state.triangles)
             and np.array_equal(entry["on_faces"], state.on_faces)
             and np.array_equal(entry["on_segments"], state.on_segments))
@@ -47,14 +47,14 @@ def update_welded(uid: str, sim, counts: tuple[int, int, int], thickness: float 
     thick = thickness > 0
     entry = cache.get(uid, "welded")
     group = symmetry_group(sim.cell)
-    rebuild = not _same(entry, state, counts, thick) or len(mesh.vertices) != entry["vertices"] \
+    rebuild = not _same(entry, state, sim.size, counts, thick) or len(mesh.vertices) != entry["vertices"] \
         or len(mesh.polygons) != entry["faces"]
     if rebuild:
         welded = reflect(sim.cell, state, sim.size, counts)
         structure = structure_mesh(sim.cell, state, sim.size, counts, thickness, welded)
         modules = np.stack(np.unravel_index(np.arange(counts[0] * counts[1] * counts[2]), counts), axis=1)
         m, g, v = welded.source.T
-        entry = {"counts": counts, "thick": thick, "triangles": state.triangles.copy(),
+        entry = {"counts": counts, "thick": thick, "size": sim.size, "triangles": state.triangles.copy(),
                  "on_faces": state.on_faces.copy(), "on_segments": state.on_segments.copy(),
                  "vertices": len(structure.vertices), "faces": len(structure.faces),
                  "offset": (modules[m] * sim.cell.lattice_period * sim.size + group.matrices[g, :3, 3] * sim.size),

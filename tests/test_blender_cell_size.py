@@ -27,10 +27,15 @@ def test_a_new_cell_size_scales_the_growth_and_grow_goes_on_as_at_the_old_size(s
     sim = cached(obj)
     assert sim.finished == (steps == 1000) and sim.iteration > 0
     snapshot, settings = sim.snapshot(), sim.settings
-    obj.tpms.use_solidify, obj.tpms.thickness = True, 0.02
+    obj.tpms.use_solidify, obj.tpms.thickness, obj.tpms.weld = True, 0.02, True
+    obj.tpms.display, obj.tpms.lattice_x, obj.tpms.lattice_y, obj.tpms.lattice_z = 'LATTICE', 2, 1, 1
+    assert obj.tpms.display_effective == 'LATTICE'
     fold_bound = ext("operators.thickness").bound(obj)
+    welded = mesh_positions(ext("operators.weld").helper_object(obj.tpms.uid))  # the welded solid shown
     obj.tpms.size = 4.0
     assert ext("operators.thickness").bound(obj) == pytest.approx(2.0 * fold_bound, rel=1e-9)  # the panel's
+    assert np.allclose(mesh_positions(ext("operators.weld").helper_object(obj.tpms.uid)), 2.0 * welded,
+                       rtol=0, atol=1e-6 * 4.0)
     resized = cached(obj)
     assert resized.size == 4.0 and resized.counters == sim.counters
     assert resized.settings == replace(settings, size=4.0)  # nothing else changes
