@@ -11,7 +11,7 @@ _handlers: list = []
 def _make_handlers():
     import bpy
 
-    from .operators import cache, converted, display, grow, surface
+    from .operators import cache, converted, display, grow, stack, surface
 
     @bpy.app.handlers.persistent
     def tpms_load_pre(*_args):
@@ -40,8 +40,10 @@ def _make_handlers():
 
     @bpy.app.handlers.persistent
     def tpms_depsgraph_update_post(*_args):
-        """A surface that lost its TPMS modifier (Convert, Apply): repaired, what it showed baked."""
+        """A surface that lost its TPMS modifier (Convert, Apply): repaired, what it showed baked; every
+        surface's stack shows the material its slots hold."""
         converted.repair_converted()
+        stack.sync_materials()
 
     @bpy.app.handlers.persistent
     def tpms_render_pre(scene, *_args):

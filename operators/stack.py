@@ -50,6 +50,11 @@ Helpers not in use (the welded mesh with Weld off, the shell and rims without a 
 welded solid is shown, the operations of another cell or size) are unlinked from the modifier and
 removed, so that a saved file holds only what the surface shows.
 
+Materials.  The helpers' meshes (welded, shell, rims) carry no material, so the group ends in Set
+Material with the surface's own one (its first slot, mesh data or object link; the "Material" input, kept
+equal to the slots by update_stack and after every depsgraph update): every level, welded or thick, live
+or rendered, shows it.  Without one the faces keep none.  The presentation render sets its own on a copy.
+
 Only node settings common to Blender 4.2-5.0 are used (no Mode of Merge by Distance or Transform
 Geometry, which became sockets in 5.0, are needed; Realize Instances' extra 5.0 inputs are left at
 their defaults).
@@ -255,7 +260,9 @@ def _build_group() -> bpy.types.NodeTree:
         remove.inputs["Name"].default_value = name
         realized = remove.outputs[0]
     out = switch(viewport.outputs[0], realized, shown)
-    material = node("GeometryNodeSetMaterial")  # the presentation render's material, on its own copy
+    # The surface's own material (its first slot) on every face shown: the helpers' meshes carry none.
+    # Set Material reaches into the instances too, so the live copies, welded, thick and rendered agree.
+    material = node("GeometryNodeSetMaterial")
     L.new(out, material.inputs["Geometry"])
     L.new(gi.outputs["Material"], material.inputs["Material"])
     L.new(switch(gi.outputs["Use Material"], out, material.outputs[0]), go.inputs[0])
@@ -384,6 +391,36 @@ def thickness_objects(obj, shown: str, shown_render: str, welded_render: bool) -
     return helpers
 
 
+def surface_material(obj):
+    """The material the designer gave the surface: its first slot's (mesh data or object link), or None."""
+    return obj.material_slots[0].material if len(obj.material_slots) else None
+
+
+def show_material(obj, mod, ids) -> bool:
+    """The stack's material inputs set to the surface's own material (none: its faces keep no material);
+    whether they changed."""
+    material = surface_material(obj)
+    changed = False
+    for name, value in (("Use Material", material is not None), ("Material", material)):
+        if modifier_input(mod, ids[name]) != value:
+            set_modifier_input(mod, ids[name], value)
+            changed = True
+    return changed
+
+
+def sync_materials() -> None:
+    """Every surface's stack set to show the material its slots now hold (run after each depsgraph update:
+    assigning a material does not touch the surface's settings)."""
+    for obj in bpy.data.objects:
+        mod = obj.modifiers.get(MODIFIER_NAME) if obj.type == 'MESH' and obj.tpms.is_surface else None
+        if mod is None or mod.type != 'NODES' or mod.node_group is None or obj.library is not None \
+                or not obj.is_editable:
+            continue
+        ids = _identifiers(mod.node_group)
+        if "Material" in ids and show_material(obj, mod, ids):
+            obj.update_tag()
+
+
 def _release(helper) -> None:
     """A helper object no modifier reads any more, and its mesh: removed, so that no file keeps them."""
     if helper.users:
@@ -439,6 +476,7 @@ def update_stack(obj, triangles: int | None = None) -> str:
             changed = True
             if isinstance(current, bpy.types.Object):  # no longer read (the operations of another cell or size)
                 _release(current)
+    changed = show_material(obj, mod, ids) or changed
     for name in HELPER_INPUTS:  # helpers the shown levels do not use
         current = modifier_input(mod, ids[name])
         if name not in values and current is not None:
