@@ -3,7 +3,7 @@
 The welded module or lattice (``core.structure.structure_mesh``: welded by the seam map, every
 copy wound alike; with a thickness the closed solid of two sheets and rims) is written through the
 attribute API from numpy buffers, its edges and corner edges included, so Blender searches no edges
-and nothing runs per face in Python.  Struts are a second object: the surface's edges.  A bake is a
+and nothing runs per face in Python; it carries the surface's materials.  Struts are a second object: the surface's edges.  A bake is a
 :class:`BakeJob` of a few steps; from the interface it runs as a modal operator with progress in the
 status bar, and Esc between steps cancels it, removing what it made (objects are linked into the
 scene only at the last step).  The surface itself is not touched.
@@ -44,6 +44,13 @@ def bake_face_count(cell_name: str, triangles: int, counts, thick: bool) -> int:
     return 2 * faces + faces // 2 if thick else faces
 
 
+def carry_materials(source, mesh) -> None:
+    """The surface's materials, slot by slot (mesh data or object link), onto a mesh made from it: its faces
+    use the first, as the surface's do."""
+    for slot in source.material_slots:
+        mesh.materials.append(slot.material)
+
+
 def plain_mesh(name: str, structure: StructureMesh):
     """The structure as a new mesh: shaded smooth, rims flat; ``tpms_side`` on a solid's faces."""
     mesh = write_structure(bpy.data.meshes.new(name), structure.vertices, structure.edges, structure.faces,
@@ -80,6 +87,7 @@ class BakeJob:
         yield 0.6, "writing the mesh"
         name = f"{obj.name} {self.label}" + (" solid" if self.thickness > 0 else "")
         self.meshes.append(plain_mesh(name, structure))
+        carry_materials(obj, self.meshes[-1])
         if self.struts:
             yield 0.85, "writing the struts"
             strut_mesh = bpy.data.meshes.new(f"{obj.name} {self.label} struts")

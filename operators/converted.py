@@ -4,8 +4,8 @@ and the surface keeps its growth.
 The stack shows the module and the lattice as instances, which Convert and Apply drop: left alone, the
 surface would end as an empty mesh without its modifiers and the next Grow would start from the seed.
 So a surface found without its TPMS modifier is repaired from its stored exact state: the structure it
-displayed (patch, welded module or lattice, as Bake makes it) goes into a new plain object
-'<name> converted', and the surface gets its mesh and its stack back.
+displayed (patch, welded module or lattice, as Bake makes it, with the surface's materials) goes into
+a new plain object '<name> converted', and the surface gets its mesh and its stack back.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from ..core.model.errors import GROWTH_ERRORS
 from ..core.product.simulation import Simulation
 from ..core.product.structure import patch_mesh
 from . import registry, stack
-from .bake import bake_objects, plain_mesh
+from .bake import bake_objects, carry_materials, plain_mesh
 from .stored_state import StoredStateError, stored_snapshot
 from .surface import library_problem
 
@@ -50,6 +50,7 @@ def _repair(obj) -> list[str]:
     shown = obj.tpms.display_effective or obj.tpms.display
     if shown == 'PATCH':
         made = [bpy.data.objects.new(f"{obj.name} patch", plain_mesh(f"{obj.name} patch", patch_mesh(sim.state)))]
+        carry_materials(obj, made[0].data)
         made[0].matrix_world = obj.matrix_world.copy()
         (obj.users_collection[0] if obj.users_collection else bpy.context.scene.collection).objects.link(made[0])
     else:
