@@ -3,9 +3,10 @@
 Everything it needs lives in a temporary scene that is removed afterwards: a copy of the surface
 object (sharing its mesh; the copy's own modifier gets the material, so the user's object is not
 touched), a camera framing what is displayed (patch, module or lattice) from a three-quarter view,
-a key, fill and rim light, a world, a material coloured by side (the two labyrinths: the face's
-front or back on a bare surface, the ``tpms_side`` attribute on a thick one, rims grey), and
-optionally the struts as tubes.  The user's scenes, objects, cameras and worlds are as they were.
+a key, fill and rim light, a world, the surface's own material where it has one, else (or when the side
+colours are asked for) a material coloured by side (the two labyrinths: the face's front or back on a
+bare surface, the ``tpms_side`` attribute on a thick one, rims grey), and optionally the struts as
+tubes.  The user's scenes, objects, cameras and worlds are as they were.
 """
 
 from __future__ import annotations
@@ -31,6 +32,9 @@ from .surface import SurfaceOperator, active_surface, blend_path, unsaved_file_b
 ENGINES = [("CYCLES", "Cycles", "Path tracing (CPU), few samples, denoised where Blender has the denoiser"),
            ("EEVEE", "EEVEE", "Blender's real-time engine (needs a GPU context; not in every headless setup)"),
            ("WORKBENCH", "Workbench", "The viewport's solid shading: fastest, one colour")]
+COLOURS = [("SURFACE", "Surface's Material", "The surface's own material (its first slot); the side colours "
+                                                 "where it has none"),
+           ("SIDES", "Side Colours", "The two labyrinths in two colours, rims grey")]
 SIDE_COLOURS = ((0.80, 0.36, 0.18, 1.0), (0.16, 0.42, 0.72, 1.0))  # the two labyrinths: terracotta, blue
 RIM_COLOUR = (0.75, 0.75, 0.72, 1.0)
 BACKGROUND = (0.92, 0.92, 0.93)  # the world's colour: a light grey studio
@@ -177,7 +181,7 @@ def _struts(scene, obj, sim, radius: float):
 
 
 def render_presentation(context, obj, filepath: str, engine: str = "CYCLES", resolution=(800, 600),
-                        samples: int = 12, struts: bool = False) -> str:
+                        samples: int = 12, struts: bool = False, colours: str = "SURFACE") -> str:
     """Render the surface's presentation picture to ``filepath`` (PNG); returns the path written.
     Raises SettingsError (one line) when the input cannot be used or the engine cannot render."""
     width, height = (int(v) for v in resolution)
@@ -196,7 +200,7 @@ def render_presentation(context, obj, filepath: str, engine: str = "CYCLES", res
     except OSError as exc:
         raise SettingsError(f"cannot write {path}: {exc.strerror or exc}") from None
     try:
-        _render_whole(context, obj, rendering, engine, width, height, samples, struts)
+        _render_whole(context, obj, rendering, engine, width, height, samples, struts, colours)
         problem = png_problem(rendering, width, height)
         if problem:
             raise SettingsError(f"the {engine.lower()} engine's picture for {path} is damaged: {problem}")
@@ -210,7 +214,8 @@ def render_presentation(context, obj, filepath: str, engine: str = "CYCLES", res
     return path
 
 
-def _render_whole(context, obj, path: str, engine: str, width: int, height: int, samples: int, struts: bool) -> None:
+def _render_whole(context, obj, path: str, engine: str, width: int, height: int, samples: int, struts: bool,
+                  colours: str) -> None:
     """Render the presentation scene (made here, removed after) to the PNG ``path``."""
     sim, _ = registry.load_simulation(obj, settings_from_props(obj.tpms))
     stack.update_stack(obj, len(sim.state.triangles))
@@ -223,13 +228,14 @@ def _render_whole(context, obj, path: str, engine: str, width: int, height: int,
         copy.tpms.is_surface, copy.tpms.uid = False, ""
         scene.collection.objects.link(copy)
         made["objects"].append(copy)
-        mat = _material()
-        made["materials"].append(mat)
-        mod = copy.modifiers[stack.MODIFIER_NAME]
-        ids = {item.name: item.identifier for item in mod.node_group.interface.items_tree
-               if getattr(item, "item_type", "SOCKET") == 'SOCKET' and item.in_out == 'INPUT'}
-        set_modifier_input(mod, ids["Use Material"], True)
-        set_modifier_input(mod, ids["Material"], mat)
+        if colours == "SIDES" or stack.surface_material(obj) is None:  # else the copy shows the surface's own
+            mat = _material()
+            made["materials"].append(mat)
+            mod = copy.modifiers[stack.MODIFIER_NAME]
+            ids = {item.name: item.identifier for item in mod.node_group.interface.items_tree
+                   if getattr(item, "item_type", "SOCKET") == 'SOCKET' and item.in_out == 'INPUT'}
+            set_modifier_input(mod, ids["Use Material"], True)
+            set_modifier_input(mod, ids["Material"], mat)
 
         points = shown_points(obj, sim)
         radius = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0))) / 2
@@ -337,6 +343,7 @@ class TPMS_OT_render_presentation(SurfaceOperator, bpy.types.Operator):
     samples: IntProperty(name="Samples", default=12, min=1, max=MAX_SAMPLES,
                          description="Samples per pixel (Cycles: denoised; EEVEE: anti-aliasing samples)")
     struts: BoolProperty(name="Struts", default=False, description="Also show the springs as dark tubes")
+    colours: EnumProperty(name="Colours", items=COLOURS, default="SURFACE", description="How the surface is coloured")
 
     def invoke(self, context, event):
         if context.window is None:
@@ -349,7 +356,7 @@ class TPMS_OT_render_presentation(SurfaceOperator, bpy.types.Operator):
         obj = active_surface(context)
         try:
             path = render_presentation(context, obj, self.filepath, self.engine, tuple(self.resolution),
-                                       self.samples, self.struts)
+                                       self.samples, self.struts, self.colours)
         except SettingsError as exc:
             return self.refuse(exc, obj)
         self.report({'INFO'}, f"rendered {path}")
