@@ -8,7 +8,7 @@ import pytest
 
 import bpy  # noqa: I001
 from blender_helpers import add_surface, ext, extension, scene  # noqa: F401
-from test_blender_render import background_mask, frame, load_png
+from test_blender_render import background_mask, frame, load_png, render
 
 RED = (0.9, 0.02, 0.02, 1.0)
 DISPLAYS = [("PATCH", False, False), ("PATCH", False, True),
@@ -25,8 +25,11 @@ def grown(**props):
 
 
 def red(name="red"):
+    """Red in Workbench (its viewport colour) and in Cycles (its surface shader)."""
     mat = bpy.data.materials.new(name)
     mat.diffuse_color = RED
+    mat.use_nodes = True
+    mat.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = RED
     return mat
 
 
@@ -157,13 +160,16 @@ def test_convert_carries_the_surface_material_and_the_surface_keeps_it(scene, di
     assert list(viewport_materials(obj)) == ["red"]  # the surface still shows it
 
 
-def workbench_material_render(tmp_path, name) -> np.ndarray:
+def material_render(tmp_path, engine) -> np.ndarray:
+    """A small picture of the scene: Cycles (4 samples), or Workbench coloured by material, flat."""
+    if engine == 'CYCLES':
+        return render(tmp_path, engine, "cycles", samples=4, size=(64, 48))
     sc = bpy.context.scene
     r = sc.render
     r.engine = 'BLENDER_WORKBENCH'
     r.resolution_x, r.resolution_y, r.resolution_percentage = 64, 48, 100
     r.image_settings.file_format = 'PNG'
-    r.filepath = str(tmp_path / f"{name}.png")
+    r.filepath = str(tmp_path / "workbench.png")
     sc.view_settings.view_transform = 'Standard'
     sc.display.shading.light, sc.display.shading.color_type = 'FLAT', 'MATERIAL'
     sc.display.shading.background_type = 'WORLD'
@@ -171,16 +177,21 @@ def workbench_material_render(tmp_path, name) -> np.ndarray:
     return load_png(r.filepath)
 
 
-@pytest.mark.parametrize("weld, thick", [(True, False), (False, True)])
-def test_a_red_surface_renders_red_welded_and_thick(scene, tmp_path, weld, thick):
+@pytest.mark.parametrize("engine, weld, thick", [('BLENDER_WORKBENCH', True, False), ('BLENDER_WORKBENCH', False, True),
+                                                 ('CYCLES', True, True)])
+def test_a_red_surface_renders_red_welded_and_thick(scene, tmp_path, engine, weld, thick):
     obj = grown()
     obj.data.materials.append(red())
     show(obj, "MODULE", weld, thick)
     a = obj.tpms.size
     frame((-a / 2,) * 3, (a / 2,) * 3)
-    img = workbench_material_render(tmp_path, "red")
+    img = material_render(tmp_path, engine)
     structure = img[~background_mask(img)]
     assert len(structure) > 0.1 * img.shape[0] * img.shape[1]
+    if engine == 'CYCLES':  # lit, shadowed and noisy: red on the whole, well above green and blue
+        r, g, b = structure.mean(axis=0)
+        assert r > 2 * g and r > 2 * b, (r, g, b)
+        return
     # the surface's pixels are red (the default grey where the material is lost); the rest are its
     # anti-aliased edges, blended with the grey world (measured: 83 % and 84 % red)
     assert reddish(structure).mean() > 0.6, structure.mean(axis=0)
