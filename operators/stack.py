@@ -50,10 +50,13 @@ Helpers not in use (the welded mesh with Weld off, the shell and rims without a 
 welded solid is shown, the operations of another cell or size) are unlinked from the modifier and
 removed, so that a saved file holds only what the surface shows.
 
-Materials.  The helpers' meshes (welded, shell, rims) carry no material, so the group ends in Set
-Material with the surface's own one (its first slot, mesh data or object link; the "Material" input, kept
-equal to the slots by update_stack and after every depsgraph update): every level, welded or thick, live
-or rendered, shows it.  Without one the faces keep none.  The presentation render sets its own on a copy.
+Materials.  The helpers' meshes (welded, shell, rims) carry no material, so each piece the group shows
+(the patch or its shell before the copies are made, the welded helper, the rims) gets the surface's own
+one by Set Material (its first slot, mesh data or object link: the "Material" input, kept equal to the
+slots by update_stack and after every depsgraph update): every level, welded or thick, live or rendered,
+shows it, and the joined result lists it alone (Set Material after a join would keep the join's empty slot
+first, and Convert would give the surface that slot).  Without one the faces keep none.  The presentation
+render sets its own on a copy.
 
 Only node settings common to Blender 4.2-5.0 are used (no Mode of Merge by Distance or Transform
 Geometry, which became sockets in 5.0, are needed; Realize Instances' extra 5.0 inputs are left at
@@ -73,7 +76,7 @@ from .display import effective_display
 from .props_settings import settings_from_props
 
 GROUP_NAME = "TPMS Reflect"
-GROUP_VERSION = 6  # a group of another version is rebuilt
+GROUP_VERSION = 7  # a group of another version is rebuilt
 MODIFIER_NAME = "TPMS Reflect"
 EMPTY_MESH_NAME = "TPMS Empty Mesh"
 SOLIDIFY_NAME = "TPMS Thickness"  # the Solidify modifier earlier versions added (removed: it skipped instances)
@@ -177,6 +180,13 @@ def _build_group() -> bpy.types.NodeTree:
                      negated.outputs["Vector"], 'VECTOR'), store.inputs["Value"])
         turned = store.outputs[0]
 
+    def dressed(geometry):
+        """The piece in the Material input's material, where Use Material is on."""
+        n = node("GeometryNodeSetMaterial")
+        L.new(geometry, n.inputs["Geometry"])
+        L.new(gi.outputs["Material"], n.inputs["Material"])
+        return switch(gi.outputs["Use Material"], geometry, n.outputs[0])
+
     # Thickness: the copies are made of the shell (both sheets, normals outwards on each); the
     # turned shell is the same geometry with its sides swapped (a solid is not turned inside out).
     shell = node("GeometryNodeObjectInfo")
@@ -188,8 +198,8 @@ def _build_group() -> bpy.types.NodeTree:
     shell_turned.inputs["Name"].default_value = "tpms_side"
     L.new(shell.outputs["Geometry"], shell_turned.inputs["Geometry"])
     L.new(swapped.outputs[0], shell_turned.inputs["Value"])
-    patch = switch(gi.outputs["Thickness"], patch, shell.outputs["Geometry"])
-    turned = switch(gi.outputs["Thickness"], turned, shell_turned.outputs[0])
+    patch = dressed(switch(gi.outputs["Thickness"], patch, shell.outputs["Geometry"]))
+    turned = dressed(switch(gi.outputs["Thickness"], turned, shell_turned.outputs[0]))
 
     info = node("GeometryNodeObjectInfo")
     L.new(gi.outputs["Operations"], info.inputs["Object"])
@@ -227,17 +237,19 @@ def _build_group() -> bpy.types.NodeTree:
 
     welded = node("GeometryNodeObjectInfo")  # the helper mesh that weld.py keeps welded (original space)
     L.new(gi.outputs["Welded"], welded.inputs["Object"])
+    welded_geometry = dressed(welded.outputs["Geometry"])
 
     def level(module_flag, lattice_flag, weld_flag, rims):
         """The shown level, and the rims where it ends (a helper in the surface's space)."""
-        module_out = switch(gi.outputs[weld_flag], module, welded.outputs["Geometry"])
-        lattice_out = switch(gi.outputs[weld_flag], lattice, welded.outputs["Geometry"])
+        module_out = switch(gi.outputs[weld_flag], module, welded_geometry)
+        lattice_out = switch(gi.outputs[weld_flag], lattice, welded_geometry)
         join = node("GeometryNodeJoinGeometry")
         rim = node("GeometryNodeObjectInfo")
         L.new(gi.outputs[rims], rim.inputs["Object"])
         nothing = node("GeometryNodeMeshLine")  # no rims without a thickness
         nothing.inputs["Count"].default_value = 0
-        L.new(switch(gi.outputs["Thickness"], nothing.outputs[0], rim.outputs["Geometry"]), join.inputs["Geometry"])
+        L.new(switch(gi.outputs["Thickness"], nothing.outputs[0], dressed(rim.outputs["Geometry"])),
+              join.inputs["Geometry"])
         L.new(switch(gi.outputs[lattice_flag], switch(gi.outputs[module_flag], patch, module_out), lattice_out),
               join.inputs["Geometry"])
         return join.outputs[0]
@@ -259,13 +271,7 @@ def _build_group() -> bpy.types.NodeTree:
         L.new(realized, remove.inputs["Geometry"])
         remove.inputs["Name"].default_value = name
         realized = remove.outputs[0]
-    out = switch(viewport.outputs[0], realized, shown)
-    # The surface's own material (its first slot) on every face shown: the helpers' meshes carry none.
-    # Set Material reaches into the instances too, so the live copies, welded, thick and rendered agree.
-    material = node("GeometryNodeSetMaterial")
-    L.new(out, material.inputs["Geometry"])
-    L.new(gi.outputs["Material"], material.inputs["Material"])
-    L.new(switch(gi.outputs["Use Material"], out, material.outputs[0]), go.inputs[0])
+    L.new(switch(viewport.outputs[0], realized, shown), go.inputs[0])
     for i, n in enumerate(N):
         n.location = (200 * (i % 8), -150 * (i // 8))
     return nt

@@ -145,8 +145,8 @@ def test_bake_carries_the_surface_material(scene, what, thick):
     assert list(viewport_materials(baked)) == ["red"]
 
 
-@pytest.mark.parametrize("display, weld, thick", [("PATCH", False, False), ("MODULE", False, True),
-                                                  ("MODULE", True, False)])
+@pytest.mark.parametrize("display, weld, thick", [("PATCH", False, False), ("PATCH", False, True),
+                                                  ("MODULE", False, True), ("MODULE", True, False)])
 def test_convert_carries_the_surface_material_and_the_surface_keeps_it(scene, display, weld, thick):
     obj = grown()
     give(obj, red(), 'DATA')
@@ -157,7 +157,8 @@ def test_convert_carries_the_surface_material_and_the_surface_keeps_it(scene, di
     obj, converted = bpy.data.objects[name], bpy.data.objects[f"{name} converted"]
     assert [s.material.name for s in converted.material_slots if s.material] == ["red"]
     assert list(viewport_materials(converted)) == ["red"]
-    assert list(viewport_materials(obj)) == ["red"]  # the surface still shows it
+    # the surface still shows it, from its first slot (Convert gives it the evaluated mesh's slots)
+    assert obj.material_slots[0].material.name == "red" and list(viewport_materials(obj)) == ["red"]
 
 
 def material_render(tmp_path, engine) -> np.ndarray:
