@@ -126,8 +126,9 @@ def _copy_props(source, target) -> None:
 
 
 def record_stage(obj, sim) -> bpy.types.Object:
-    """A copy of the current state as a surface of its own (bakeable) in the collection '<name> Stages', a
-    child of the surface's collection, hidden in the viewport and left out of renders until shown."""
+    """A copy of the current state as a surface of its own (bakeable, in the surface's materials) in the
+    collection '<name> Stages', a child of the surface's collection, hidden in the viewport and left out of
+    renders until shown."""
     coll_name = f"{obj.name} Stages"
     coll = bpy.data.collections.get(coll_name)
     if coll is None:
@@ -137,6 +138,7 @@ def record_stage(obj, sim) -> bpy.types.Object:
         coll.hide_viewport = True
         coll.hide_render = True
     mesh = bpy.data.meshes.new(f"{obj.name} stage {sim.iteration}")
+    carry_materials(obj, mesh)
     stage = bpy.data.objects.new(mesh.name, mesh)
     coll.objects.link(stage)
     _copy_props(obj.tpms, stage.tpms)

@@ -161,6 +161,18 @@ def test_convert_carries_the_surface_material_and_the_surface_keeps_it(scene, di
     assert obj.material_slots[0].material.name == "red" and list(viewport_materials(obj)) == ["red"]
 
 
+def test_recorded_stages_are_in_the_surface_material(scene):
+    obj = add_surface(cell="P", mode="SOAP")
+    obj.data.materials.append(red())
+    obj.tpms.record_stages, obj.tpms.record_every, obj.tpms.display = True, 1, "MODULE"
+    assert bpy.ops.tpms.grow(steps=20) == {'FINISHED'}
+    stages = bpy.data.collections[f"{obj.name} Stages"].objects
+    assert len(stages) >= 1
+    for stage in stages:
+        assert [s.material.name for s in stage.material_slots] == ["red"]
+        assert list(viewport_materials(stage)) == ["red"]
+
+
 def material_render(tmp_path, engine) -> np.ndarray:
     """A small picture of the scene: Cycles (4 samples), or Workbench coloured by material, flat."""
     if engine == 'CYCLES':
