@@ -3,8 +3,9 @@
 The welded module or lattice (``core.structure.structure_mesh``: welded by the seam map, every
 copy wound alike; with a thickness the closed solid of two sheets and rims) is written through the
 attribute API from numpy buffers, its edges and corner edges included, so Blender searches no edges
-and nothing runs per face in Python; it carries the surface's materials.  Struts are a second object: the surface's edges.  A bake is a
-:class:`BakeJob` of a few steps; from the interface it runs as a modal operator with progress in the
+and nothing runs per face in Python; it carries the surface's materials.  Struts are a second object:
+the surface's edges.  A bake is a :class:`BakeJob` of a few steps; from the interface it runs as a
+modal operator with progress in the
 status bar, and Esc between steps cancels it, removing what it made (objects are linked into the
 scene only at the last step).  The surface itself is not touched.
 """

@@ -145,11 +145,12 @@ def test_bake_carries_the_surface_material(scene, what, thick):
     assert list(viewport_materials(baked)) == ["red"]
 
 
-@pytest.mark.parametrize("display, weld, thick", [("PATCH", False, False), ("PATCH", False, True),
-                                                  ("MODULE", False, True), ("MODULE", True, False)])
-def test_convert_carries_the_surface_material_and_the_surface_keeps_it(scene, display, weld, thick):
+@pytest.mark.parametrize("display, weld, thick, link", [
+    ("PATCH", False, False, 'DATA'), ("PATCH", False, True, 'DATA'), ("MODULE", False, True, 'DATA'),
+    ("MODULE", True, False, 'DATA'), ("PATCH", False, True, 'OBJECT')])
+def test_convert_carries_the_surface_material_and_the_surface_keeps_it(scene, display, weld, thick, link):
     obj = grown()
-    give(obj, red(), 'DATA')
+    give(obj, red(), link)
     show(obj, display, weld, thick)
     name = obj.name
     bpy.ops.object.convert(target='MESH')
