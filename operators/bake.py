@@ -5,9 +5,8 @@ copy wound alike; with a thickness the closed solid of two sheets and rims) is w
 attribute API from numpy buffers, its edges and corner edges included, so Blender searches no edges
 and nothing runs per face in Python; it carries the surface's materials.  Struts are a second object:
 the surface's edges.  A bake is a :class:`BakeJob` of a few steps; from the interface it runs as a
-modal operator with progress in the
-status bar, and Esc between steps cancels it, removing what it made (objects are linked into the
-scene only at the last step).  The surface itself is not touched.
+modal operator with progress in the status bar, and Esc between steps cancels it, removing what it
+made (objects are linked into the scene only at the last step).  The surface itself is not touched.
 """
 
 from __future__ import annotations
