@@ -3,10 +3,10 @@
 The welded module or lattice (``core.structure.structure_mesh``: welded by the seam map, every
 copy wound alike; with a thickness the closed solid of two sheets and rims) is written through the
 attribute API from numpy buffers, its edges and corner edges included, so Blender searches no edges
-and nothing runs per face in Python.  Struts are a second object: the surface's edges.  A bake is a
-:class:`BakeJob` of a few steps; from the interface it runs as a modal operator with progress in the
-status bar, and Esc between steps cancels it, removing what it made (objects are linked into the
-scene only at the last step).  The surface itself is not touched.
+and nothing runs per face in Python; it carries the surface's materials.  Struts are a second object:
+the surface's edges.  A bake is a :class:`BakeJob` of a few steps; from the interface it runs as a
+modal operator with progress in the status bar, and Esc between steps cancels it, removing what it
+made (objects are linked into the scene only at the last step).  The surface itself is not touched.
 """
 
 from __future__ import annotations
@@ -42,6 +42,13 @@ def bake_face_count(cell_name: str, triangles: int, counts, thick: bool) -> int:
     """Faces a bake makes (an upper bound with a thickness: two sheets and at most a rim on every copy's boundary)."""
     faces = triangles * load_cell(cell_name).group_order * int(np.prod(counts))
     return 2 * faces + faces // 2 if thick else faces
+
+
+def carry_materials(source, mesh) -> None:
+    """The surface's materials, slot by slot (mesh data or object link), onto a mesh made from it: its faces
+    use the first, as the surface's do."""
+    for slot in source.material_slots:
+        mesh.materials.append(slot.material)
 
 
 def plain_mesh(name: str, structure: StructureMesh):
@@ -80,6 +87,7 @@ class BakeJob:
         yield 0.6, "writing the mesh"
         name = f"{obj.name} {self.label}" + (" solid" if self.thickness > 0 else "")
         self.meshes.append(plain_mesh(name, structure))
+        carry_materials(obj, self.meshes[-1])
         if self.struts:
             yield 0.85, "writing the struts"
             strut_mesh = bpy.data.meshes.new(f"{obj.name} {self.label} struts")
@@ -118,8 +126,9 @@ def _copy_props(source, target) -> None:
 
 
 def record_stage(obj, sim) -> bpy.types.Object:
-    """A copy of the current state as a surface of its own (bakeable) in the collection '<name> Stages', a
-    child of the surface's collection, hidden in the viewport and left out of renders until shown."""
+    """A copy of the current state as a surface of its own (bakeable, in the surface's materials) in the
+    collection '<name> Stages', a child of the surface's collection, hidden in the viewport and left out of
+    renders until shown."""
     coll_name = f"{obj.name} Stages"
     coll = bpy.data.collections.get(coll_name)
     if coll is None:
@@ -129,6 +138,7 @@ def record_stage(obj, sim) -> bpy.types.Object:
         coll.hide_viewport = True
         coll.hide_render = True
     mesh = bpy.data.meshes.new(f"{obj.name} stage {sim.iteration}")
+    carry_materials(obj, mesh)
     stage = bpy.data.objects.new(mesh.name, mesh)
     coll.objects.link(stage)
     _copy_props(obj.tpms, stage.tpms)
