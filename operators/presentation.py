@@ -4,10 +4,10 @@ Everything it needs lives in a temporary scene that is removed afterwards: a cop
 object (sharing its mesh, with the designer's modifiers; the copy's own stack modifier gets the
 material, so the user's object is not touched), a camera framing what renders (the stack's render
 level through every later modifier: an Array or Twist after the stack is in the frame) from the
-picture's view, a key, fill and rim light, a world, a material coloured by side (the two labyrinths:
-the face's front or back on a bare surface, the ``tpms_side`` attribute on a thick one, rims grey) or
-the surface's own material, and optionally the struts as tubes.  The user's scenes, objects, cameras
-and worlds are as they were.
+picture's view, a key, fill and rim light, a world, the surface's own material where it has one, else
+(or when the side colours are asked for) a material coloured by side (the two labyrinths: the face's
+front or back on a bare surface, the ``tpms_side`` attribute on a thick one, rims grey), and optionally
+the struts as tubes.  The user's scenes, objects, cameras and worlds are as they were.
 """
 
 from __future__ import annotations
@@ -48,8 +48,9 @@ VIEWS = [("THREE_QUARTER", "Three-Quarter", "From the front right and above, in 
          ("TOP", "Top", "Straight from above (+Z), in perspective"),
          ("AXONOMETRIC", "Axonometric", "Isometric, orthographic: parallel edges stay parallel"),
          ("SCENE_CAMERA", "Scene Camera", "The scene's active camera, where it stands, with its lens")]
-COLOURINGS = [("SIDES", "By Side", "The two labyrinths in the two side colours, rims grey"),
-              ("MATERIAL", "Surface Material", "The surface's own material (its active material slot)")]
+COLOURS = [("SURFACE", "Surface's Material", "The surface's own material (its first slot); the side colours "
+                                                 "where it has none"),
+           ("SIDES", "Side Colours", "The two labyrinths in the two side colours, rims grey")]
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,7 @@ class Picture:
     view: str = "THREE_QUARTER"
     background: tuple = (0.41, 0.41, 0.42)  # linear RGB: a mid grey
     transparent: bool = False  # an RGBA PNG, the background's pixels with alpha 0
-    colouring: str = "SIDES"
+    colours: str = "SURFACE"
     side_colours: tuple = ((0.80, 0.36, 0.18), (0.16, 0.42, 0.72))  # the two labyrinths: terracotta, blue
     shadows: bool = True
 
@@ -354,8 +355,6 @@ def _render_whole(context, obj, path: str, engine: str, width: int, height: int,
     """Render the presentation scene (made here, removed after) to the PNG ``path``."""
     sim, _ = registry.load_simulation(obj, settings_from_props(obj.tpms))
     stack.update_stack(obj, len(sim.state.triangles))
-    if picture.colouring == "MATERIAL" and obj.active_material is None:
-        raise SettingsError("the surface has no material: give it one, or colour the picture by side")
 
     made = {"objects": [], "meshes": [], "materials": [], "node_groups": [], "cameras": [], "lights": [],
             "worlds": []}
@@ -369,13 +368,11 @@ def _render_whole(context, obj, path: str, engine: str, width: int, height: int,
         mod = copy.modifiers[stack.MODIFIER_NAME]
         ids = {item.name: item.identifier for item in mod.node_group.interface.items_tree
                if getattr(item, "item_type", "SOCKET") == 'SOCKET' and item.in_out == 'INPUT'}
-        if picture.colouring == "MATERIAL":
-            mat = obj.active_material
-        else:
+        if picture.colours == "SIDES" or stack.surface_material(obj) is None:  # else the copy shows the surface's own
             mat = _material(picture.side_colours)
             made["materials"].append(mat)
-        set_modifier_input(mod, ids["Use Material"], True)
-        set_modifier_input(mod, ids["Material"], mat)
+            set_modifier_input(mod, ids["Use Material"], True)
+            set_modifier_input(mod, ids["Material"], mat)
         too_much = render_memory_message(scene)
         if too_much:  # Blender would fail, or crash, part way: refused before it starts, and before framing
             raise SettingsError(f"{too_much}: not rendered; a smaller lattice or the module renders safely")
@@ -502,7 +499,7 @@ def _fill_picture(self, context) -> None:
     """A picture preset fills the options it names (which stay editable)."""
     picture = PICTURES[self.picture]
     self.view, self.background, self.transparent = picture.view, picture.background, picture.transparent
-    self.colouring, self.shadows = picture.colouring, picture.shadows
+    self.colours, self.shadows = picture.colours, picture.shadows
     self.side_a, self.side_b = picture.side_colours
 
 
@@ -528,8 +525,8 @@ class TPMS_OT_render_presentation(SurfaceOperator, bpy.types.Operator):
                                     default=Picture.background, description="The colour behind the surface")
     transparent: BoolProperty(name="Transparent", default=Picture.transparent,
                               description="No background: an RGBA PNG, transparent where no surface is")
-    colouring: EnumProperty(name="Colours", items=COLOURINGS, default=Picture.colouring,
-                            description="How the surface is coloured")
+    colours: EnumProperty(name="Colours", items=COLOURS, default=Picture.colours,
+                          description="How the surface is coloured")
     side_a: FloatVectorProperty(name="Side A", subtype='COLOR', size=3, min=0.0, max=1.0,
                                 default=Picture.side_colours[0], description="The first labyrinth's side")
     side_b: FloatVectorProperty(name="Side B", subtype='COLOR', size=3, min=0.0, max=1.0,
@@ -545,10 +542,10 @@ class TPMS_OT_render_presentation(SurfaceOperator, bpy.types.Operator):
         row.active = not self.transparent
         row.prop(self, "background")
         layout.prop(self, "transparent")
-        layout.prop(self, "colouring")
+        layout.prop(self, "colours")
         for name in ("side_a", "side_b"):
             row = layout.row()
-            row.active = self.colouring == "SIDES"
+            row.active = self.colours == "SIDES" or stack.surface_material(active_surface(context)) is None
             row.prop(self, name)
         layout.prop(self, "shadows")
         for name in ("engine", "resolution", "samples", "struts"):
@@ -564,7 +561,7 @@ class TPMS_OT_render_presentation(SurfaceOperator, bpy.types.Operator):
     def execute(self, context):
         obj = active_surface(context)
         try:
-            picture = Picture(self.view, tuple(self.background), self.transparent, self.colouring,
+            picture = Picture(self.view, tuple(self.background), self.transparent, self.colours,
                               (tuple(self.side_a), tuple(self.side_b)), self.shadows)
             path = render_presentation(context, obj, self.filepath, self.engine, tuple(self.resolution),
                                        self.samples, self.struts, picture)

@@ -50,6 +50,14 @@ Helpers not in use (the welded mesh with Weld off, the shell and rims without a 
 welded solid is shown, the operations of another cell or size) are unlinked from the modifier and
 removed, so that a saved file holds only what the surface shows.
 
+Materials.  The helpers' meshes (welded, shell, rims) carry no material, so each piece the group shows
+(the patch or its shell before the copies are made, the welded helper, the rims) gets the surface's own
+one by Set Material (its first slot, mesh data or object link: the "Material" input, kept equal to the
+slots by update_stack and after every depsgraph update): every level, welded or thick, live or rendered,
+shows it, and the joined result lists it alone (Set Material after a join would keep the join's empty slot
+first, and Convert would give the surface that slot).  Without one the faces keep none.  The presentation
+render sets its own on a copy.
+
 Only node settings common to Blender 4.2-5.0 are used (no Mode of Merge by Distance or Transform
 Geometry, which became sockets in 5.0, are needed; Realize Instances' extra 5.0 inputs are left at
 their defaults).
@@ -68,7 +76,7 @@ from .display import effective_display
 from .props_settings import settings_from_props
 
 GROUP_NAME = "TPMS Reflect"
-GROUP_VERSION = 6  # a group of another version is rebuilt
+GROUP_VERSION = 7  # a group of another version is rebuilt
 MODIFIER_NAME = "TPMS Reflect"
 EMPTY_MESH_NAME = "TPMS Empty Mesh"
 SOLIDIFY_NAME = "TPMS Thickness"  # the Solidify modifier earlier versions added (removed: it skipped instances)
@@ -172,6 +180,13 @@ def _build_group() -> bpy.types.NodeTree:
                      negated.outputs["Vector"], 'VECTOR'), store.inputs["Value"])
         turned = store.outputs[0]
 
+    def dressed(geometry):
+        """The piece in the Material input's material, where Use Material is on."""
+        n = node("GeometryNodeSetMaterial")
+        L.new(geometry, n.inputs["Geometry"])
+        L.new(gi.outputs["Material"], n.inputs["Material"])
+        return switch(gi.outputs["Use Material"], geometry, n.outputs[0])
+
     # Thickness: the copies are made of the shell (both sheets, normals outwards on each); the
     # turned shell is the same geometry with its sides swapped (a solid is not turned inside out).
     shell = node("GeometryNodeObjectInfo")
@@ -183,8 +198,8 @@ def _build_group() -> bpy.types.NodeTree:
     shell_turned.inputs["Name"].default_value = "tpms_side"
     L.new(shell.outputs["Geometry"], shell_turned.inputs["Geometry"])
     L.new(swapped.outputs[0], shell_turned.inputs["Value"])
-    patch = switch(gi.outputs["Thickness"], patch, shell.outputs["Geometry"])
-    turned = switch(gi.outputs["Thickness"], turned, shell_turned.outputs[0])
+    patch = dressed(switch(gi.outputs["Thickness"], patch, shell.outputs["Geometry"]))
+    turned = dressed(switch(gi.outputs["Thickness"], turned, shell_turned.outputs[0]))
 
     info = node("GeometryNodeObjectInfo")
     L.new(gi.outputs["Operations"], info.inputs["Object"])
@@ -222,17 +237,19 @@ def _build_group() -> bpy.types.NodeTree:
 
     welded = node("GeometryNodeObjectInfo")  # the helper mesh that weld.py keeps welded (original space)
     L.new(gi.outputs["Welded"], welded.inputs["Object"])
+    welded_geometry = dressed(welded.outputs["Geometry"])
 
     def level(module_flag, lattice_flag, weld_flag, rims):
         """The shown level, and the rims where it ends (a helper in the surface's space)."""
-        module_out = switch(gi.outputs[weld_flag], module, welded.outputs["Geometry"])
-        lattice_out = switch(gi.outputs[weld_flag], lattice, welded.outputs["Geometry"])
+        module_out = switch(gi.outputs[weld_flag], module, welded_geometry)
+        lattice_out = switch(gi.outputs[weld_flag], lattice, welded_geometry)
         join = node("GeometryNodeJoinGeometry")
         rim = node("GeometryNodeObjectInfo")
         L.new(gi.outputs[rims], rim.inputs["Object"])
         nothing = node("GeometryNodeMeshLine")  # no rims without a thickness
         nothing.inputs["Count"].default_value = 0
-        L.new(switch(gi.outputs["Thickness"], nothing.outputs[0], rim.outputs["Geometry"]), join.inputs["Geometry"])
+        L.new(switch(gi.outputs["Thickness"], nothing.outputs[0], dressed(rim.outputs["Geometry"])),
+              join.inputs["Geometry"])
         L.new(switch(gi.outputs[lattice_flag], switch(gi.outputs[module_flag], patch, module_out), lattice_out),
               join.inputs["Geometry"])
         return join.outputs[0]
@@ -254,11 +271,7 @@ def _build_group() -> bpy.types.NodeTree:
         L.new(realized, remove.inputs["Geometry"])
         remove.inputs["Name"].default_value = name
         realized = remove.outputs[0]
-    out = switch(viewport.outputs[0], realized, shown)
-    material = node("GeometryNodeSetMaterial")  # the presentation render's material, on its own copy
-    L.new(out, material.inputs["Geometry"])
-    L.new(gi.outputs["Material"], material.inputs["Material"])
-    L.new(switch(gi.outputs["Use Material"], out, material.outputs[0]), go.inputs[0])
+    L.new(switch(viewport.outputs[0], realized, shown), go.inputs[0])
     for i, n in enumerate(N):
         n.location = (200 * (i % 8), -150 * (i // 8))
     return nt
@@ -384,6 +397,36 @@ def thickness_objects(obj, shown: str, shown_render: str, welded_render: bool) -
     return helpers
 
 
+def surface_material(obj):
+    """The material the designer gave the surface: its first slot's (mesh data or object link), or None."""
+    return obj.material_slots[0].material if len(obj.material_slots) else None
+
+
+def show_material(obj, mod, ids) -> bool:
+    """The stack's material inputs set to the surface's own material (none: its faces keep no material);
+    whether they changed."""
+    material = surface_material(obj)
+    changed = False
+    for name, value in (("Use Material", material is not None), ("Material", material)):
+        if modifier_input(mod, ids[name]) != value:
+            set_modifier_input(mod, ids[name], value)
+            changed = True
+    return changed
+
+
+def sync_materials() -> None:
+    """Every surface's stack set to show the material its slots now hold (run after each depsgraph update:
+    assigning a material does not touch the surface's settings)."""
+    for obj in bpy.data.objects:
+        mod = obj.modifiers.get(MODIFIER_NAME) if obj.type == 'MESH' and obj.tpms.is_surface else None
+        if mod is None or mod.type != 'NODES' or mod.node_group is None or obj.library is not None \
+                or not obj.is_editable:
+            continue
+        ids = _identifiers(mod.node_group)
+        if "Material" in ids and show_material(obj, mod, ids):
+            obj.update_tag()
+
+
 def _release(helper) -> None:
     """A helper object no modifier reads any more, and its mesh: removed, so that no file keeps them."""
     if helper.users:
@@ -439,6 +482,7 @@ def update_stack(obj, triangles: int | None = None) -> str:
             changed = True
             if isinstance(current, bpy.types.Object):  # no longer read (the operations of another cell or size)
                 _release(current)
+    changed = show_material(obj, mod, ids) or changed
     for name in HELPER_INPUTS:  # helpers the shown levels do not use
         current = modifier_input(mod, ids[name])
         if name not in values and current is not None:

@@ -362,27 +362,28 @@ def test_the_picture_takes_the_background_the_side_colours_or_the_surfaces_mater
     obj = grown()
     green = (0.0, 0.5, 0.0)
     common = dict(engine='CYCLES', resolution=SIZE, samples=4)
-    assert bpy.ops.tpms.render_presentation(filepath=str(tmp_path / "sides.png"), background=green,
-                                            side_a=(0.9, 0.9, 0.0), side_b=(0.9, 0.9, 0.0), **common) == {'FINISHED'}
-    img = load_png(tmp_path / "sides.png")
-    assert np.allclose(img[0, 0], (0.0, 0.735, 0.0), atol=0.01), img[0, 0]  # linear 0.5 is sRGB 0.735
-    structure = ~background_mask(img, 0.1)
-    colours = img[structure]
+    yellow = dict(side_a=(0.9, 0.9, 0.0), side_b=(0.9, 0.9, 0.0))
+
+    def picture(name, **options):
+        assert bpy.ops.tpms.render_presentation(filepath=str(tmp_path / f"{name}.png"), **common,
+                                                **options) == {'FINISHED'}
+        img = load_png(tmp_path / f"{name}.png")
+        return img, img[~background_mask(img, 0.1)]
+
+    img, colours = picture("sides", background=green, **yellow)  # no material: the side colours
+    assert np.allclose(img[0, 0], (0.0, 0.735, 0.0), atol=1.5 / 255), img[0, 0]  # linear 0.5 is sRGB 0.735
     assert (colours[:, 0] > colours[:, 2] + 0.2).mean() > 0.9  # yellow: red and green, no blue
-    with pytest.raises(RuntimeError, match="the surface has no material"):
-        bpy.ops.tpms.render_presentation(filepath=str(tmp_path / "none.png"), colouring='MATERIAL', **common)
     red = bpy.data.materials.new("designer red")
     red.diffuse_color = (0.8, 0.02, 0.02, 1.0)
     red.use_nodes = True
     red.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = red.diffuse_color
     obj.data.materials.append(red)
     before = scene_state()
-    assert bpy.ops.tpms.render_presentation(filepath=str(tmp_path / "own.png"), colouring='MATERIAL',
-                                            **common) == {'FINISHED'}
+    img, colours = picture("own", **yellow)
     assert scene_state() == before and obj.data.materials[0] == red  # the designer's material stays theirs
-    img = load_png(tmp_path / "own.png")
-    colours = img[~background_mask(img, 0.1)]
     assert (colours[:, 0] > colours[:, 1] + 0.2).mean() > 0.9  # red
+    img, colours = picture("asked", colours='SIDES', **yellow)
+    assert (colours[:, 1] > colours[:, 2] + 0.2).mean() > 0.9  # yellow again, though it has a material
 
 
 def test_picture_presets_fill_the_options_and_shadows_change_the_picture(scene, tmp_path, cameras):
