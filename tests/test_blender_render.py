@@ -298,7 +298,7 @@ def test_the_presentation_camera_frames_a_twist_and_an_array_after_the_stack(sce
                                                 resolution=SIZE, samples=1, **chosen) == {'FINISHED'}
         frame = np.array(cameras[-1]["frame"])
         assert (frame[:, :2] >= 0).all() and (frame[:, :2] <= 1).all(), (view, frame)  # all in the frame
-        assert frame[:, :2].ptp(axis=0).max() > 0.75, (view, frame)  # and filling it, not lost in it
+        assert np.ptp(frame[:, :2], axis=0).max() > 0.75, (view, frame)  # and filling it, not lost in it
         assert (frame[:, 2] > 0).all()  # in front of the camera
     assert scene_state() == before and [m.name for m in obj.modifiers][1:] == ["Twist", "Row"]
     structure = ~background_mask(load_png(tmp_path / "FRONT.png"), 0.15)
