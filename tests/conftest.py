@@ -40,7 +40,8 @@ SLOW_MODULES = {
     "test_blender.py", "test_blender_extension.py", "test_blender_fabrication.py",
     "test_blender_k_cells.py", "test_blender_clp.py", "test_blender_modal.py", "test_blender_presets.py", "test_blender_render.py",
     "test_blender_robustness.py", "test_blender_stack.py", "test_blender_steering.py",
-    "test_blender_thickness.py", "test_blender_data_cells.py", "test_blender_scene_data.py", "test_render_signals.py", "test_install.py", "test_build_extension.py", "test_presets_fuzz.py",
+    "test_blender_thickness.py", "test_blender_data_cells.py", "test_blender_scene_data.py",
+    "test_blender_materials.py", "test_blender_cell_size.py", "test_render_signals.py", "test_install.py", "test_build_extension.py", "test_presets_fuzz.py",
     "test_cells_fuzz.py",
 }
 SLOW_TESTS = {  # module -> test functions (every parameter of each), or one parameter: "test_x[1]"
