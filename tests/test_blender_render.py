@@ -23,12 +23,7 @@ def grown(cell="P", display="MODULE", **props):
 
 def load_png(path) -> np.ndarray:
     """(h, w, 3) float RGB of a PNG, top row first."""
-    img = bpy.data.images.load(str(path))
-    w, h = img.size
-    px = np.empty(w * h * 4, np.float32)
-    img.pixels.foreach_get(px)
-    bpy.data.images.remove(img)
-    return px.reshape(h, w, 4)[::-1, :, :3]
+    return load_rgba(path)[:, :, :3]
 
 
 def frame(lo, hi, view=Vector((1.0, -1.35, 0.95)), ortho=False):
