@@ -11,6 +11,7 @@ import numpy as np
 
 from ..core.model.errors import SettingsError
 from ..core.product.fabrication.export import Placement
+from .props_settings import typed
 
 METRES = {'KILOMETERS': ("km", 1000.0), 'METERS': ("m", 1.0), 'CENTIMETERS': ("cm", 0.01),
           'MILLIMETERS': ("mm", 0.001), 'MICROMETERS': ("um", 1e-6), 'MILES': ("mi", 1609.344),
@@ -20,11 +21,6 @@ BLENDER_UNITS = "Blender units"
 UNIFORM = 1e-5  # relative: a float32 matrix's scales agree to about 1e-7
 
 
-def _typed(value: float) -> float:
-    """A float32 setting as it was typed (its 7 significant digits): 0.001 stays 0.001."""
-    return float(f"{value:.7g}")
-
-
 def scene_length_unit(scene) -> tuple[str, float]:
     """(the unit the scene shows lengths in, how many of it a Blender unit is)."""
     settings = scene.unit_settings
@@ -32,7 +28,7 @@ def scene_length_unit(scene) -> tuple[str, float]:
         return BLENDER_UNITS, 1.0
     name = ADAPTIVE[settings.system] if settings.length_unit == 'ADAPTIVE' else settings.length_unit
     symbol, metres = METRES[name]
-    return symbol, float(f"{_typed(settings.scale_length) / metres:.12g}")
+    return symbol, float(f"{typed(settings.scale_length) / metres:.12g}")
 
 
 def object_placement(obj, scene) -> Placement:
@@ -41,7 +37,7 @@ def object_placement(obj, scene) -> Placement:
     matrix = np.array(obj.matrix_world, float)
     linear = matrix[:3, :3]
     scales = np.linalg.norm(linear, axis=0)
-    scale = _typed(float(scales.mean()))
+    scale = typed(float(scales.mean()))
     if scale <= 0 or np.abs(linear.T @ linear / scale**2 - np.eye(3)).max() > UNIFORM:
         raise SettingsError(f"{obj.name!r} is scaled unevenly in the scene (world scale "
                             f"{', '.join(f'{s:.4g}' for s in scales)}): standard lengths do not survive it; "
